@@ -1,0 +1,158 @@
+"""PX4-like onboard position/velocity/yaw tracking for the AR.Drone-like quadrotor.
+
+The law is the inverse-dynamics compensator of vehicles.md, with the nominal model taken from
+the plant's own parameters (the group's identified K values are not physically consistent):
+
+- position loop, per axis:  v_ref = v_ff + L tanh(k (x_d - x) / L)   (slope k, saturation L,
+  the form of the paper's eq. 19); an axis with only a velocity uses it; an axis with neither
+  holds zero velocity;
+- velocity loop:  a_des = a_ff + Ksd (v_ref - v) + drag v - d_hat   (world ENU), i.e.
+  the model Xddot = F Ku u - Kv Xdot solved for u, with F Ku u = Rz(yaw) g [-tan pitch, -tan roll]
+  inverted exactly: pitch = -atan(a_fwd / g), roll = -atan(a_left / g). d_hat (not in the
+  group's law) is a disturbance observer: the low-passed difference between the measured
+  acceleration and the model's, i.e. drag times the wind. It cancels a steady wind without the
+  slow tail a velocity integrator leaves after every manoeuvre;
+- vertical and yaw-rate loops invert their first-order lags: vz_cmd = vz + tau (az_ff +
+  Ksd_z (vz_ref - vz)), likewise for the yaw rate; yaw error is wrapped across +-pi.
+
+References are clipped to what the vehicle can do (max horizontal speed, climb and descent
+rates, yaw rate) and the output to [-1, 1], keeping the direction of the horizontal demand.
+Everything in plain floats: this runs at the physics rate for many vehicles.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sitl.control.setpoint import Setpoint
+from sitl.plant.quadrotor import GRAVITY_M_S2, QuadCommand, QuadState, wrap_pi
+from sitl.profiles import QuadParams
+
+MAX_CONTROL_DT_S = 1.0  # a larger gap means the caller lost track of time; refuse it
+
+
+def _position_ref(
+    target: float | None, feed_forward: float | None, current: float, gain: float, limit: float
+) -> float:
+    """Velocity reference of one axis: tanh-saturated position loop plus feed-forward."""
+    ff = 0.0 if feed_forward is None else feed_forward
+    if target is None:
+        return ff
+    if limit <= 0.0:
+        return ff
+    return ff + limit * math.tanh(gain * (target - current) / limit)
+
+
+def _clip(value: float, lo: float, hi: float) -> float:
+    return lo if value < lo else (hi if value > hi else value)
+
+
+class QuadOnboardController:
+    """Tracks a :class:`Setpoint` with the quadrotor; output is a normalized QuadCommand.
+
+    Stateful only through the wind observer; call :meth:`reset` on a mode change or arming.
+    """
+
+    def __init__(self, params: QuadParams) -> None:
+        self.params = params
+        self._tilt_max = params.euler_angle_max_rad
+        self._a_max = params.max_horizontal_accel_m_s2
+        self._v_max = params.max_horizontal_speed_m_s
+        self._d_max = 0.8 * self._a_max  # observer authority: cancels up to ~5 m/s of wind
+        self._de = 0.0
+        self._dn = 0.0
+        self._obs_dt = -1.0
+        self._k_obs = 0.0
+
+    def reset(self) -> None:
+        """Forget the wind estimate."""
+        self._de = 0.0
+        self._dn = 0.0
+
+    @property
+    def disturbance_m_s2(self) -> tuple[float, float]:
+        """Estimated disturbance acceleration (east, north), m/s^2: drag times the wind."""
+        return self._de, self._dn
+
+    def _observe(self, state: QuadState, vx: float, vy: float, dt: float) -> None:
+        """Low-pass the acceleration the model does not explain (what the wind adds)."""
+        if state.on_ground:
+            self._de = self._dn = 0.0
+            return
+        if dt != self._obs_dt:
+            self._k_obs = 1.0 - math.exp(-dt / self.params.wind_observer_time_constant_s)
+            self._obs_dt = dt
+        a_fwd = -GRAVITY_M_S2 * math.tan(state.pitch)
+        a_left = -GRAVITY_M_S2 * math.tan(state.roll)
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        drag = self.params.drag_1_s
+        meas_e, meas_n, _ = state.acceleration.tolist()
+        innov_e = meas_e - (c * a_fwd - s * a_left - drag * vx)
+        innov_n = meas_n - (s * a_fwd + c * a_left - drag * vy)
+        k, d_max = self._k_obs, self._d_max
+        self._de = _clip(self._de + (innov_e - self._de) * k, -d_max, d_max)
+        self._dn = _clip(self._dn + (innov_n - self._dn) * k, -d_max, d_max)
+
+    def command(self, state: QuadState, setpoint: Setpoint, dt: float) -> QuadCommand:
+        """The command for this control period of ``dt`` s (0 < dt <= 1)."""
+        if not 0.0 < dt <= MAX_CONTROL_DT_S:
+            raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
+        p = self.params
+        x, y, z = state.position.tolist()
+        vx, vy, vz = state.velocity.tolist()
+        pos, vel, acc = setpoint.position, setpoint.velocity, setpoint.acceleration
+        self._observe(state, vx, vy, dt)
+
+        # --- horizontal ---------------------------------------------------------------
+        k, lim = p.xy_position_gain_1_s, p.xy_position_speed_limit_m_s
+        vrx = _position_ref(pos[0], vel[0], x, k, lim)
+        vry = _position_ref(pos[1], vel[1], y, k, lim)
+        speed = math.hypot(vrx, vry)
+        if speed > self._v_max:
+            scale = self._v_max / speed
+            vrx *= scale
+            vry *= scale
+        ksd = p.xy_velocity_gain_1_s
+        drag = p.drag_1_s
+        a_e = (acc[0] or 0.0) + ksd * (vrx - vx) + drag * vx - self._de
+        a_n = (acc[1] or 0.0) + ksd * (vry - vy) + drag * vy - self._dn
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        a_fwd = c * a_e + s * a_n
+        a_left = -s * a_e + c * a_n
+        biggest = max(abs(a_fwd), abs(a_left))
+        if biggest > self._a_max:  # keep the direction of the demand, shorten it to the tilt
+            a_fwd *= self._a_max / biggest
+            a_left *= self._a_max / biggest
+        pitch_u = -math.atan(a_fwd / GRAVITY_M_S2) / self._tilt_max
+        roll_u = -math.atan(a_left / GRAVITY_M_S2) / self._tilt_max
+
+        # --- vertical -------------------------------------------------------------------
+        up, down = p.max_climb_m_s, p.max_descent_m_s
+        z_target = pos[2]
+        z_limit = up if (z_target is not None and z_target >= z) else down
+        vrz = _clip(_position_ref(z_target, vel[2], z, p.z_position_gain_1_s, z_limit), -down, up)
+        vz_cmd = vz + p.climb_time_constant_s * (
+            (acc[2] or 0.0) + p.z_velocity_gain_1_s * (vrz - vz)
+        )
+        climb_u = vz_cmd / (up if vz_cmd > 0.0 else down)
+
+        # --- yaw ------------------------------------------------------------------------
+        r_max = p.max_yaw_rate_rad_s
+        r_ff = setpoint.yaw_rate or 0.0
+        if setpoint.yaw is not None:
+            err = wrap_pi(setpoint.yaw - state.yaw)
+            r_ref = r_ff + r_max * math.tanh(p.yaw_gain_1_s * err / r_max)
+        else:
+            r_ref = r_ff
+        r_ref = _clip(r_ref, -r_max, r_max)
+        r_cmd = state.yaw_rate + p.yaw_rate_time_constant_s * p.yaw_rate_gain_1_s * (
+            r_ref - state.yaw_rate
+        )
+        yaw_u = r_cmd / r_max
+
+        return QuadCommand(
+            pitch=_clip(pitch_u, -1.0, 1.0),
+            roll=_clip(roll_u, -1.0, 1.0),
+            climb=_clip(climb_u, -1.0, 1.0),
+            yaw_rate=_clip(yaw_u, -1.0, 1.0),
+        )

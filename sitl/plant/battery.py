@@ -1,0 +1,113 @@
+"""Battery model: charge drained at a constant current that depends on whether the motors run,
+and a terminal voltage from a typical discharge curve. Pure arithmetic on floats, no I/O."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Open-circuit voltage shape of a typical discharge, as (state of charge, fraction of the way
+# from the empty to the full voltage). Flat in the middle, steep near empty: that is what makes
+# a low-battery warning arrive late if one looks at voltage only.
+_CURVE: tuple[tuple[float, float], ...] = (
+    (0.0, 0.0),
+    (0.05, 0.35),
+    (0.1, 0.5),
+    (0.3, 0.62),
+    (0.6, 0.75),
+    (0.9, 0.92),
+    (1.0, 1.0),
+)
+
+
+@dataclass(frozen=True)
+class BatteryParams:
+    """capacity in mAh, voltages in V, currents in A, initial_fraction in [0, 1]."""
+
+    capacity_mah: float
+    voltage_full_v: float
+    voltage_empty_v: float
+    current_active_a: float
+    current_idle_a: float
+    initial_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("capacity_mah", "voltage_full_v", "voltage_empty_v"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"battery {name} must be a positive number, got {value!r}")
+        for name in ("current_active_a", "current_idle_a"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"battery {name} must be >= 0, got {value!r}")
+        if not 0.0 <= self.initial_fraction <= 1.0:
+            raise ValueError(
+                f"battery initial_fraction must be in [0, 1], got {self.initial_fraction!r}"
+            )
+        if self.voltage_empty_v >= self.voltage_full_v:
+            raise ValueError("battery voltage_empty_v must be below voltage_full_v")
+
+
+def _curve(fraction: float) -> float:
+    """Piecewise-linear interpolation of _CURVE at a state of charge in [0, 1]."""
+    prev_f, prev_v = _CURVE[0]
+    for f, v in _CURVE[1:]:
+        if fraction <= f:
+            return prev_v + (v - prev_v) * (fraction - prev_f) / (f - prev_f)
+        prev_f, prev_v = f, v
+    return 1.0
+
+
+class Battery:
+    """State of charge of one vehicle's battery.
+
+    ``step(dt, motors_on)`` drains ``current * dt``; with motors on the (larger) active current.
+    The charge never goes below 0; at 0 the voltage is the empty voltage.
+    """
+
+    __slots__ = ("_charge_mah", "_current_a", "params")
+
+    def __init__(self, params: BatteryParams) -> None:
+        self.params = params
+        self._charge_mah = params.capacity_mah * params.initial_fraction
+        self._current_a = params.current_idle_a
+
+    def step(self, dt: float, motors_on: bool) -> None:
+        """Advance by dt seconds of sim time."""
+        p = self.params
+        self._current_a = p.current_active_a if motors_on else p.current_idle_a
+        # 1 A for 1 s is 1/3.6 mAh.
+        self._charge_mah = max(0.0, self._charge_mah - self._current_a * dt / 3.6)
+
+    def set_fraction(self, fraction: float) -> None:
+        """Force the state of charge (fault injection: a low or dead battery)."""
+        if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
+            raise ValueError(f"battery fraction must be in [0, 1], got {fraction!r}")
+        self._charge_mah = self.params.capacity_mah * fraction
+
+    @property
+    def fraction(self) -> float:
+        """Remaining charge as a fraction of capacity, in [0, 1]."""
+        return self._charge_mah / self.params.capacity_mah
+
+    @property
+    def consumed_mah(self) -> float:
+        return self.params.capacity_mah - self._charge_mah
+
+    @property
+    def current_a(self) -> float:
+        """Current drawn during the last step, A."""
+        return self._current_a
+
+    @property
+    def voltage_v(self) -> float:
+        """Terminal voltage, V (open-circuit curve; no sag model)."""
+        p = self.params
+        return p.voltage_empty_v + (p.voltage_full_v - p.voltage_empty_v) * _curve(self.fraction)
+
+    @property
+    def remaining_s(self) -> float:
+        """Time to empty at the current drawn in the last step, s (inf when no current)."""
+        if self._current_a <= 0.0:
+            return math.inf
+        return self._charge_mah * 3.6 / self._current_a

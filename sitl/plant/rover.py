@@ -1,0 +1,170 @@
+"""Pioneer 3-DX-like rover plant: a unicycle whose reported point is the control point ``a``
+metres ahead of the axle (the point the vehicle reports and the formation controls).
+
+Kinematics (world ENU, heading psi 0 = east, CCW positive), with the axle centre c:
+    c' = u [cos psi, sin psi],  psi' = w,  p = c + a [cos psi, sin psi], so
+    p' = [cos psi, -a sin psi; sin psi, a cos psi] [u; w].
+The wheel controller makes u and w follow the commanded speeds with a first-order lag whose
+rate is clipped to the acceleration limits; commands are clipped to the speed limits. With the
+motors off the robot brakes to a stop at once (no coasting on a stale command).
+Plain floats for speed; see quadrotor.py.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sitl.plant.battery import Battery
+from sitl.plant.disturbance import MeasurementNoise
+
+if TYPE_CHECKING:
+    from sitl.profiles import RoverParams
+
+MAX_STEP_S = 0.1
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap_pi(angle: float) -> float:
+    return (angle + math.pi) % _TWO_PI - math.pi
+
+
+@dataclass(slots=True)
+class RoverState:
+    """A snapshot of the rover.
+
+    position (3,) ENU m of the CONTROL POINT, z = 0; velocity (3,) ENU m/s of the control point;
+    heading rad (0 = east, CCW, wrapped to [-pi, pi)); yaw_rate rad/s; linear_m_s the axle's
+    forward speed; axle_position (3,) ENU m of the axle centre; on_ground is always True;
+    time_s sim time since creation.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    heading: float
+    yaw_rate: float
+    linear_m_s: float
+    axle_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    on_ground: bool = True
+    time_s: float = 0.0
+
+    @property
+    def yaw(self) -> float:
+        """Alias of heading, so code written for either vehicle can read ``yaw``."""
+        return self.heading
+
+
+class RoverPlant:
+    """The true dynamics of one Pioneer-like rover (see module docstring)."""
+
+    def __init__(
+        self,
+        params: RoverParams,
+        position: Sequence[float] = (0.0, 0.0),
+        heading: float = 0.0,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        """``position`` is the initial CONTROL POINT (x, y) or (x, y, 0) in ENU m."""
+        if len(position) not in (2, 3) or not all(math.isfinite(v) for v in position):
+            raise ValueError(f"position must be 2 finite numbers (ENU m), got {position!r}")
+        if not math.isfinite(heading):
+            raise ValueError(f"heading must be finite (rad), got {heading!r}")
+        self.params = params
+        rng = rng if rng is not None else np.random.default_rng(0)
+        self.battery = Battery(params.battery)
+        self.noise = MeasurementNoise(
+            rng, params.position_noise_std_m, params.velocity_noise_std_m_s
+        )
+        self._a = params.control_point_offset_m
+        self._psi = _wrap_pi(float(heading))
+        # Store the axle centre; the control point is derived from it.
+        self._cx = float(position[0]) - self._a * math.cos(self._psi)
+        self._cy = float(position[1]) - self._a * math.sin(self._psi)
+        self._u = self._w = 0.0
+        self._time = 0.0
+        self._dt = -1.0
+        self._k_u = self._k_w = self._du_max = self._dw_max = 0.0
+
+    def _set_step(self, dt: float) -> None:
+        p = self.params
+        self._k_u = 1.0 - math.exp(-dt / p.linear_time_constant_s)
+        self._k_w = 1.0 - math.exp(-dt / p.angular_time_constant_s)
+        self._du_max = p.max_linear_accel_m_s2 * dt
+        self._dw_max = p.max_angular_accel_rad_s2 * dt
+        self._dt = dt
+
+    def step(self, dt: float, linear_m_s: float, angular_rad_s: float, motors_on: bool) -> None:
+        """Advance by dt s (0 < dt <= 0.1) with commanded forward speed (m/s) and turn rate
+        (rad/s, CCW positive)."""
+        if not 0.0 < dt <= MAX_STEP_S:
+            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
+        if not (math.isfinite(linear_m_s) and math.isfinite(angular_rad_s)):
+            raise ValueError(
+                f"rover command must be finite, got u={linear_m_s!r} w={angular_rad_s!r}"
+            )
+        if dt != self._dt:
+            self._set_step(dt)
+        self._time += dt
+        self.battery.step(dt, motors_on)
+        if not motors_on:
+            self._u = self._w = 0.0
+            return
+        p = self.params
+        u_max, w_max = p.max_linear_m_s, p.max_angular_rad_s
+        u_cmd = u_max if linear_m_s > u_max else (-u_max if linear_m_s < -u_max else linear_m_s)
+        w_cmd = w_max if angular_rad_s > w_max else (
+            -w_max if angular_rad_s < -w_max else angular_rad_s
+        )
+        du = (u_cmd - self._u) * self._k_u
+        du = self._du_max if du > self._du_max else (-self._du_max if du < -self._du_max else du)
+        dw = (w_cmd - self._w) * self._k_w
+        dw = self._dw_max if dw > self._dw_max else (-self._dw_max if dw < -self._dw_max else dw)
+        u0, w0 = self._u, self._w
+        self._u = u0 + du
+        self._w = w0 + dw
+        # Integrate along an arc at the mean speeds: exact for constant u, w over the step.
+        u = 0.5 * (u0 + self._u)
+        w = 0.5 * (w0 + self._w)
+        psi0 = self._psi
+        dpsi = w * dt
+        if abs(dpsi) > 1e-9:
+            r = u / w
+            self._cx += r * (math.sin(psi0 + dpsi) - math.sin(psi0))
+            self._cy -= r * (math.cos(psi0 + dpsi) - math.cos(psi0))
+        else:
+            self._cx += u * dt * math.cos(psi0)
+            self._cy += u * dt * math.sin(psi0)
+        self._psi = _wrap_pi(psi0 + dpsi)
+
+    @property
+    def state(self) -> RoverState:
+        """The true state (a fresh snapshot)."""
+        c, s = math.cos(self._psi), math.sin(self._psi)
+        a, u, w = self._a, self._u, self._w
+        return RoverState(
+            position=np.array((self._cx + a * c, self._cy + a * s, 0.0)),
+            velocity=np.array((u * c - a * s * w, u * s + a * c * w, 0.0)),
+            heading=self._psi,
+            yaw_rate=w,
+            linear_m_s=u,
+            axle_position=np.array((self._cx, self._cy, 0.0)),
+            time_s=self._time,
+        )
+
+    def measured(self) -> RoverState:
+        """The state with the configured white position/velocity noise on x and y (seeded)."""
+        st = self.state
+        n = self.noise
+        if n.position_std_m > 0.0:
+            st.position = st.position + np.array([*n.sample(n.position_std_m, 2), 0.0])
+        if n.velocity_std_m_s > 0.0:
+            st.velocity = st.velocity + np.array([*n.sample(n.velocity_std_m_s, 2), 0.0])
+        return st
+
+    @property
+    def time_s(self) -> float:
+        return self._time
