@@ -1,0 +1,408 @@
+"""One emulated vehicle on its UDP socket: inbound dispatch, telemetry, faults, signing.
+
+Inbound: datagram -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
+per-message checks (parse errors, target sysid, signing policy) -> a handler from a table.
+Every failure is counted in `EndpointCounters` and ignored; a handler that raises is caught
+and counted, so no input can stop the endpoint.
+
+Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
+from one snapshot and sent. Each packed frame goes to the configured remote address and to
+every peer that has sent to us, each copy through the downlink faults.
+
+Death (`VehicleFaultSpec.death_time_s`): the autopilot is killed (it falls) and the endpoint
+falls silent and deaf for the rest of the run.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from pymavlink.dialects.v20 import common
+
+from sitl.autopilot.params import ParamTable
+from sitl.autopilot.types import VehicleSnapshot
+from sitl.clock import SimClock
+from sitl.control.setpoint import Setpoint
+from sitl.faults import LinkFaults, VehicleFaultSpec
+from sitl.mavlink import commands
+from sitl.mavlink.params import ParamProtocol
+from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
+from sitl.mavlink.signing import configure_signing, message_is_authorised
+from sitl.mavlink.telemetry import BUILDERS, IntervalScheduler, TelemetryContext
+from sitl.mavlink.transport import Address, PeerTable, UdpTransport, new_codec, open_udp
+
+COMPID_AUTOPILOT = 1
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+STATUSTEXT_LEN = 50
+MANUAL_CONTROL_LIMIT = 1000
+
+
+class EmulatedVehicle(commands.VehicleCommands, Protocol):
+    """What the endpoint needs from sitl.autopilot.vehicle.Autopilot."""
+
+    params: ParamTable
+
+    def snapshot(self) -> VehicleSnapshot: ...
+    def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
+    def on_manual_control(self, now_s: float, x: float, y: float, z: float, r: float) -> None: ...
+    def on_gcs_heartbeat(self, now_s: float) -> None: ...
+    def kill(self, now_s: float) -> None: ...
+    def drain_events(self) -> list[tuple[int, str]]: ...
+
+
+@dataclass
+class EndpointCounters:
+    """Per-endpoint statistics: what came in, what was refused and why, what went out."""
+
+    rx_datagrams: int = 0
+    rx_messages: int = 0
+    bad_data: int = 0
+    unknown_messages: int = 0
+    unhandled_messages: int = 0
+    other_target: int = 0
+    signing_rejected: int = 0
+    handler_errors: int = 0
+    bad_setpoints: int = 0
+    bad_manual_control: int = 0
+    commands: int = 0
+    setpoints: int = 0
+    gcs_heartbeats: int = 0
+    rx_while_dead: int = 0
+    tx_messages: int = 0
+    tx_datagrams: int = 0
+
+
+class VehicleEndpoint:
+    """MAVLink endpoint of one vehicle.
+
+    Args:
+        vehicle: the autopilot.
+        sysid: MAVLink system id (compid is 1).
+        clock: the run's clock (for wall delays of faulty links).
+        sim_now: current sim time of the physics (s); commands are applied at this time.
+        ctx: telemetry constants.
+        rates_hz: default stream rates by message id (Hz of sim time).
+        faults: link faults and death time.
+        fault_seed: seed of this vehicle's fault streams.
+        signing_key: optional 32-byte MAVLink 2 key (see sitl.mavlink.signing for the policy).
+    """
+
+    def __init__(
+        self,
+        vehicle: EmulatedVehicle,
+        *,
+        sysid: int,
+        clock: SimClock,
+        sim_now: Callable[[], float],
+        ctx: TelemetryContext,
+        rates_hz: dict[int, float],
+        faults: VehicleFaultSpec | None = None,
+        fault_seed: int = 0,
+        signing_key: bytes | None = None,
+    ) -> None:
+        self.vehicle = vehicle
+        self.sysid = sysid
+        self.counters = EndpointCounters()
+        self._clock = clock
+        self._now = sim_now
+        self._ctx = ctx
+        self.scheduler = IntervalScheduler(rates_hz)
+        self._params = ParamProtocol(vehicle.params)
+        spec = faults or VehicleFaultSpec()
+        self.uplink = LinkFaults(spec.uplink, seed=fault_seed * 2 + 1)
+        self.downlink = LinkFaults(spec.downlink, seed=fault_seed * 2 + 2)
+        self._death_time_s = spec.death_time_s
+        self.dead = False
+        self._key = signing_key
+        self._out = new_codec(sysid, COMPID_AUTOPILOT)
+        if signing_key is not None:
+            configure_signing(self._out, signing_key, sign_outgoing=True)
+        self._peers = PeerTable(self._new_parser)
+        self._transport: UdpTransport | None = None
+        self._remote: Address | None = None
+        self._destinations: list[Address] = []
+        self._pending: set[asyncio.TimerHandle] = set()
+        self._handlers: dict[int, Callable[[Any], None]] = {
+            common.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            common.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
+            common.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
+            common.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
+            common.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
+            common.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
+            common.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
+            common.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
+            common.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            common.MAVLINK_MSG_ID_PING: self._on_ping,
+            common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
+            common.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
+        }
+
+    # ---------------------------------------------------------------- lifecycle
+
+    async def open(self, host: str, bind_port: int, remote_port: int) -> None:
+        """Bind (host, bind_port) and start sending to (host, remote_port)."""
+        self._transport = await open_udp(host, bind_port, self._on_datagram)
+        self._remote = (host, remote_port)
+        self._refresh_destinations()
+
+    def close(self) -> None:
+        for handle in self._pending:
+            handle.cancel()
+        self._pending.clear()
+        if self._transport is not None:
+            self._transport.close()
+
+    @property
+    def bound_address(self) -> Address | None:
+        return None if self._transport is None else self._transport.local_address
+
+    @property
+    def socket_errors(self) -> int:
+        return 0 if self._transport is None else self._transport.socket_errors
+
+    # ---------------------------------------------------------------- outbound
+
+    def on_step(self, now_s: float) -> None:
+        """Called after each physics step: death check, due telemetry, status texts."""
+        if self.dead:
+            return
+        if self._death_time_s is not None and now_s >= self._death_time_s:
+            self.vehicle.kill(now_s)
+            self.dead = True
+            return
+        due = self.scheduler.due(now_s)
+        if due:
+            snap = self.vehicle.snapshot()
+            if not snap.alive:
+                self.dead = True
+                return
+            ctx = self._ctx
+            for msg_id in due:
+                self.send(BUILDERS[msg_id](snap, ctx))
+        for severity, text in self.vehicle.drain_events():
+            self.send_statustext(int(severity), text)
+
+    def send_statustext(self, severity: int, text: str) -> None:
+        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_LEN]
+        self.send(common.MAVLink_statustext_message(severity, raw, 0, 0))
+
+    def send(self, msg: Any) -> None:
+        """Pack `msg` once (one sequence number) and send it to every destination."""
+        if self.dead or self._transport is None:
+            return
+        out = self._out
+        buf = msg.pack(out)
+        out.seq = (out.seq + 1) & 0xFF
+        self.counters.tx_messages += 1
+        now = self._now()
+        for addr in self._destinations:
+            for delay in self.downlink.plan(now):
+                if delay <= 0.0:
+                    self._transport.sendto(buf, addr)
+                    self.counters.tx_datagrams += 1
+                else:
+                    self._later(delay, self._send_late, buf, addr)
+
+    def _send_late(self, buf: bytes, addr: Address) -> None:
+        if not self.dead and self._transport is not None:
+            self._transport.sendto(buf, addr)
+            self.counters.tx_datagrams += 1
+
+    def _later(self, delay_sim_s: float, fn: Callable[..., None], *args: Any) -> None:
+        loop = asyncio.get_running_loop()
+        handle: asyncio.TimerHandle
+
+        def run() -> None:
+            self._pending.discard(handle)
+            fn(*args)
+
+        handle = loop.call_later(self._clock.wall_delay(delay_sim_s), run)
+        self._pending.add(handle)
+
+    def _refresh_destinations(self) -> None:
+        dests = [] if self._remote is None else [self._remote]
+        dests.extend(a for a in self._peers.addresses() if a not in dests)
+        self._destinations = dests
+
+    # ---------------------------------------------------------------- inbound
+
+    def _new_parser(self) -> Any:
+        parser = new_codec(self.sysid, COMPID_AUTOPILOT)
+        if self._key is not None:
+            configure_signing(parser, self._key, sign_outgoing=False)
+        return parser
+
+    def _on_datagram(self, data: bytes, addr: Address) -> None:
+        self.counters.rx_datagrams += 1
+        if self.dead:
+            self.counters.rx_while_dead += 1
+            return
+        for delay in self.uplink.plan(self._now()):
+            if delay <= 0.0:
+                self._process(data, addr)
+            else:
+                self._later(delay, self._process, data, addr)
+
+    def _process(self, data: bytes, addr: Address) -> None:
+        if self.dead:
+            return
+        known = len(self._peers)
+        parser = self._peers.parser_for(addr)
+        if len(self._peers) != known or addr not in self._destinations:
+            self._refresh_destinations()
+        try:
+            msgs = parser.parse_buffer(data)
+        except Exception:  # robust_parsing should prevent this; never let input kill us
+            self.counters.bad_data += 1
+            return
+        for msg in msgs or ():
+            self._dispatch(msg)
+
+    def _dispatch(self, msg: Any) -> None:
+        c = self.counters
+        msg_type = msg.get_type()
+        if msg_type == "BAD_DATA":
+            if "signature" in str(getattr(msg, "reason", "")):
+                c.signing_rejected += 1
+            else:
+                c.bad_data += 1
+            return
+        if msg_type.startswith("UNKNOWN"):
+            c.unknown_messages += 1
+            return
+        c.rx_messages += 1
+        if msg.get_srcSystem() == self.sysid:
+            return  # our own frames reflected back, or a sysid clash: never act on them
+        target = getattr(msg, "target_system", None)
+        if target is None and msg_type == "MANUAL_CONTROL":
+            target = msg.target
+        if target is not None and target not in (0, self.sysid):
+            c.other_target += 1
+            return
+        handler = self._handlers.get(msg.get_msgId())
+        if handler is None:
+            c.unhandled_messages += 1
+            return
+        if not message_is_authorised(msg, self._key is not None):
+            c.signing_rejected += 1
+            return
+        try:
+            handler(msg)
+        except Exception:
+            c.handler_errors += 1
+
+    # ---------------------------------------------------------------- handlers
+
+    def _on_heartbeat(self, msg: Any) -> None:
+        if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
+            self.counters.gcs_heartbeats += 1
+            self.vehicle.on_gcs_heartbeat(self._now())
+
+    def _addressed_to_us(self, msg: Any) -> bool:
+        comp = getattr(msg, "target_component", 0)
+        if comp not in (0, COMPID_AUTOPILOT):
+            self.counters.other_target += 1
+            return False
+        return True
+
+    def _run_command(self, msg: Any, req: commands.CommandRequest) -> None:
+        if not self._addressed_to_us(msg):
+            return
+        self.counters.commands += 1
+        now = self._now()
+        outcome = commands.execute(
+            req, self.vehicle, self.vehicle.snapshot(), now, self.scheduler, self._ctx
+        )
+        self.send(commands.command_ack(req.command, int(outcome.result),
+                                       msg.get_srcSystem(), msg.get_srcComponent()))
+        for followup in outcome.followups:
+            self.send(followup)
+
+    def _on_command_long(self, msg: Any) -> None:
+        req = commands.CommandRequest(
+            int(msg.command),
+            (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7),
+        )
+        self._run_command(msg, req)
+
+    def _on_command_int(self, msg: Any) -> None:
+        req = commands.CommandRequest(
+            int(msg.command),
+            (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z),
+            frame=int(msg.frame),
+        )
+        self._run_command(msg, req)
+
+    def _on_set_mode(self, msg: Any) -> None:
+        self.counters.commands += 1
+        if msg.base_mode & common.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = int(self.vehicle.set_mode(self._now(), int(msg.custom_mode)))
+        else:
+            result = commands.MAV_RESULT_DENIED
+        # ACK under the message id, as ArduPilot does; PX4 relies on the next heartbeat.
+        self.send(commands.command_ack(common.MAVLINK_MSG_ID_SET_MODE, result,
+                                       msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _on_param_request_list(self, msg: Any) -> None:
+        if self._addressed_to_us(msg):
+            for reply in self._params.request_list():
+                self.send(reply)
+
+    def _on_param_request_read(self, msg: Any) -> None:
+        if self._addressed_to_us(msg):
+            for reply in self._params.request_read(msg.param_id, int(msg.param_index)):
+                self.send(reply)
+
+    def _on_param_set(self, msg: Any) -> None:
+        if not self._addressed_to_us(msg):
+            return
+        replies, error = self._params.set(msg.param_id, msg.param_value, int(msg.param_type))
+        for reply in replies:
+            self.send(reply)
+        if error:
+            self.send_statustext(4, error)  # MAV_SEVERITY_WARNING
+
+    def _on_mission_request_list(self, msg: Any) -> None:
+        if self._addressed_to_us(msg):
+            self.send(common.MAVLink_mission_count_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
+
+    def _on_timesync(self, msg: Any) -> None:
+        if msg.tc1 == 0:  # a request; answer with our (sim) boot time in ns
+            self.send(common.MAVLink_timesync_message(int(self._now() * 1e9), msg.ts1))
+
+    def _on_ping(self, msg: Any) -> None:
+        if msg.target_system == 0:  # a request (non-zero targets are responses)
+            self.send(common.MAVLink_ping_message(
+                msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _on_position_target(self, msg: Any) -> None:
+        if not self._addressed_to_us(msg):
+            return
+        snap = self.vehicle.snapshot()
+        target = PositionTarget(
+            int(msg.coordinate_frame), int(msg.type_mask), msg.x, msg.y, msg.z, msg.vx, msg.vy,
+            msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate,
+        )
+        try:
+            setpoint = decode_position_target(
+                target, position_enu_now=snap.position, yaw_enu_now=snap.yaw
+            )
+        except SetpointError:
+            self.counters.bad_setpoints += 1
+            return
+        self.counters.setpoints += 1
+        self.vehicle.on_offboard_setpoint(self._now(), setpoint)
+
+    def _on_manual_control(self, msg: Any) -> None:
+        axes = (msg.x, msg.y, msg.z, msg.r)
+        if any(not math.isfinite(a) or abs(a) > MANUAL_CONTROL_LIMIT for a in axes):
+            self.counters.bad_manual_control += 1
+            return
+        x, y, z, r = axes
+        self.vehicle.on_manual_control(self._now(), x, y, z, r)

@@ -1,0 +1,174 @@
+"""SET_POSITION_TARGET_LOCAL_NED -> world-ENU Setpoint, decoded bit by bit.
+
+type_mask bits are "ignore" flags (MAVLink POSITION_TARGET_TYPEMASK): 1 x, 2 y, 4 z, 8 vx,
+16 vy, 32 vz, 64 ax, 128 ay, 256 az, 512 force (accelerations are forces), 1024 yaw,
+2048 yaw rate. Every axis is decoded on its own, so any mix (MAVSDK's 2503 velocity, 2552
+position, 2496 position+velocity, other tools' 3527/3576, or a z-only hold) works without a
+table of magic values.
+
+Frames:
+- MAV_FRAME_LOCAL_NED (1): x north, y east, z down, relative to the local origin.
+- MAV_FRAME_BODY_NED (8): yaw-aligned body frame (forward, right, down). Velocities and
+  accelerations are rotated by the vehicle's current yaw (as PX4 does); positions are offsets from
+  the vehicle's current position, rotated the same way.
+Other frames, the force flag, non-finite values in fields that are not ignored, values beyond
+sane limits and a mask that ignores everything are refused with SetpointError (the endpoint
+counts and ignores them; a stale setpoint then simply times out in the autopilot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl.control.setpoint import Setpoint
+from sitl.mavlink.frames import Vec3, ned_offset_from_body, ned_to_enu, wrap_pi, yaw_ned_to_enu
+
+FRAME_LOCAL_NED = 1
+FRAME_BODY_NED = 8
+
+IGNORE_X, IGNORE_Y, IGNORE_Z = 1, 2, 4
+IGNORE_VX, IGNORE_VY, IGNORE_VZ = 8, 16, 32
+IGNORE_AX, IGNORE_AY, IGNORE_AZ = 64, 128, 256
+FORCE_SETPOINT = 512
+IGNORE_YAW = 1024
+IGNORE_YAW_RATE = 2048
+
+MAX_POSITION_M = 10_000.0
+MAX_VELOCITY_M_S = 50.0
+MAX_ACCELERATION_M_S2 = 50.0
+MAX_YAW_RATE_RAD_S = 20.0
+
+
+class SetpointError(ValueError):
+    """A position target that cannot be followed; the message says which field and why."""
+
+
+@dataclass(frozen=True)
+class PositionTarget:
+    """The raw fields of a SET_POSITION_TARGET_LOCAL_NED (NED / body units as sent)."""
+
+    coordinate_frame: int
+    type_mask: int
+    x: float
+    y: float
+    z: float
+    vx: float
+    vy: float
+    vz: float
+    afx: float
+    afy: float
+    afz: float
+    yaw: float
+    yaw_rate: float
+
+
+def _axes(
+    values: tuple[float, float, float], bits: tuple[int, int, int], mask: int, name: str,
+    limit: float,
+) -> tuple[float | None, float | None, float | None] | None:
+    out: list[float | None] = []
+    for value, bit, axis in zip(values, bits, "xyz", strict=True):
+        if mask & bit:
+            out.append(None)
+            continue
+        if not math.isfinite(value):
+            raise SetpointError(f"{name} {axis} is {value!r}; must be finite when not ignored")
+        if abs(value) > limit:
+            raise SetpointError(f"{name} {axis} = {value:g} exceeds the limit of {limit:g}")
+        out.append(float(value))
+    if all(v is None for v in out):
+        return None
+    return (out[0], out[1], out[2])
+
+
+def _rotate_body(
+    v: tuple[float | None, float | None, float | None] | None, yaw_ned: float
+) -> tuple[float | None, float | None, float | None] | None:
+    """Body (forward, right, down) -> NED. Horizontal axes must come as a pair to rotate."""
+    if v is None:
+        return None
+    f, r, d = v
+    if (f is None) != (r is None):
+        raise SetpointError("BODY_NED needs both horizontal axes (or neither) to rotate by yaw")
+    if f is None or r is None:
+        return (None, None, d)
+    n, e, _ = ned_offset_from_body(f, r, 0.0, yaw_ned)
+    return (n, e, d)
+
+
+def _ned_to_enu_partial(
+    v: tuple[float | None, float | None, float | None] | None,
+) -> tuple[float | None, float | None, float | None]:
+    if v is None:
+        return (None, None, None)
+    n, e, d = v
+    return (e, n, None if d is None else -d)
+
+
+def decode_position_target(
+    t: PositionTarget, *, position_enu_now: Vec3, yaw_enu_now: float
+) -> Setpoint:
+    """Decode a position target into a world-ENU Setpoint.
+
+    Args:
+        t: the message fields.
+        position_enu_now: current vehicle position, world ENU (m); used by BODY_NED positions.
+        yaw_enu_now: current vehicle yaw, ENU (rad); used by BODY_NED rotations.
+    Raises:
+        SetpointError: unsupported frame, force flag, bad or absent values.
+    """
+    mask = int(t.type_mask)
+    if t.coordinate_frame not in (FRAME_LOCAL_NED, FRAME_BODY_NED):
+        raise SetpointError(
+            f"coordinate_frame {t.coordinate_frame} unsupported; "
+            "allowed LOCAL_NED (1), BODY_NED (8)"
+        )
+    if not 0 <= mask <= 0xFFFF:
+        raise SetpointError(f"type_mask {mask} is not a uint16")
+    if mask & FORCE_SETPOINT:
+        raise SetpointError("type_mask force bit (512) set: force setpoints are unsupported")
+    pos = _axes((t.x, t.y, t.z), (IGNORE_X, IGNORE_Y, IGNORE_Z), mask, "position",
+                MAX_POSITION_M)
+    vel = _axes((t.vx, t.vy, t.vz), (IGNORE_VX, IGNORE_VY, IGNORE_VZ), mask, "velocity",
+                MAX_VELOCITY_M_S)
+    acc = _axes((t.afx, t.afy, t.afz), (IGNORE_AX, IGNORE_AY, IGNORE_AZ), mask,
+                "acceleration", MAX_ACCELERATION_M_S2)
+    yaw: float | None = None
+    if not mask & IGNORE_YAW:
+        if not math.isfinite(t.yaw):
+            raise SetpointError(f"yaw is {t.yaw!r}; must be finite when not ignored")
+        yaw = yaw_ned_to_enu(float(t.yaw))
+    yaw_rate: float | None = None
+    if not mask & IGNORE_YAW_RATE:
+        if not math.isfinite(t.yaw_rate) or abs(t.yaw_rate) > MAX_YAW_RATE_RAD_S:
+            raise SetpointError(
+                f"yaw_rate {t.yaw_rate!r} must be finite and within ±{MAX_YAW_RATE_RAD_S:g} rad/s"
+            )
+        yaw_rate = -float(t.yaw_rate)  # NED yaw rate is clockwise-positive
+    if pos is None and vel is None and acc is None and yaw is None and yaw_rate is None:
+        raise SetpointError(f"type_mask {mask} ignores every field")
+
+    if t.coordinate_frame == FRAME_BODY_NED:
+        yaw_ned = wrap_pi(math.pi / 2.0 - yaw_enu_now)
+        vel = _rotate_body(vel, yaw_ned)
+        acc = _rotate_body(acc, yaw_ned)
+        pos_offset = _rotate_body(pos, yaw_ned)
+        if pos_offset is not None:
+            here_n, here_e, here_d = position_enu_now[1], position_enu_now[0], -position_enu_now[2]
+            n, e, d = pos_offset
+            pos = (
+                None if n is None else here_n + n,
+                None if e is None else here_e + e,
+                None if d is None else here_d + d,
+            )
+    return Setpoint(
+        position=_ned_to_enu_partial(pos),
+        velocity=_ned_to_enu_partial(vel),
+        acceleration=_ned_to_enu_partial(acc),
+        yaw=yaw,
+        yaw_rate=yaw_rate,
+    )
+
+
+__all__ = ["PositionTarget", "SetpointError", "decode_position_target", "ned_to_enu"]
