@@ -1,0 +1,106 @@
+"""Telemetry log (.tlog) writer: the standard MAVLink capture format.
+
+Each record is an 8-byte big-endian unsigned count of microseconds since the Unix epoch
+(wall time: logs are for people and tools, not for control), followed by the raw MAVLink
+frame bytes exactly as they crossed the wire, in both directions. pymavlink's
+`mavutil.mavlink_connection(path)` / `mavlogdump.py`, MAVExplorer and QGroundControl read it.
+
+Records are buffered in memory and written to the file when the buffer grows past
+`max_buffer_bytes` or when `flush_if_due()` finds the last write older than
+`flush_interval_s`; the owner calls `flush_if_due()` periodically (the link does every 0.25 s), so
+a killed GCS loses at most about one second. `close()` writes everything.
+
+This module does file I/O on purpose (it is the log); it holds no global state.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import TracebackType
+
+__all__ = ["TlogWriter"]
+
+_TIMESTAMP = struct.Struct(">Q")
+
+
+class TlogWriter:
+    """Append MAVLink frames with wall-clock timestamps to a .tlog file."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        flush_interval_s: float = 0.5,
+        max_buffer_bytes: int = 256 * 1024,
+        wall_time: Callable[[], float] = time.time,
+        monotonic: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not 0.0 < flush_interval_s <= 1.0:
+            raise ValueError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
+        if max_buffer_bytes < 1:
+            raise ValueError(f"max_buffer_bytes must be >= 1, got {max_buffer_bytes}")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # Unbuffered binary file: our own bytearray is the buffer, so a flush is one write().
+        self._file = open(self.path, "ab", buffering=0)  # noqa: SIM115 - closed in close()
+        self._buffer = bytearray()
+        self._flush_interval_s = flush_interval_s
+        self._max_buffer_bytes = max_buffer_bytes
+        self._wall_time = wall_time
+        self._monotonic = monotonic
+        self._last_flush = monotonic()
+        self.records_written = 0
+        self.bytes_written = 0
+
+    @property
+    def closed(self) -> bool:
+        return self._file.closed
+
+    def write(self, frame: bytes | bytearray, wall_time_s: float | None = None) -> None:
+        """Log one raw MAVLink frame (either direction) stamped with wall time [s]."""
+        if self._file.closed:
+            raise ValueError(f"tlog {self.path} is closed")
+        t = self._wall_time() if wall_time_s is None else wall_time_s
+        self._buffer += _TIMESTAMP.pack(int(t * 1e6))
+        self._buffer += frame
+        self.records_written += 1
+        if len(self._buffer) >= self._max_buffer_bytes:
+            self.flush()
+
+    def flush_if_due(self) -> bool:
+        """Write the buffer when the last flush is older than flush_interval_s. True if written."""
+        if self._buffer and self._monotonic() - self._last_flush >= self._flush_interval_s:
+            self.flush()
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Hand every buffered record to the operating system now."""
+        if self._buffer and not self._file.closed:
+            data, self._buffer = self._buffer, bytearray()
+            with memoryview(data) as view:
+                while view:  # raw writes may be partial
+                    n = self._file.write(view)
+                    if not n:
+                        raise OSError(f"tlog {self.path}: write made no progress")
+                    view = view[n:]
+            self.bytes_written += len(data)
+        self._last_flush = self._monotonic()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self.flush()
+            self._file.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:  # fmt: skip
+        self.close()

@@ -1,0 +1,79 @@
+"""Injected clocks: monotonic time for loops and timeouts, optionally sped up for simulation.
+
+`ScaledClock` reports simulated seconds, sim_time = t0 + K * (monotonic - m0): with K = 5 the
+GCS runs on the time of an emulator that runs five times faster than real time, and every
+timeout, retry interval and loop period expressed in sim seconds shrinks with it. The
+conversion to real seconds (what asyncio waits on) is `real_duration`. Wall time is for logs only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+__all__ = ["Clock", "ScaledClock"]
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """Monotonic (possibly sped-up) time in seconds and sleeps in the same time base."""
+
+    @property
+    def speedup(self) -> float: ...
+
+    def now(self) -> float:
+        """Current time [s, clock time]; never goes backwards."""
+        ...
+
+    def real_duration(self, clock_s: float) -> float:
+        """Real seconds that `clock_s` clock seconds take (for asyncio timeouts)."""
+        ...
+
+    async def sleep(self, clock_s: float) -> None: ...
+
+    async def sleep_until(self, t_clock_s: float) -> None: ...
+
+
+class ScaledClock:
+    """sim_time = t0 + speedup * (monotonic() - m0); speedup 1 = real time."""
+
+    def __init__(
+        self,
+        speedup: float = 1.0,
+        *,
+        t0: float = 0.0,
+        monotonic: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not math.isfinite(speedup) or not 0.01 <= speedup <= 1000.0:
+            raise ValueError(f"clock speedup must be in [0.01, 1000], got {speedup}")
+        if not math.isfinite(t0):
+            raise ValueError(f"clock t0 must be finite, got {t0}")
+        self._speedup = float(speedup)
+        self._t0 = float(t0)
+        self._monotonic = monotonic
+        self._m0 = monotonic()
+
+    @property
+    def speedup(self) -> float:
+        return self._speedup
+
+    def now(self) -> float:
+        return self._t0 + self._speedup * (self._monotonic() - self._m0)
+
+    def real_duration(self, clock_s: float) -> float:
+        return max(0.0, clock_s) / self._speedup
+
+    async def sleep(self, clock_s: float) -> None:
+        await asyncio.sleep(self.real_duration(clock_s))
+
+    async def sleep_until(self, t_clock_s: float) -> None:
+        """Sleep until now() >= t_clock_s (returns at once for a time in the past)."""
+        # asyncio.sleep may wake a hair early on coarse timers: loop until the deadline passed.
+        while True:
+            remaining = t_clock_s - self.now()
+            if remaining <= 0.0:
+                return
+            await asyncio.sleep(self.real_duration(remaining))

@@ -1,0 +1,500 @@
+"""An asyncio MAVLink link over UDP or TCP, with pymavlink used as a codec only.
+
+One `MavlinkLink` serves one connection URL and any number of vehicles on it, told apart by
+sysid. Inbound bytes go to one pymavlink parser per peer address (robust parsing, so junk is
+skipped and counted; a datagram may carry several frames; frames may split across TCP reads);
+each decoded message is dispatched to the subscribers of its sysid. Outbound messages are packed
+by one encoder carrying the GCS ids and the sequence number, then written to the peer that owns
+the target sysid. For `udpin` a vehicle's address is learned from its first packet.
+
+Every frame in and out goes to the optional tlog. A housekeeping task (owned by the link's
+TaskGroup) flushes the tlog and broadcasts the GCS heartbeat at `heartbeat_rate_hz` (clock time)
+to every known peer.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from nsf_gcs.mavlink.messages import gcs_heartbeat
+from nsf_gcs.mavlink.tlog import TlogWriter
+from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.urls import LinkUrl, Transport, parse_link_url
+
+__all__ = [
+    "Handler",
+    "LinkClosedError",
+    "LinkStats",
+    "MavlinkLink",
+    "MessageQueue",
+    "NoRouteError",
+    "SysidStats",
+]
+
+log = logging.getLogger(__name__)
+
+Handler = Callable[[Any], None]  # receives a decoded pymavlink message
+Address = Any  # (host, port) for UDP/TCP peers
+
+_MSG_ID_BAD_DATA = -1
+_MSG_ID_UNKNOWN = -2
+_HOUSEKEEPING_PERIOD_S = 0.25  # real seconds: tlog flushes well inside the 1 s budget
+
+
+class NoRouteError(RuntimeError):
+    """No peer address is known for the target sysid (nothing heard from it yet)."""
+
+
+class LinkClosedError(RuntimeError):
+    """The link is not open (never opened, closed, or its TCP connection was lost)."""
+
+
+@dataclass(slots=True)
+class SysidStats:
+    """Per-vehicle link statistics. Loss is estimated from MAVLink sequence gaps."""
+
+    received: int = 0
+    lost: int = 0  # frames missing according to sequence gaps
+    dropped: int = 0  # decoded but nobody subscribed to this sysid
+    last_seq: dict[int, int] = field(default_factory=dict)  # per compid
+
+    @property
+    def loss_fraction(self) -> float:
+        total = self.received + self.lost
+        return self.lost / total if total else 0.0
+
+
+@dataclass(slots=True)
+class LinkStats:
+    """Counters of one link (all peers)."""
+
+    received: int = 0
+    sent: int = 0
+    bytes_received: int = 0
+    bytes_sent: int = 0
+    bad_frames: int = 0  # looked like MAVLink but failed CRC/length/signature checks
+    parse_errors: int = 0  # junk bytes skipped between frames (bad prefix)
+    unknown_messages: int = 0  # valid frames of message ids outside the common dialect
+    handler_errors: int = 0
+    no_route: int = 0
+    socket_errors: int = 0
+    route_conflicts: int = 0  # a known sysid heard from a second address
+    per_sysid: dict[int, SysidStats] = field(default_factory=dict)
+
+    def sysid(self, sysid: int) -> SysidStats:
+        s = self.per_sysid.get(sysid)
+        if s is None:
+            s = self.per_sysid[sysid] = SysidStats()
+        return s
+
+
+class MessageQueue:
+    """Bounded FIFO of messages; when full the oldest is dropped (latest value wins)."""
+
+    def __init__(self, maxsize: int) -> None:
+        if maxsize < 1:
+            raise ValueError(f"queue maxsize must be >= 1, got {maxsize}")
+        self._items: collections.deque[Any] = collections.deque(maxlen=maxsize)
+        self._event = asyncio.Event()
+        self.dropped = 0
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def put_nowait(self, item: Any) -> None:
+        if len(self._items) == self._items.maxlen:
+            self.dropped += 1
+        self._items.append(item)
+        self._event.set()
+
+    async def get(self, timeout_s: float) -> Any:
+        """Oldest item; raises TimeoutError after timeout_s real seconds with nothing."""
+        async with asyncio.timeout(timeout_s):
+            while not self._items:
+                self._event.clear()
+                await self._event.wait()
+        return self._items.popleft()
+
+
+class _Peer:
+    """One remote address: its own parser (own buffer, own sequence tracking) and writer."""
+
+    __slots__ = ("address", "parser", "transport")
+
+    def __init__(
+        self, address: Address, parser: Any, transport: asyncio.BaseTransport | None
+    ) -> None:
+        self.address = address
+        self.parser = parser
+        self.transport = transport  # TCP: the connection; UDP: None (the link's socket)
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self._link = link
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        self._link._on_bytes(self._link._udp_peer(addr), data)
+
+    def error_received(self, exc: Exception) -> None:
+        # Loopback ICMP "port unreachable" lands here when a vehicle is not up yet.
+        self._link.stats.socket_errors += 1
+
+
+class _TcpProtocol(asyncio.Protocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self._link = link
+        self._peer: _Peer | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.Transport)
+        self._peer = self._link._new_peer(transport.get_extra_info("peername"), transport)
+
+    def data_received(self, data: bytes) -> None:
+        if self._peer is not None:
+            self._link._on_bytes(self._peer, data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self._peer is not None:
+            self._link._drop_peer(self._peer)
+
+
+class MavlinkLink:
+    """A MAVLink connection shared by the vehicles on one URL. Use as an async context manager."""
+
+    def __init__(
+        self,
+        url: str | LinkUrl,
+        *,
+        gcs_sysid: int = 255,
+        gcs_compid: int = 190,
+        clock: Clock | None = None,
+        tlog: TlogWriter | None = None,
+        heartbeat_rate_hz: float = 1.0,
+        connect_timeout_s: float = 5.0,
+    ) -> None:
+        self.url = url if isinstance(url, LinkUrl) else parse_link_url(url)
+        if not 1 <= gcs_sysid <= 255:
+            raise ValueError(f"gcs_sysid must be in 1..255, got {gcs_sysid}")
+        if not 0 <= gcs_compid <= 255:
+            raise ValueError(f"gcs_compid must be in 0..255, got {gcs_compid}")
+        if not 0.0 <= heartbeat_rate_hz <= 50.0:
+            raise ValueError(f"heartbeat_rate_hz must be in [0, 50] (0 = off), got "
+                             f"{heartbeat_rate_hz}")  # fmt: skip
+        self.gcs_sysid = gcs_sysid
+        self.gcs_compid = gcs_compid
+        self.clock: Clock = clock if clock is not None else ScaledClock()
+        self.tlog = tlog
+        self.heartbeat_rate_hz = heartbeat_rate_hz
+        self.connect_timeout_s = connect_timeout_s
+        self.stats = LinkStats()
+        self._encoder = mavlink.MAVLink(None, gcs_sysid, gcs_compid)
+        self._peers: dict[Address, _Peer] = {}
+        self._routes: dict[int, _Peer] = {}
+        self._default_peer: _Peer | None = None  # udpout / tcpout: the one remote
+        self._subscribers: dict[int, list[Handler]] = {}
+        self._any_subscribers: list[Handler] = []
+        self._warned: set[object] = set()
+        self._udp: asyncio.DatagramTransport | None = None
+        self._server: asyncio.Server | None = None
+        self._stack: contextlib.AsyncExitStack | None = None
+        self._open = False
+        self.local_address: Address = None
+
+    # --- lifecycle ------------------------------------------------------------------------
+
+    async def __aenter__(self) -> MavlinkLink:
+        await self._open_transport()
+        stack = contextlib.AsyncExitStack()
+        try:
+            group = await stack.enter_async_context(asyncio.TaskGroup())
+            housekeeping = group.create_task(self._housekeeping(), name=f"link {self.url}")
+            stack.callback(housekeeping.cancel)  # runs before the TaskGroup waits for it
+        except BaseException:
+            await stack.aclose()
+            self._close_transport()
+            raise
+        self._stack = stack
+        return self
+
+    async def __aexit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:  # fmt: skip
+        try:
+            if self._stack is not None:
+                await self._stack.__aexit__(exc_type, exc, tb)
+        finally:
+            self._stack = None
+            self._close_transport()
+
+    async def _open_transport(self) -> None:
+        loop = asyncio.get_running_loop()
+        url = self.url
+        async with asyncio.timeout(self.connect_timeout_s):
+            if url.transport is Transport.UDP_IN:
+                transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _UdpProtocol(self), local_addr=(url.host, url.port)
+                )
+                self._udp = transport
+            elif url.transport is Transport.UDP_OUT:
+                transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _UdpProtocol(self), remote_addr=(url.host, url.port)
+                )
+                self._udp = transport
+                self._default_peer = self._udp_peer(transport.get_extra_info("peername"))
+            elif url.transport is Transport.TCP_OUT:
+                tcp, _ = await loop.create_connection(
+                    lambda: _TcpProtocol(self), url.host, url.port
+                )
+                self._default_peer = self._peers.get(tcp.get_extra_info("peername"))
+            else:
+                self._server = await loop.create_server(
+                    lambda: _TcpProtocol(self), url.host, url.port
+                )
+        if self._udp is not None:
+            self.local_address = self._udp.get_extra_info("sockname")
+        elif self._server is not None:
+            self.local_address = self._server.sockets[0].getsockname()
+        self._open = True
+        log.info("link %s open (local %s)", url, self.local_address)
+
+    def _close_transport(self) -> None:
+        self._open = False
+        for peer in list(self._peers.values()):
+            if peer.transport is not None:
+                peer.transport.close()
+        if self._udp is not None:
+            self._udp.close()
+            self._udp = None
+        if self._server is not None:
+            self._server.close()
+            self._server = None
+        if self.tlog is not None:
+            self.tlog.flush()
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    async def _housekeeping(self) -> None:
+        heartbeat_period = 1.0 / self.heartbeat_rate_hz if self.heartbeat_rate_hz else None
+        next_heartbeat = self.clock.now()
+        while True:
+            if heartbeat_period is not None and self.clock.now() >= next_heartbeat:
+                self.broadcast(gcs_heartbeat())
+                next_heartbeat += heartbeat_period
+                # After a stall do not burst the missed beats: resynchronise.
+                next_heartbeat = max(next_heartbeat, self.clock.now())
+            if self.tlog is not None:
+                self.tlog.flush_if_due()
+            wait = _HOUSEKEEPING_PERIOD_S
+            if heartbeat_period is not None:
+                wait = min(wait, self.clock.real_duration(next_heartbeat - self.clock.now()))
+            await asyncio.sleep(max(wait, 0.001))
+
+    # --- peers and routes -------------------------------------------------------------------
+
+    def _new_peer(self, address: Address, transport: asyncio.BaseTransport | None) -> _Peer:
+        parser = mavlink.MAVLink(None, self.gcs_sysid, self.gcs_compid)
+        parser.robust_parsing = True
+        peer = _Peer(address, parser, transport)
+        self._peers[address] = peer
+        return peer
+
+    def _udp_peer(self, address: Address) -> _Peer:
+        peer = self._peers.get(address)
+        return peer if peer is not None else self._new_peer(address, None)
+
+    def _drop_peer(self, peer: _Peer) -> None:
+        self._peers.pop(peer.address, None)
+        for sysid in [s for s, p in self._routes.items() if p is peer]:
+            del self._routes[sysid]
+        if peer is self._default_peer:
+            self._default_peer = None
+            self._open = False
+            log.warning("link %s: TCP connection to %s lost", self.url, peer.address)
+
+    def known_sysids(self) -> list[int]:
+        """Sysids heard on this link so far (those with a route)."""
+        return sorted(self._routes)
+
+    def peer_address(self, sysid: int) -> Address | None:
+        peer = self._routes.get(sysid) or self._default_peer
+        return None if peer is None else peer.address
+
+    # --- subscriptions ----------------------------------------------------------------------
+
+    def subscribe(self, sysid: int, handler: Handler) -> Callable[[], None]:
+        """Call handler(msg) for every message from sysid; returns an unsubscribe function."""
+        handlers = self._subscribers.setdefault(sysid, [])
+        handlers.append(handler)
+
+        def unsubscribe() -> None:
+            with contextlib.suppress(ValueError):
+                handlers.remove(handler)
+
+        return unsubscribe
+
+    def subscribe_any(self, handler: Handler) -> Callable[[], None]:
+        """Call handler(msg) for every message from every sysid (e.g. discovery)."""
+        self._any_subscribers.append(handler)
+
+        def unsubscribe() -> None:
+            with contextlib.suppress(ValueError):
+                self._any_subscribers.remove(handler)
+
+        return unsubscribe
+
+    def subscribe_queue(
+        self, sysid: int, maxsize: int, msg_ids: frozenset[int] | None = None
+    ) -> tuple[MessageQueue, Callable[[], None]]:
+        """A bounded latest-wins queue of the sysid's messages (optionally only `msg_ids`)."""
+        queue = MessageQueue(maxsize)
+
+        def put(msg: Any) -> None:
+            if msg_ids is None or msg.get_msgId() in msg_ids:
+                queue.put_nowait(msg)
+
+        return queue, self.subscribe(sysid, put)
+
+    # --- inbound ----------------------------------------------------------------------------
+
+    def _on_bytes(self, peer: _Peer, data: bytes) -> None:
+        stats = self.stats
+        stats.bytes_received += len(data)
+        msgs = peer.parser.parse_buffer(data)
+        if not msgs:
+            return
+        tlog = self.tlog
+        wall = time.time() if tlog is not None else 0.0
+        for msg in msgs:
+            msg_id = msg.get_msgId()
+            if msg_id < 0:
+                self._on_bad_or_unknown(msg, msg_id, tlog, wall)
+                continue
+            if tlog is not None:
+                tlog.write(msg.get_msgbuf(), wall)
+            stats.received += 1
+            header = msg.get_header()
+            sysid = header.srcSystem
+            sstats = stats.per_sysid.get(sysid) or stats.sysid(sysid)
+            sstats.received += 1
+            last = sstats.last_seq.get(header.srcComponent)
+            if last is not None:
+                sstats.lost += (header.seq - last - 1) & 0xFF
+            sstats.last_seq[header.srcComponent] = header.seq
+            route = self._routes.get(sysid)
+            if route is None:
+                self._routes[sysid] = peer
+                log.info("link %s: sysid %d at %s", self.url, sysid, peer.address)
+            elif route is not peer:
+                stats.route_conflicts += 1
+                self._warn_once(("conflict", sysid, peer.address),
+                                "link %s: sysid %d also heard from %s (keeping %s)",
+                                self.url, sysid, peer.address, route.address)  # fmt: skip
+            for handler in self._any_subscribers:
+                self._call(handler, msg)
+            handlers = self._subscribers.get(sysid)
+            if handlers:
+                for handler in handlers:
+                    self._call(handler, msg)
+            else:
+                sstats.dropped += 1
+
+    def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
+                           wall: float) -> None:  # fmt: skip
+        if msg_id == _MSG_ID_UNKNOWN:
+            # A valid frame of a dialect we do not decode: log it, count it, warn once per type.
+            self.stats.unknown_messages += 1
+            if tlog is not None:
+                tlog.write(msg.get_msgbuf(), wall)
+            self._warn_once(("unknown", msg.get_type()), "link %s: ignoring unknown message %s",
+                            self.url, msg.get_type())  # fmt: skip
+        elif getattr(msg, "reason", "") == "Bad prefix":
+            self.stats.parse_errors += 1
+        else:
+            self.stats.bad_frames += 1
+            self._warn_once(("bad", msg.reason[:20]), "link %s: bad frame (%s)", self.url,
+                            msg.reason)  # fmt: skip
+
+    def _call(self, handler: Handler, msg: Any) -> None:
+        # One failing handler must not kill the link or starve the other subscribers.
+        try:
+            handler(msg)
+        except Exception:
+            self.stats.handler_errors += 1
+            if ("handler", id(handler)) not in self._warned:
+                self._warned.add(("handler", id(handler)))
+                log.exception("link %s: handler %r failed on %s", self.url, handler,
+                              msg.get_type())  # fmt: skip
+
+    def _warn_once(self, key: object, fmt: str, *args: object) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            log.warning(fmt, *args)
+
+    # --- outbound ---------------------------------------------------------------------------
+
+    def _pack(self, msg: Any) -> bytes:
+        encoder = self._encoder
+        buf: bytes = msg.pack(encoder)
+        encoder.seq = (encoder.seq + 1) & 0xFF
+        return buf
+
+    def _write(self, peer: _Peer, buf: bytes) -> None:
+        if peer.transport is not None:
+            peer.transport.write(buf)  # type: ignore[attr-defined]
+        elif self._udp is not None:
+            self._udp.sendto(buf, None if peer is self._default_peer else peer.address)
+        else:
+            raise LinkClosedError(f"link {self.url} is closed")
+
+    def send(self, msg: Any, sysid: int) -> None:
+        """Pack `msg` with the GCS ids and the next sequence number; send it to `sysid`.
+
+        Raises NoRouteError when nothing was heard from sysid on a listening link, and
+        LinkClosedError when the link is not open. Never blocks.
+        """
+        if not self._open:
+            raise LinkClosedError(f"link {self.url} is not open")
+        peer = self._routes.get(sysid) or self._default_peer
+        if peer is None:
+            self.stats.no_route += 1
+            raise NoRouteError(f"link {self.url}: no address known for sysid {sysid} yet "
+                               "(it has not sent anything)")  # fmt: skip
+        buf = self._pack(msg)
+        self._write(peer, buf)
+        self.stats.sent += 1
+        self.stats.bytes_sent += len(buf)
+        if self.tlog is not None:
+            self.tlog.write(buf)
+
+    def broadcast(self, msg: Any) -> int:
+        """Send one packed copy of msg to every known peer; returns how many peers got it."""
+        if not self._open:
+            return 0
+        peers = list(self._peers.values())
+        if not peers:
+            return 0
+        buf = self._pack(msg)
+        for peer in peers:
+            try:
+                self._write(peer, buf)
+            except (OSError, LinkClosedError):
+                self.stats.socket_errors += 1
+        self.stats.sent += 1
+        self.stats.bytes_sent += len(buf) * len(peers)
+        if self.tlog is not None:
+            self.tlog.write(buf)
+        return len(peers)

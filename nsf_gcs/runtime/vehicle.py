@@ -1,0 +1,290 @@
+"""`VehicleProxy`: one vehicle seen through a `MavlinkLink`, and `open_vehicles` to set up many.
+
+The proxy keeps the vehicle's latest telemetry (world ENU, with the age of each value), runs the
+command protocol through its `CommandChannel`, and sends setpoints on request. It never repeats
+a setpoint by itself: the control loop streams them, so when the loop stops the vehicle's own
+offboard-loss failsafe takes over instead of it following a stale setpoint.
+
+The GCS heartbeat (1 Hz) is sent by each link's housekeeping task to every peer of the link.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from nsf_gcs.mavlink import messages
+from nsf_gcs.mavlink.decoders import CommandAck, Heartbeat, decode
+from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, intent_of_mode, mode_request
+from nsf_gcs.mavlink.tlog import TlogWriter
+from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.commands import CommandChannel
+from nsf_gcs.runtime.link import MavlinkLink
+from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.runtime.urls import parse_link_url
+
+__all__ = ["VehicleEndpoint", "VehicleProxy", "VehicleStateError", "open_vehicles"]
+
+Predicate = Callable[[VehicleTelemetry], bool]
+
+
+class VehicleStateError(RuntimeError):
+    """The vehicle's known state does not allow the request (e.g. no heartbeat yet)."""
+
+
+class VehicleProxy:
+    """Telemetry, commands and setpoints for vehicle `sysid` (component `compid`) on `link`."""
+
+    def __init__(
+        self,
+        link: MavlinkLink,
+        sysid: int,
+        compid: int = 1,
+        *,
+        command_timeout_s: float = 0.5,
+        command_retries: int = 3,
+    ) -> None:
+        if not 1 <= sysid <= 254:
+            raise ValueError(f"vehicle sysid must be in 1..254, got {sysid}")
+        if sysid == link.gcs_sysid:
+            raise ValueError(f"vehicle sysid {sysid} equals the GCS sysid")
+        self.link = link
+        self.sysid = sysid
+        self.compid = compid
+        self.clock: Clock = link.clock
+        self.telemetry = VehicleTelemetry(link.stats.sysid(sysid))
+        self.commands = CommandChannel(
+            self._send, target_system=sysid, target_component=compid,
+            gcs_sysid=link.gcs_sysid, clock=self.clock, timeout_s=command_timeout_s,
+            retries=command_retries,
+        )  # fmt: skip
+        self._t_boot = self.clock.now()
+        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
+        self.last_setpoint_sent_at: float | None = None
+        self._unsubscribe = link.subscribe(sysid, self._on_message)
+
+    def close(self) -> None:
+        """Stop listening; pending waits fail with VehicleStateError."""
+        self._unsubscribe()
+        for _, fut in self._waiters:
+            if not fut.done():
+                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} proxy closed"))
+        self._waiters.clear()
+
+    def __repr__(self) -> str:
+        return f"VehicleProxy(sysid={self.sysid}, compid={self.compid}, link={self.link.url})"
+
+    # --- inbound ----------------------------------------------------------------------------
+
+    def _on_message(self, msg: Any) -> None:
+        header = msg.get_header()
+        if header.srcComponent != self.compid:
+            return  # gimbals, cameras, companions: not the autopilot's state
+        record = decode(msg)
+        if record is None:
+            return
+        if isinstance(record, CommandAck):
+            self.commands.handle_ack(header.srcSystem, header.srcComponent, record)
+            return
+        self.telemetry.update(record, self.clock.now())
+        if self._waiters:
+            self._check_waiters()
+
+    def _check_waiters(self) -> None:
+        remaining = []
+        for predicate, fut in self._waiters:
+            if fut.done():
+                continue
+            try:
+                ok = predicate(self.telemetry)
+            except Exception as exc:  # a broken predicate fails its own waiter, not the link
+                fut.set_exception(exc)
+                continue
+            if ok:
+                fut.set_result(None)
+            else:
+                remaining.append((predicate, fut))
+        self._waiters = remaining
+
+    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
+        """Wait until predicate(telemetry) holds (checked at once and on every update).
+
+        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
+        """
+        if predicate(self.telemetry):
+            return
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        entry = (predicate, fut)
+        self._waiters.append(entry)
+        try:
+            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+                await fut
+        except TimeoutError:
+            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
+                               f"within {timeout_s:g} s") from None  # fmt: skip
+        finally:
+            with contextlib.suppress(ValueError):
+                self._waiters.remove(entry)
+
+    async def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
+        """Wait for a heartbeat younger than 1.5 s (clock); returns it."""
+        def fresh(t: VehicleTelemetry) -> bool:
+            return t.age_s("heartbeat", self.clock.now()) < 1.5
+
+        await self.wait_until(fresh, timeout_s, "heartbeat")
+        hb = self.telemetry.heartbeat
+        assert hb is not None  # guaranteed by the predicate
+        return hb
+
+    async def wait_mode(self, intent: ModeIntent, timeout_s: float) -> None:
+        """Wait until the heartbeat reports the mode of `intent`."""
+        def in_mode(t: VehicleTelemetry) -> bool:
+            hb, flavour = t.heartbeat, t.flavour
+            return (hb is not None and flavour is not None
+                    and intent_of_mode(flavour, hb.custom_mode) is intent)  # fmt: skip
+
+        await self.wait_until(in_mode, timeout_s, f"mode {intent.value}")
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def _send(self, msg: Any) -> None:
+        self.link.send(msg, self.sysid)
+
+    async def arm(self) -> CommandAck:
+        return await self.commands.send(messages.arm_disarm(arm=True))
+
+    async def disarm(self, force: bool = False) -> CommandAck:
+        """Disarm; force=True kills the motors even in the air."""
+        return await self.commands.send(messages.arm_disarm(arm=False, force=force))
+
+    async def takeoff(self, altitude_m: float | None = None) -> CommandAck:
+        """NAV_TAKEOFF to altitude_m above home [m], or the vehicle's default when None.
+
+        PX4 wants an AMSL altitude: home AMSL (HOME_POSITION or GLOBAL_POSITION_INT) is added.
+        """
+        if altitude_m is None:
+            return await self.commands.send(messages.nav_takeoff(None))
+        if not (math.isfinite(altitude_m) and 0.0 < altitude_m <= 1000.0):
+            raise ValueError(f"takeoff altitude_m must be in (0, 1000] m, got {altitude_m}")
+        flavour = self._require_flavour("takeoff")
+        p7 = altitude_m
+        if flavour.autopilot is Autopilot.PX4:
+            home = self.telemetry.home_alt_amsl_m
+            if home is None:
+                raise VehicleStateError(
+                    f"vehicle {self.sysid}: takeoff to {altitude_m} m needs the home altitude "
+                    "(no HOME_POSITION or GLOBAL_POSITION_INT yet); use takeoff() for the "
+                    "vehicle's default altitude"
+                )
+            p7 = home + altitude_m
+        return await self.commands.send(messages.nav_takeoff(p7))
+
+    async def land(self) -> CommandAck:
+        return await self.commands.send(messages.nav_land())
+
+    async def set_mode(self, intent: ModeIntent) -> CommandAck:
+        """DO_SET_MODE for `intent`, encoded for PX4 or ArduPilot from the heartbeat.
+
+        PX4 accepts OFFBOARD only while setpoints stream: send some first.
+        """
+        flavour = self._require_flavour(f"set_mode({intent.value})")
+        return await self.commands.send(messages.do_set_mode(mode_request(flavour, intent)))
+
+    async def request_message(self, message_id: int) -> CommandAck:
+        return await self.commands.send(messages.request_message(message_id))
+
+    async def set_message_interval(self, message_id: int, rate_hz: float | None) -> CommandAck:
+        return await self.commands.send(messages.set_message_interval(message_id, rate_hz))
+
+    def _require_flavour(self, what: str) -> Flavour:
+        flavour = self.telemetry.flavour
+        if flavour is None:
+            hb = self.telemetry.heartbeat
+            why = "no heartbeat yet" if hb is None else (
+                f"unsupported autopilot {hb.autopilot} / type {hb.mav_type}")  # fmt: skip
+            raise VehicleStateError(f"vehicle {self.sysid}: cannot {what}: {why}")
+        return flavour
+
+    # --- setpoints (fire and forget: the control loop streams them) -------------------------
+
+    def _time_boot_ms(self) -> int:
+        return int((self.clock.now() - self._t_boot) * 1000.0) & 0xFFFFFFFF
+
+    def send_velocity_setpoint(
+        self, v_enu: Sequence[float], yaw: float | None = None, yaw_rate: float | None = None
+    ) -> None:
+        """Velocity [m/s, world ENU]; optional yaw [rad, ENU: 0 = east, CCW] or yaw rate."""
+        self.link.send(messages.velocity_setpoint(
+            self.sysid, self.compid, v_enu, time_boot_ms=self._time_boot_ms(),
+            yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
+        self.last_setpoint_sent_at = self.clock.now()
+
+    def send_position_velocity_setpoint(
+        self, p_enu: Sequence[float], v_enu: Sequence[float], yaw: float | None = None,
+        yaw_rate: float | None = None,
+    ) -> None:  # fmt: skip
+        """Position [m] + feed-forward velocity [m/s], world ENU; optional yaw / yaw rate."""
+        self.link.send(messages.position_velocity_setpoint(
+            self.sysid, self.compid, p_enu, v_enu, time_boot_ms=self._time_boot_ms(),
+            yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
+        self.last_setpoint_sent_at = self.clock.now()
+
+    def send_manual_control(self, forward: float, right: float, climb: float,
+                            yaw_cw: float) -> None:  # fmt: skip
+        """Normalized [-1, 1] stick commands (see messages.manual_control for the mapping)."""
+        self.link.send(messages.manual_control(
+            self.sysid, forward=forward, right=right, climb=climb, yaw_cw=yaw_cw), self.sysid)
+        self.last_setpoint_sent_at = self.clock.now()
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleEndpoint:
+    """Where to reach one vehicle: a connection URL (shared URLs share one link) and its ids."""
+
+    url: str
+    sysid: int
+    compid: int = 1
+
+
+@contextlib.asynccontextmanager
+async def open_vehicles(
+    endpoints: Sequence[VehicleEndpoint],
+    *,
+    gcs_sysid: int = 255,
+    gcs_compid: int = 190,
+    clock: Clock | None = None,
+    tlog: TlogWriter | None = None,
+    heartbeat_rate_hz: float = 1.0,
+    command_timeout_s: float = 0.5,
+    command_retries: int = 3,
+) -> AsyncIterator[dict[int, VehicleProxy]]:
+    """Open one link per distinct URL and a proxy per vehicle; yields {sysid: proxy}.
+
+    Everything (links, their housekeeping tasks, proxies) is closed on exit.
+    """
+    sysids = [e.sysid for e in endpoints]
+    duplicates = sorted({s for s in sysids if sysids.count(s) > 1})
+    if duplicates:
+        raise ValueError(f"vehicle sysids must be unique, duplicated: {duplicates}")
+    clock = clock if clock is not None else ScaledClock()
+    async with contextlib.AsyncExitStack() as stack:
+        links: dict[str, MavlinkLink] = {}
+        proxies: dict[int, VehicleProxy] = {}
+        for endpoint in endpoints:
+            key = str(parse_link_url(endpoint.url))
+            link = links.get(key)
+            if link is None:
+                link = await stack.enter_async_context(MavlinkLink(
+                    endpoint.url, gcs_sysid=gcs_sysid, gcs_compid=gcs_compid, clock=clock,
+                    tlog=tlog, heartbeat_rate_hz=heartbeat_rate_hz))  # fmt: skip
+                links[key] = link
+            proxy = VehicleProxy(link, endpoint.sysid, endpoint.compid,
+                                 command_timeout_s=command_timeout_s,
+                                 command_retries=command_retries)  # fmt: skip
+            stack.callback(proxy.close)
+            proxies[endpoint.sysid] = proxy
+        yield proxies
