@@ -1,0 +1,346 @@
+"""Task-priority (null-space) formation controller, eq. (22) of the paper, generalised.
+
+For an ordered list of tasks (first = highest priority) with Jacobians J_i and desired task rates
+r_i = qdot_d,i + L_i tanh(k_i L_i^-1 e_i), the robots' velocity references are
+
+    xdot_d = J_1+ r_1 + N_1 J_2+ r_2 + N_12 J_3+ r_3 + ...,
+
+where N_1..i is the projector onto the null space of the stacked [J_1; ...; J_i] (for two tasks
+exactly the paper's eq. 22). What the paper leaves out, and a real formation needs:
+
+* Ground robots: their z columns are removed from every Jacobian; their z velocity is 0.
+* Singularities: pseudo-inverses are damped near singular values (``pseudoinverse``), so
+  commands stay bounded where the rows of J_1 become dependent (two ground robots with
+  p_F = q_F, the paper's Table 3) or nearly so.
+* Degenerate triangles (collinear or coincident robots) and a vertical formation axis
+  (|theta_F| -> pi/2) make the formation variables themselves ill-defined. There the controller
+  falls back, with hysteresis, to tracking the reference's robot positions inverse(q_ref) in
+  joint space, which is always well-defined, and returns to the null-space law once the triangle
+  is healthy again.
+* Speed limits: each contribution is scaled, in priority order, by the largest factor in [0, 1]
+  that keeps every robot within its horizontal and vertical speed limits, so a lower-priority
+  task never pushes a higher-priority one into saturation and directions are preserved.
+
+Everything is pure: no I/O, no clocks; ``step`` integrates the position reference x_d with the
+dt it is given.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Final, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from nsf_gcs.formation.kinematics import (
+    WRAPPED_ROWS,
+    analyse,
+    inverse,
+)
+from nsf_gcs.formation.pseudoinverse import Damping, damped_pinv
+from nsf_gcs.formation.tasks import PriorityTask, Task, default_tasks
+
+__all__ = [
+    "ControllerOutput",
+    "Damping",
+    "DegeneracyGuard",
+    "FormationController",
+    "Task",
+    "default_tasks",
+]
+
+Mode = Literal["nullspace", "joint_fallback"]
+# The wrapped rows are contiguous, so a slice (a view, cheaper than fancy indexing) covers them.
+_ANGLES: Final = slice(WRAPPED_ROWS[0], WRAPPED_ROWS[-1] + 1)
+if tuple(range(9)[_ANGLES]) != WRAPPED_ROWS:  # pragma: no cover - guards a layout change
+    raise ImportError("controller assumes contiguous wrapped rows")
+
+
+@dataclass(frozen=True)
+class DegeneracyGuard:
+    """When to leave (``enter_*``) and re-enter (``exit_*``) the null-space law.
+
+    ``*_corner_sine``: sine of the triangle's sharpest corner; ``*_cos_theta``: cos(theta_F).
+    The gap between enter and exit is the hysteresis that stops chattering at the border.
+    """
+
+    enter_corner_sine: float = 0.05
+    exit_corner_sine: float = 0.10
+    enter_cos_theta: float = 0.05
+    exit_cos_theta: float = 0.10
+    #: Gain (1/s) and saturation (m/s) of the joint-space fallback.
+    fallback_slope: float = 1.0
+    fallback_saturation_m_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        pairs = ((self.enter_corner_sine, self.exit_corner_sine),
+                 (self.enter_cos_theta, self.exit_cos_theta))
+        for enter, leave in pairs:
+            if not 0.0 < enter < leave < 1.0:
+                raise ValueError(
+                    f"degeneracy thresholds need 0 < enter < exit < 1, got {enter}, {leave}"
+                )
+        if not (self.fallback_slope > 0 and self.fallback_saturation_m_s > 0):
+            raise ValueError("fallback slope and saturation must be > 0")
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """One control step's result; world frame, z up, SI units."""
+
+    velocity: NDArray[np.float64]  # (3, 3) commanded robot velocities; z = 0 for ground robots
+    position_ref: NDArray[np.float64]  # (3, 3) integrated position reference x_d
+    q: NDArray[np.float64]  # (9,) measured formation variables
+    error: NDArray[np.float64]  # (9,) q_ref - q, orientation angles wrapped to (-pi, pi]
+    mode: Mode
+    task_scales: tuple[float, ...]  # speed-limit scale applied to each task's contribution
+    min_singular_value: float  # of the highest-priority task's Jacobian (0 in fallback)
+
+    def velocity_for(self, robot: int, ground: bool) -> NDArray[np.float64]:
+        """Robot ``robot``'s velocity reference: 3 values, or 2 (x, y) for a ground vehicle."""
+        v = self.velocity[robot]
+        return v[:2].copy() if ground else v.copy()
+
+
+def _finite_vector9(values: ArrayLike, what: str) -> NDArray[np.float64]:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (9,):
+        raise ValueError(f"{what} must have shape (9,), got {arr.shape}")
+    if not math.isfinite(float(arr.sum())):
+        raise ValueError(f"{what} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _limits(values: ArrayLike, what: str) -> tuple[float, float, float]:
+    arr = np.broadcast_to(np.asarray(values, dtype=float), (3,))
+    if np.any(np.isnan(arr)) or np.any(arr <= 0.0):
+        raise ValueError(f"{what} must be > 0 for each of the 3 robots, got {arr.tolist()}")
+    return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+class FormationController:
+    """Null-space task-priority controller for a formation of three robots.
+
+    Parameters
+    ----------
+    tasks: tasks in priority order (default: the paper's shape+orientation, then centroid).
+    ground: per robot, True for a ground vehicle (z fixed at 0, no vertical command).
+    max_speed_m_s: per robot horizontal speed limit (scalar broadcasts).
+    max_climb_m_s: per robot vertical speed limit (ignored for ground robots).
+    """
+
+    def __init__(
+        self,
+        tasks: Sequence[PriorityTask] | None = None,
+        ground: Sequence[bool] = (False, False, False),
+        max_speed_m_s: ArrayLike = math.inf,
+        max_climb_m_s: ArrayLike = math.inf,
+        damping: Damping | None = None,
+        guard: DegeneracyGuard | None = None,
+    ) -> None:
+        self.tasks: list[PriorityTask] = list(default_tasks() if tasks is None else tasks)
+        if not self.tasks:
+            raise ValueError("the controller needs at least one task")
+        if len(ground) != 3:
+            raise ValueError(f"ground must name 3 robots, got {list(ground)}")
+        self.ground = tuple(bool(g) for g in ground)
+        if all(self.ground):
+            raise ValueError("a formation needs at least one aerial robot")
+        self.max_speed = _limits(max_speed_m_s, "max_speed_m_s")
+        self.max_climb = _limits(max_climb_m_s, "max_climb_m_s")
+        self.damping = damping or Damping()
+        self.guard = guard or DegeneracyGuard()
+        # Active columns of vec(x): every coordinate except the z of ground robots.
+        self._active_list = [c for c in range(9) if not (c % 3 == 2 and self.ground[c // 3])]
+        self.columns = np.array(self._active_list)
+        #: None when every column is active (no ground robot): skips a fancy-index per task.
+        self._active = None if len(self._active_list) == 9 else self.columns
+        self._pinv_cache: dict[int, NDArray[np.float64]] = {}
+        self._position_ref: NDArray[np.float64] | None = None
+        self._mode: Mode = "nullspace"
+
+    # -- state ------------------------------------------------------------------------------
+    def reset(self, x0: ArrayLike) -> None:
+        """Start integrating the position reference from the robots' current positions."""
+        x = np.array(x0, dtype=float).reshape(3, 3)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"initial positions must be finite, got {x.tolist()}")
+        self._position_ref = x
+        self._mode = "nullspace"
+
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def step(
+        self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike, dt: float
+    ) -> ControllerOutput:
+        """One control period: velocity references for the robots at positions x (3, 3).
+
+        Also advances the integrated position reference x_d by ``velocity * dt``.
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a finite time step > 0 s, got {dt}")
+        xa = np.asarray(x, dtype=float).reshape(3, 3)
+        if self._position_ref is None:
+            self.reset(xa)
+        out = self.command(xa, q_ref, q_ref_dot)
+        assert self._position_ref is not None
+        self._position_ref = self._position_ref + out.velocity * dt
+        return ControllerOutput(
+            out.velocity, self._position_ref.copy(), out.q, out.error, out.mode,
+            out.task_scales, out.min_singular_value,
+        )
+
+    # -- the law ----------------------------------------------------------------------------
+    def command(self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike) -> ControllerOutput:
+        """Velocity references without integrating x_d (``position_ref`` echoes x)."""
+        # Kept lean on purpose: this runs at 30 Hz for every formation of a GCS process, and at
+        # this size numpy's per-call overhead, not arithmetic, is the cost.
+        qr = _finite_vector9(q_ref, "q_ref")
+        qrd = _finite_vector9(q_ref_dot, "q_ref_dot")
+        xa = np.asarray(x, dtype=float).reshape(3, 3)
+        q, jac, corner_sine, cos_theta = analyse(xa)
+        error = qr - q
+        angles = error[_ANGLES]  # a view: wrapped in place to (-pi, pi]
+        np.subtract(math.pi, np.mod(math.pi - angles, 2.0 * math.pi), out=angles)
+
+        self._update_mode(corner_sine, cos_theta)
+        if self._mode == "joint_fallback":
+            velocity = self._joint_fallback(xa, qr, qrd)
+            return ControllerOutput(velocity, xa, q, error, self._mode, (), 0.0)
+
+        cols = self._active
+        v: NDArray[np.float64] | None = None
+        prev: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        projector: NDArray[np.float64] | None = None
+        scales: list[float] = []
+        min_sigma = 0.0
+        last = len(self.tasks) - 1
+        for i, task in enumerate(self.tasks):
+            jac_i, rate_i = task.evaluate(jac, error, qrd)
+            if cols is not None:
+                jac_i = jac_i[:, cols]
+            pinv_i, sigma_i = self._pinv(i, task, jac_i)
+            contribution = pinv_i @ rate_i
+            if i == 0:
+                min_sigma = sigma_i
+            elif projector is not None:
+                contribution = projector @ contribution
+            elif prev is not None:  # second task: N_1 c = c - J_1+ (J_1 c), no 9 x 9 product
+                contribution = contribution - prev[0] @ (prev[1] @ contribution)
+            scale = self._max_feasible_scale(v, contribution)
+            v = scale * contribution if v is None else v + scale * contribution
+            scales.append(scale)
+            if i < last:
+                if i == 0 and last == 1:
+                    prev = (pinv_i, jac_i)
+                else:
+                    projector = self._next_projector(projector, jac_i, pinv_i)
+        assert v is not None
+        if cols is not None:
+            full = np.zeros(9)
+            full[cols] = v
+            v = full
+        return ControllerOutput(
+            v.reshape(3, 3), xa, q, error, "nullspace", tuple(scales), min_sigma
+        )
+
+    def _pinv(
+        self, index: int, task: PriorityTask, jac_i: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], float]:
+        if task.constant_jacobian:
+            cached = self._pinv_cache.get(index)
+            if cached is None:
+                cached = damped_pinv(jac_i, self.damping).pinv
+                self._pinv_cache[index] = cached
+            return cached, math.nan
+        result = damped_pinv(jac_i, self.damping)
+        return result.pinv, result.min_singular_value
+
+    def _next_projector(
+        self,
+        projector: NDArray[np.float64] | None,
+        jac_i: NDArray[np.float64],
+        pinv_i: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Null-space projector of the tasks so far, [J_1; ...; J_i]."""
+        if projector is None:
+            return np.eye(jac_i.shape[1]) - pinv_i @ jac_i
+        # N_1..i = N_1..i-1 - (J_i N_1..i-1)+ (J_i N_1..i-1) for an orthogonal projector N_1..i-1
+        restricted = jac_i @ projector
+        return np.asarray(projector - damped_pinv(restricted, self.damping).pinv @ restricted)
+
+    def _max_feasible_scale(
+        self, v: NDArray[np.float64] | None, c: NDArray[np.float64]
+    ) -> float:
+        """Largest s in [0, 1] with every robot of v + s c inside its speed limits.
+
+        ``v`` (None = zero) and ``c`` are over the active columns.
+        """
+        fc = self._to_full_list(c)
+        fv = self._to_full_list(v) if v is not None else [0.0] * 9
+        scale = 1.0
+        for r in range(3):
+            vmax = self.max_speed[r]
+            i = 3 * r
+            cx, cy, cz = fc[i], fc[i + 1], fc[i + 2]
+            a = cx * cx + cy * cy
+            if a > 0.0 and vmax < math.inf:
+                # |v_h + s c_h|^2 <= vmax^2: the largest root of a s^2 + 2 b s + c0 = 0
+                vx, vy = fv[i], fv[i + 1]
+                b = vx * cx + vy * cy
+                c0 = vx * vx + vy * vy - vmax * vmax
+                if c0 > 0.0:  # already at the limit (rounding): allow no growth
+                    c0 = 0.0
+                s_r = (-b + math.sqrt(b * b - a * c0)) / a
+                if s_r < scale:
+                    scale = s_r
+            climb = self.max_climb[r]
+            if cz != 0.0 and climb < math.inf and not self.ground[r]:
+                vz = fv[i + 2]
+                room = (climb - vz) if cz > 0.0 else (climb + vz)
+                s_r = (room if room > 0.0 else 0.0) / abs(cz)
+                if s_r < scale:
+                    scale = s_r
+        return scale if scale > 0.0 else 0.0
+
+    def _to_full_list(self, values: NDArray[np.float64]) -> list[float]:
+        """Values over the active columns as a 9-list over vec(x) (0 for removed columns)."""
+        flat: list[float] = values.tolist()
+        if self._active is None:
+            return flat
+        full = [0.0] * 9
+        for k, c in enumerate(self._active_list):
+            full[c] = flat[k]
+        return full
+
+    # -- degenerate configurations ------------------------------------------------------------
+    def _update_mode(self, corner_sine: float, cos_theta: float) -> None:
+        g = self.guard
+        if self._mode == "nullspace":
+            if corner_sine < g.enter_corner_sine or cos_theta < g.enter_cos_theta:
+                self._mode = "joint_fallback"
+        elif corner_sine > g.exit_corner_sine and cos_theta > g.exit_cos_theta:
+            self._mode = "nullspace"
+
+    def _joint_fallback(
+        self, x: NDArray[np.float64], q_ref: NDArray[np.float64], q_ref_dot: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Track the reference's robot positions directly: always defined, always bounded."""
+        target = inverse(q_ref)
+        h = 1e-4  # s; directional derivative of inverse() along the reference's motion
+        feed_forward = (inverse(q_ref + h * q_ref_dot) - inverse(q_ref - h * q_ref_dot)) / (2 * h)
+        g = self.guard
+        velocity = feed_forward + g.fallback_saturation_m_s * np.tanh(
+            g.fallback_slope / g.fallback_saturation_m_s * (target - x)
+        )
+        for r in range(3):
+            if self.ground[r]:
+                velocity[r, 2] = 0.0
+        flat = velocity.ravel()
+        scale = self._max_feasible_scale(None, flat if self._active is None else flat[self._active])
+        return np.asarray(velocity * scale)

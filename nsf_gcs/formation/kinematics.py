@@ -1,0 +1,289 @@
+"""Forward and inverse kinematics of a three-robot formation, and its analytic Jacobian.
+
+Conventions (see shared/design/formation.md, which corrects the paper's eqs. 12 and 14):
+
+* World frame: x, y horizontal, z UP (metres). ``x`` arrays are (3, 3): row i is robot R(i+1),
+  columns are x, y, z. ``vec(x)`` is the row-major flattening [x1, y1, z1, x2, ..., z3].
+* Formation variables q (9,) = [x_F, y_F, z_F, p_F, q_F, beta_F, phi_F, theta_F, psi_F]:
+  centroid (m), p_F = |R1 - R2|, q_F = |R1 - R3| (m), beta_F = angle R2-R1-R3 in (0, pi) (rad),
+  and the Z-Y-X Tait-Bryan angles of the formation frame F: R = Rz(psi) Ry(theta) Rx(phi), with
+  columns e_x = unit(R1 - P_F), e_z = unit((R1 - R2) x (R1 - R3)), e_y = e_z x e_x.
+  phi is roll, theta pitch, psi yaw.
+
+The valid domain is 0 < beta < pi, p_F, q_F > 0 and |theta| < pi/2. Outside it (collinear or
+coincident robots, a vertical e_x) the functions still return finite numbers, and
+``triangle_quality`` says how far from degenerate a configuration is, so that callers can switch
+to a fallback instead of trusting an ill-defined orientation.
+
+The hot path (the controller, 30 Hz per formation, many formations per process) calls
+``forward_and_jacobian``; it is written with plain floats because numpy's per-call overhead on
+3-vectors dominates at this size (np.cross alone costs ~40 us here).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Q_NAMES: Final = ("xF", "yF", "zF", "pF", "qF", "betaF", "phiF", "thetaF", "psiF")
+CENTROID_ROWS: Final = (0, 1, 2)
+SHAPE_ROWS: Final = (3, 4, 5)
+ORIENTATION_ROWS: Final = (6, 7, 8)
+#: Rows holding angles that live on a circle and whose errors must be wrapped. beta_F is an angle
+#: too, but it lives in (0, pi) and is never wrapped.
+WRAPPED_ROWS: Final = ORIENTATION_ROWS
+
+_TINY: Final = 1e-12
+_THIRD: Final = 1.0 / 3.0
+_TWO_THIRDS: Final = 2.0 / 3.0
+
+Vec3 = tuple[float, float, float]
+
+
+def wrap_angle(angle: ArrayLike) -> NDArray[np.float64]:
+    """Wrap angles (rad) to (-pi, pi]."""
+    a = np.asarray(angle, dtype=float)
+    return np.asarray(np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+
+
+def wrap_scalar(angle: float) -> float:
+    """Wrap one angle (rad) to (-pi, pi]; the float twin of ``wrap_angle``."""
+    # Python's float modulo takes the sign of the divisor, so the remainder is in [0, 2 pi).
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+def _positions(x: ArrayLike) -> list[list[float]]:
+    arr = np.asarray(x, dtype=float)
+    if arr.shape == (9,):
+        arr = arr.reshape(3, 3)
+    if arr.shape != (3, 3):
+        raise ValueError(f"robot positions must have shape (3, 3) or (9,), got {arr.shape}")
+    rows: list[list[float]] = arr.tolist()
+    # A sum of finite values is finite (short of 1e308 overflow); much cheaper than np.isfinite.
+    if not math.isfinite(sum(rows[0]) + sum(rows[1]) + sum(rows[2])):
+        raise ValueError(f"robot positions must be finite, got {rows}")
+    return rows
+
+
+def _cross(a: Vec3, b: Vec3) -> Vec3:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a: Vec3, b: Vec3) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _norm(a: Vec3) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def _scale(a: Vec3, s: float) -> Vec3:
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+def _any_perpendicular(e: Vec3) -> Vec3:
+    """A unit vector perpendicular to the unit vector ``e`` (for degenerate triangles only)."""
+    helper: Vec3 = (0.0, 0.0, 1.0) if abs(e[2]) < 0.9 else (1.0, 0.0, 0.0)
+    c = _cross(e, helper)
+    return _scale(c, 1.0 / _norm(c))
+
+
+class _Frame:
+    """Intermediate quantities shared by the forward kinematics and the Jacobian."""
+
+    __slots__ = ("a_norm", "b_norm", "d1", "d2", "ex", "ey", "ez", "q", "u", "v")
+
+    def __init__(self, p: list[list[float]]) -> None:
+        r1, r2, r3 = p
+        u: Vec3 = (r2[0] - r1[0], r2[1] - r1[1], r2[2] - r1[2])  # R2 - R1
+        v: Vec3 = (r3[0] - r1[0], r3[1] - r1[1], r3[2] - r1[2])  # R3 - R1
+        centroid = (
+            (r1[0] + r2[0] + r3[0]) * _THIRD,
+            (r1[1] + r2[1] + r3[1]) * _THIRD,
+            (r1[2] + r2[2] + r3[2]) * _THIRD,
+        )
+        a: Vec3 = (r1[0] - centroid[0], r1[1] - centroid[1], r1[2] - centroid[2])
+        b = _cross(u, v)  # = (R1 - R2) x (R1 - R3)
+        d1, d2 = _norm(u), _norm(v)
+        a_norm, b_norm = _norm(a), _norm(b)
+        ex: Vec3 = _scale(a, 1.0 / a_norm) if a_norm > _TINY else (1.0, 0.0, 0.0)
+        if b_norm > _TINY * max(d1 * d2, _TINY):
+            ez = _scale(b, 1.0 / b_norm)
+        else:  # collinear: any normal of e_x keeps the frame orthonormal and the output finite
+            ez = _any_perpendicular(ex)
+        ey = _cross(ez, ex)
+        beta = math.atan2(b_norm, _dot(u, v))
+        psi = math.atan2(ex[1], ex[0])
+        theta = -math.asin(max(-1.0, min(1.0, ex[2])))
+        phi = math.atan2(ey[2], ez[2])
+        self.q = (centroid[0], centroid[1], centroid[2], d1, d2, beta, phi, theta, psi)
+        self.u, self.v, self.d1, self.d2 = u, v, d1, d2
+        self.ex, self.ey, self.ez = ex, ey, ez
+        self.a_norm, self.b_norm = a_norm, b_norm
+
+    def corner_sine(self) -> float:
+        """Sine of the sharpest corner: |b| = 2 * area, over the product of its two sides."""
+        u, v = self.u, self.v
+        d3 = math.sqrt((v[0] - u[0]) ** 2 + (v[1] - u[1]) ** 2 + (v[2] - u[2]) ** 2)
+        longest = sorted((self.d1, self.d2, d3))
+        denom = longest[1] * longest[2]
+        return min(1.0, self.b_norm / denom) if denom > _TINY else 0.0
+
+    def jacobian_rows(self) -> list[float]:
+        """The 81 entries of dq/dvec(x), row-major (derivation in the module tests' docstring)."""
+        u, v, d1, d2 = self.u, self.v, self.d1, self.d2
+        ex, ey, ez = self.ex, self.ey, self.ez
+        inv_d1 = 1.0 / max(d1, _TINY)
+        inv_d2 = 1.0 / max(d2, _TINY)
+        inv_a = 1.0 / max(self.a_norm, _TINY)
+        inv_b = 1.0 / max(self.b_norm, _TINY)
+
+        def through_ex(g: Vec3) -> Vec3:
+            # g . de_x = h . da with h = (I - e_x e_x^T) g / |a|; da/dR = (2/3, -1/3, -1/3) I
+            s = _dot(ex, g)
+            return ((g[0] - ex[0] * s) * inv_a, (g[1] - ex[1] * s) * inv_a,
+                    (g[2] - ex[2] * s) * inv_a)
+
+        def through_ez(g: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+            # g . de_z = k . db, k = (I - e_z e_z^T) g / |b|, db = du x v + u x dv
+            s = _dot(ez, g)
+            k = ((g[0] - ez[0] * s) * inv_b, (g[1] - ez[1] * s) * inv_b,
+                 (g[2] - ez[2] * s) * inv_b)
+            on_r2 = _cross(v, k)
+            on_r3 = _cross(k, u)
+            on_r1 = (-on_r2[0] - on_r3[0], -on_r2[1] - on_r3[1], -on_r2[2] - on_r3[2])
+            return on_r1, on_r2, on_r3
+
+        def row_from_ex(h: Vec3) -> list[float]:
+            t, m = _TWO_THIRDS, -_THIRD
+            return [t * h[0], t * h[1], t * h[2], m * h[0], m * h[1], m * h[2],
+                    m * h[0], m * h[1], m * h[2]]
+
+        # shape: distances and the angle at R1 (d beta/du = -(n x u_hat)/|u|, n = e_z)
+        uh = _scale(u, inv_d1)
+        vh = _scale(v, inv_d2)
+        gb_u = _scale(_cross(ez, uh), -inv_d1)
+        gb_v = _scale(_cross(vh, ez), -inv_d2)
+        row_d1 = [-uh[0], -uh[1], -uh[2], uh[0], uh[1], uh[2], 0.0, 0.0, 0.0]
+        row_d2 = [-vh[0], -vh[1], -vh[2], 0.0, 0.0, 0.0, vh[0], vh[1], vh[2]]
+        row_beta = [-gb_u[0] - gb_v[0], -gb_u[1] - gb_v[1], -gb_u[2] - gb_v[2],
+                    gb_u[0], gb_u[1], gb_u[2], gb_v[0], gb_v[1], gb_v[2]]
+
+        # orientation: psi = atan2(ex_y, ex_x), theta = -asin(ex_z), phi = atan2(ey_z, ez_z)
+        c2 = max(ex[0] * ex[0] + ex[1] * ex[1], _TINY)  # cos^2(theta)
+        c = math.sqrt(c2)
+        row_psi = row_from_ex(through_ex((-ex[1] / c2, ex[0] / c2, 0.0)))
+        row_theta = row_from_ex(through_ex((0.0, 0.0, -1.0 / c)))
+        s2 = max(ey[2] * ey[2] + ez[2] * ez[2], _TINY)  # also cos^2(theta)
+        # d ey_z = de_z . (e_x x z) + de_x . (z x e_z);  d phi = (ez_z d ey_z - ey_z d ez_z) / s2
+        phi_x = row_from_ex(through_ex((-ez[2] * ez[1] / s2, ez[2] * ez[0] / s2, 0.0)))
+        z1, z2, z3 = through_ez((ez[2] * ex[1] / s2, -ez[2] * ex[0] / s2, -ey[2] / s2))
+        row_phi = [
+            phi_x[0] + z1[0], phi_x[1] + z1[1], phi_x[2] + z1[2],
+            phi_x[3] + z2[0], phi_x[4] + z2[1], phi_x[5] + z2[2],
+            phi_x[6] + z3[0], phi_x[7] + z3[1], phi_x[8] + z3[2],
+        ]
+        t = _THIRD
+        return [
+            t, 0.0, 0.0, t, 0.0, 0.0, t, 0.0, 0.0,
+            0.0, t, 0.0, 0.0, t, 0.0, 0.0, t, 0.0,
+            0.0, 0.0, t, 0.0, 0.0, t, 0.0, 0.0, t,
+            *row_d1, *row_d2, *row_beta, *row_phi, *row_theta, *row_psi,
+        ]
+
+
+def forward(x: ArrayLike) -> NDArray[np.float64]:
+    """Formation variables q (9,) from robot positions x (3, 3), world frame, z up."""
+    return np.array(_Frame(_positions(x)).q)
+
+
+def jacobian(x: ArrayLike) -> NDArray[np.float64]:
+    """Analytic Jacobian dq/dvec(x), shape (9, 9), at robot positions x (3, 3)."""
+    return np.array(_Frame(_positions(x)).jacobian_rows()).reshape(9, 9)
+
+
+def forward_and_jacobian(x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(forward(x), jacobian(x))`` sharing the intermediate results."""
+    frame = _Frame(_positions(x))
+    return np.array(frame.q), np.array(frame.jacobian_rows()).reshape(9, 9)
+
+
+def analyse(
+    x: ArrayLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
+    """``(q, J, corner_sine, cos_theta)`` in one pass: the controller's hot path.
+
+    The last two are ``triangle_quality(x)``, computed from the same intermediates.
+    """
+    frame = _Frame(_positions(x))
+    return (
+        np.array(frame.q),
+        np.array(frame.jacobian_rows()).reshape(9, 9),
+        frame.corner_sine(),
+        math.hypot(frame.ex[0], frame.ex[1]),
+    )
+
+
+def rotation_zyx(phi: float, theta: float, psi: float) -> NDArray[np.float64]:
+    """R = Rz(psi) Ry(theta) Rx(phi) (3, 3): columns are the formation axes in the world frame."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+        [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+        [-st, ct * sf, ct * cf],
+    ])
+
+
+def triangle_in_frame(p_f: float, q_f: float, beta_f: float) -> NDArray[np.float64]:
+    """Robot positions (3, 3) in the formation frame F (centroid at the origin, z_F = 0).
+
+    Built from the geometry, not from the paper's misprinted eq. (14): R1 lies on +e_x at 2/3 of
+    the median from the centroid, R2 on the +e_y side and R3 on the -e_y side (so that
+    (R1 - R2) x (R1 - R3) points along +e_z).
+    """
+    if not (p_f > 0.0 and q_f > 0.0 and 0.0 < beta_f < math.pi):
+        raise ValueError(
+            f"shape outside the valid domain: p_F={p_f} and q_F={q_f} must be > 0 and "
+            f"beta_F={beta_f} in (0, pi)"
+        )
+    # A triangle with the right side lengths in a local plane: R1 at the origin, R2 on +x.
+    local = ((0.0, 0.0), (p_f, 0.0), (q_f * math.cos(beta_f), q_f * math.sin(beta_f)))
+    cx = (local[1][0] + local[2][0]) / 3.0
+    cy = (local[1][1] + local[2][1]) / 3.0
+    # e_x points from the centroid to R1; e_y is e_x turned +90 deg about e_z = +z.
+    n = math.hypot(cx, cy)
+    exx, exy = -cx / n, -cy / n
+    eyx, eyy = -exy, exx
+    return np.array([
+        [(px - cx) * exx + (py - cy) * exy, (px - cx) * eyx + (py - cy) * eyy, 0.0]
+        for px, py in local
+    ])
+
+
+def inverse(q: ArrayLike) -> NDArray[np.float64]:
+    """Robot positions x (3, 3) from formation variables q (9,), the exact inverse of forward."""
+    qa = np.asarray(q, dtype=float)
+    if qa.shape != (9,):
+        raise ValueError(f"formation variables must have shape (9,), got {qa.shape}")
+    if not np.all(np.isfinite(qa)):
+        raise ValueError(f"formation variables must be finite, got {qa.tolist()}")
+    x_f, y_f, z_f, p_f, q_f, beta_f, phi_f, theta_f, psi_f = qa.tolist()
+    local = triangle_in_frame(p_f, q_f, beta_f)
+    rot = rotation_zyx(phi_f, theta_f, psi_f)
+    return np.asarray(local @ rot.T + np.array([x_f, y_f, z_f]))
+
+
+def triangle_quality(x: ArrayLike) -> tuple[float, float]:
+    """(smallest corner sine, cos theta_F) of the triangle, each in [0, 1].
+
+    The first is the sine of the triangle's sharpest corner (sqrt(3)/2 for an equilateral one,
+    0 for collinear or coincident robots); the second is 0 where the yaw and roll of the
+    formation are undefined (e_x vertical). Both measure distance to a kinematic singularity.
+    """
+    frame = _Frame(_positions(x))
+    return frame.corner_sine(), math.hypot(frame.ex[0], frame.ex[1])
