@@ -7,8 +7,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 Vec3Opt = tuple[float | None, float | None, float | None]
 _NONE3: Vec3Opt = (None, None, None)
+Point = Sequence[float] | np.ndarray
+"""A point in ENU m: a sequence or an array of 2 or 3 numbers."""
 
 
 def _check_vec(name: str, vec: Vec3Opt) -> None:
@@ -50,21 +54,21 @@ HOLD_VELOCITY = Setpoint()
 """Nothing commanded: every axis holds zero velocity, yaw rate zero."""
 
 
-def _xyz(position: Sequence[float], what: str) -> tuple[float, float, float]:
+def _xyz(position: Point, what: str) -> tuple[float, float, float]:
     if len(position) < 2:
         raise ValueError(f"{what} needs at least x and y (ENU m), got {position!r}")
     z = float(position[2]) if len(position) > 2 else 0.0
     return float(position[0]), float(position[1]), z
 
 
-def hold_setpoint(position: Sequence[float], yaw: float | None = None) -> Setpoint:
+def hold_setpoint(position: Point, yaw: float | None = None) -> Setpoint:
     """Hover / hold at ``position`` (ENU m, 3 components) with heading ``yaw`` (rad)."""
     x, y, z = _xyz(position, "hold_setpoint position")
     return Setpoint(position=(x, y, z), yaw=yaw)
 
 
 def takeoff_setpoint(
-    position: Sequence[float], altitude_m: float, yaw: float | None = None
+    position: Point, altitude_m: float, yaw: float | None = None
 ) -> Setpoint:
     """Climb above the horizontal point of ``position`` to ``altitude_m`` above the ground; the
     controller limits the climb to the vehicle's maximum climb rate."""
@@ -75,7 +79,7 @@ def takeoff_setpoint(
 
 
 def land_setpoint(
-    position: Sequence[float], descent_m_s: float, yaw: float | None = None
+    position: Point, descent_m_s: float, yaw: float | None = None
 ) -> Setpoint:
     """Descend at ``descent_m_s`` (> 0) while holding the horizontal point of ``position``."""
     if not (math.isfinite(descent_m_s) and descent_m_s > 0.0):

@@ -102,7 +102,7 @@ class QuadrotorPlant:
     def __init__(
         self,
         params: QuadParams,
-        position: Sequence[float] = (0.0, 0.0, 0.0),
+        position: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
         yaw: float = 0.0,
         rng: np.random.Generator | None = None,
     ) -> None:

@@ -64,7 +64,7 @@ class RoverPlant:
     def __init__(
         self,
         params: RoverParams,
-        position: Sequence[float] = (0.0, 0.0),
+        position: Sequence[float] | np.ndarray = (0.0, 0.0),
         heading: float = 0.0,
         rng: np.random.Generator | None = None,
     ) -> None:
