@@ -156,3 +156,18 @@ class QuadOnboardController:
             climb=_clip(climb_u, -1.0, 1.0),
             yaw_rate=_clip(yaw_u, -1.0, 1.0),
         )
+
+
+def climb_command(params: QuadParams, climb_m_s: float, yaw_rate_rad_s: float = 0.0) -> QuadCommand:
+    """A level command that climbs (> 0) or descends (< 0) at ``climb_m_s`` and turns at
+    ``yaw_rate_rad_s``, clipped to the vehicle's limits: for an autopilot that wants a plain
+    vertical manoeuvre (e.g. a blind landing without a position estimate)."""
+    if not (math.isfinite(climb_m_s) and math.isfinite(yaw_rate_rad_s)):
+        raise ValueError(
+            f"climb_m_s and yaw_rate_rad_s must be finite, got {climb_m_s!r}, {yaw_rate_rad_s!r}"
+        )
+    scale = params.max_climb_m_s if climb_m_s > 0.0 else params.max_descent_m_s
+    return QuadCommand(
+        climb=_clip(climb_m_s / scale, -1.0, 1.0),
+        yaw_rate=_clip(yaw_rate_rad_s / params.max_yaw_rate_rad_s, -1.0, 1.0),
+    )

@@ -11,6 +11,7 @@ from sitl.control import (
     QuadOnboardController,
     RoverOnboardController,
     Setpoint,
+    climb_command,
     hold_setpoint,
     land_setpoint,
     takeoff_setpoint,
@@ -189,6 +190,20 @@ def test_no_command_holds_zero_velocity() -> None:
     loop.fly(Setpoint(velocity=(1.0, 0.0, 0.0)), 3.0)
     loop.fly(Setpoint(), 4.0)
     np.testing.assert_allclose(loop.plant.state.velocity, [0, 0, 0], atol=0.01)
+
+
+def test_climb_command_helper_lands_blind_at_the_requested_rate() -> None:
+    p = _quad_params()
+    loop = _hovering(p)
+    cmd = climb_command(p, -0.35)
+    assert (cmd.pitch, cmd.roll, cmd.climb) == (0.0, 0.0, pytest.approx(-0.5))
+    assert climb_command(p, 5.0, 10.0) == QuadCommand(climb=1.0, yaw_rate=1.0)
+    for _ in range(round(3.0 / DT)):
+        loop.plant.step(DT, cmd, True)
+    assert loop.plant.state.velocity[2] == pytest.approx(-0.35, rel=0.01)
+    for _ in range(round(6.0 / DT)):
+        loop.plant.step(DT, cmd, True)
+    assert loop.plant.state.on_ground
 
 
 def test_controller_rejects_bad_inputs() -> None:

@@ -171,6 +171,14 @@ def test_battery_drains_faster_with_motors_on() -> None:
     assert flying.battery.remaining_s == pytest.approx(
         flying.battery.fraction * 1000 * 3.6 / 5.0
     )
+    voltages = []
+    for f in np.linspace(0.0, 1.0, 101):
+        flying.battery.set_fraction(float(f))
+        voltages.append(flying.battery.voltage_v)
+    assert np.all(np.diff(voltages) > 0.0)  # a fuller battery always reads a higher voltage
+    assert voltages[-1] == pytest.approx(12.6)
+    with pytest.raises(ValueError, match="fraction"):
+        flying.battery.set_fraction(1.5)
     flying.battery.set_fraction(0.0)
     assert flying.battery.voltage_v == pytest.approx(9.9)
     _run(flying, HOVER, 1.0)
