@@ -157,7 +157,6 @@ class _TcpProtocol(asyncio.Protocol):
         self._peer: _Peer | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.Transport)
         self._peer = self._link._new_peer(transport.get_extra_info("peername"), transport)
 
     def data_received(self, data: bytes) -> None:
@@ -233,7 +232,9 @@ class MavlinkLink:
     ) -> None:  # fmt: skip
         try:
             if self._stack is not None:
-                await self._stack.__aexit__(exc_type, exc, tb)
+                # Not handing the body's exception to the TaskGroup keeps it unwrapped (no
+                # ExceptionGroup for the caller); housekeeping is cancelled first anyway.
+                await self._stack.aclose()
         finally:
             self._stack = None
             self._close_transport()
