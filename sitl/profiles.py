@@ -89,6 +89,7 @@ class QuadParams:
     climb_time_constant_s: float = _p(0.3, 0.01, 2.0, "first-order vertical-speed response, s")
     yaw_rate_time_constant_s: float = _p(0.1, 0.01, 2.0, "first-order yaw-rate response, s")
     altitude_max_m: float = _p(5.0, 0.5, 100.0, "firmware ceiling (climb refused above), m")
+    liftoff_climb_fraction: float = _p(0.1, 0.0, 0.9, "climb command needed to leave the ground")
     # Battery (3S LiPo, 1000 mAh).
     battery_capacity_mah: float = _p(1000.0, 10.0, 100000.0, "battery capacity, mAh")
     battery_voltage_full_v: float = _p(12.6, 1.0, 60.0, "voltage when full, V")

@@ -8,7 +8,8 @@ Model (tum_ardrone's identified filter model, world ENU, yaw 0 = east, CCW posit
   towards -y of the body FLU frame, i.e. to the right);
 - vertical speed and yaw rate follow their commanded values with first-order lags;
 - ground contact: z never below 0; touching down stops the vehicle; on the ground it does not
-  move unless the motors run and a climb is commanded; motors off in the air means falling.
+  move unless the motors run and a climb above ``liftoff_climb_fraction`` is commanded; motors
+  off in the air means falling.
 
 Everything is plain floats: ``step`` is called at 200+ Hz for many vehicles, and per-step numpy
 allocation would cost more than the physics. Lags are discretised exactly (1 - exp(-dt/tau))
@@ -130,6 +131,7 @@ class QuadrotorPlant:
         self._vz_down = params.max_descent_m_s
         self._yaw_rate_max = params.max_yaw_rate_rad_s
         self._alt_max = params.altitude_max_m
+        self._liftoff = params.liftoff_climb_fraction
         self._drag = params.drag_1_s
         self._x, self._y, self._z = (float(v) for v in position)
         self._vx = self._vy = self._vz = 0.0
@@ -169,7 +171,8 @@ class QuadrotorPlant:
             vz_target = 0.0  # the firmware refuses to climb above its ceiling
 
         if self._on_ground:
-            if not (motors_on and vz_target > 0.0):
+            # A small climb demand (noise in a ground-level hold) must not make it hop.
+            if not (motors_on and climb > self._liftoff):
                 self._rest_on_ground(dt)
                 return
             self._on_ground = False  # lift-off

@@ -158,6 +158,16 @@ def test_on_the_ground_with_motors_on_tilt_alone_does_not_move_it() -> None:
     assert plant.state.on_ground
 
 
+def test_a_small_climb_demand_does_not_lift_it_off() -> None:
+    plant = QuadrotorPlant(_params(liftoff_climb_fraction=0.1), (0.0, 0.0, 0.0))
+    _run(plant, QuadCommand(climb=0.09), 2.0)
+    assert plant.state.on_ground
+    assert plant.state.position[2] == 0.0
+    _run(plant, QuadCommand(climb=0.11), 0.5)
+    assert not plant.state.on_ground
+    assert plant.state.position[2] > 0.0
+
+
 def test_battery_drains_faster_with_motors_on() -> None:
     p = _params()
     flying = QuadrotorPlant(p)
