@@ -37,6 +37,7 @@ from pydantic import (
 )
 
 from nsf_gcs.formation.expressions import ExpressionError, parse_expression
+from nsf_gcs.formation.tasks import TASK_ROWS
 
 __all__ = [
     "PRESET_NAMES",
@@ -148,16 +149,27 @@ class ReferenceConfig(_Strict):
 class ControllerConfig(_Strict):
     """Null-space controller settings: task order and per-variable gains (eq. 22)."""
 
-    tasks: tuple[Literal["shape_orientation", "centroid"], ...] = ("shape_orientation", "centroid")
+    # Priority order, highest first. Names of nsf_gcs.formation.tasks.TASK_ROWS; together they
+    # must cover each formation variable exactly once.
+    tasks: tuple[str, ...] = ("shape_orientation", "centroid")
     saturation: PerVariable = 3.0  # L: saturation level, m/s for xF..qF, rad/s for angles
     slope: PerVariable = 1.0  # k: slope of tanh, 1/s
     sample_time_s: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
 
     @field_validator("tasks")
     @classmethod
-    def _tasks_are_a_permutation(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        if sorted(value) != sorted(TASK_NAMES):
-            raise ValueError(f"must list each of {', '.join(TASK_NAMES)} exactly once, in order")
+    def _tasks_cover_every_variable_once(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        unknown = [name for name in value if name not in TASK_ROWS]
+        if unknown:
+            raise ValueError(
+                f"unknown task(s) {', '.join(unknown)} (allowed: {', '.join(TASK_ROWS)})"
+            )
+        rows = [r for name in value for r in TASK_ROWS[name]]
+        if sorted(rows) != list(range(len(Q_NAMES))):
+            raise ValueError(
+                "the tasks must cover each formation variable exactly once, in priority order "
+                f"(e.g. {', '.join(TASK_NAMES)}); got {', '.join(value) or 'none'}"
+            )
         return value
 
     @field_validator("saturation", "slope")

@@ -59,6 +59,14 @@ def test_shipped_missions_load(file: str, ground: tuple[bool, ...], preset: str)
             assert vehicle.max_climb_m_s == 0.0
 
 
+def test_tasks_may_be_split_and_reordered(tmp_path: Path) -> None:
+    text = _table1_text().replace(
+        'tasks = ["shape_orientation", "centroid"]', 'tasks = ["centroid", "shape", "orientation"]'
+    )
+    mission = load_mission(_write(tmp_path, text))
+    assert mission.formation.controller.tasks == ("centroid", "shape", "orientation")
+
+
 def test_robot_order_follows_formation_robots(tmp_path: Path) -> None:
     text = _table1_text().replace(
         'robots = ["uav1", "uav2", "uav3"]', 'robots = ["uav3", "uav1", "uav2"]'
@@ -104,8 +112,13 @@ def test_gain_vector_accepts_one_value_or_per_variable_overrides(tmp_path: Path)
         ),
         (
             'tasks = ["shape_orientation", "centroid"]',
-            'tasks = ["centroid", "shape"]',
-            ["formation.controller.tasks[1]", "'shape_orientation' or 'centroid'"],
+            'tasks = ["centroid", "shape", "shape_orientation"]',
+            ["formation.controller.tasks", "exactly once"],
+        ),
+        (
+            'tasks = ["shape_orientation", "centroid"]',
+            'tasks = ["centroid", "shap"]',
+            ["formation.controller.tasks", "unknown task(s) shap", "allowed: shape_orientation"],
         ),
         ("saturation = 3.0", "saturation = 0.0", ["formation.controller.saturation", "(0, 100]"]),
         (
