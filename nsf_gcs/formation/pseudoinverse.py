@@ -36,11 +36,18 @@ class Damping:
     max_damping: float = 0.03
 
     def __post_init__(self) -> None:
+        if self.threshold == 0.0:
+            return  # the plain pseudo-inverse, see ``none``
         if not (self.threshold > 0.0 and self.max_damping > 0.0):
             raise ValueError(
                 f"damping threshold ({self.threshold}) and max_damping ({self.max_damping}) "
-                "must both be > 0"
+                "must both be > 0 (threshold 0 = no damping)"
             )
+
+    @classmethod
+    def none(cls) -> Damping:
+        """No damping: the paper's eq. (3), J+ = J^T (J J^T)^-1, as printed (comparisons only)."""
+        return cls(threshold=0.0, max_damping=0.0)
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,9 @@ def damped_pinv(jac: NDArray[np.float64], damping: Damping) -> DampedInverse:
     is at least ``damping.threshold`` (the cheap path never computes the spectrum).
     """
     gram = jac @ jac.T
+    if damping.threshold == 0.0:
+        smallest = float(np.linalg.eigvalsh(gram)[0])
+        return DampedInverse(jac.T @ np.linalg.inv(gram), math.sqrt(max(smallest, 0.0)), False)
     eps2 = damping.threshold * damping.threshold
     # Cheap path: lambda_min >= 1 / trace(G^-1), so a small trace proves that no singular value
     # is below the threshold and the exact J^T G^-1 is the answer (one inverse, no spectrum).

@@ -1,0 +1,157 @@
+"""Kinematics: round trips over the whole valid domain, and the analytic Jacobian.
+
+The Jacobian is checked against central differences of ``forward`` (which itself is checked by
+the round trip against the geometric ``inverse``), so a sign slip in either shows up here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from nsf_gcs.formation.kinematics import (
+    analyse,
+    forward,
+    forward_and_jacobian,
+    inverse,
+    jacobian,
+    triangle_quality,
+    wrap_angle,
+    wrap_scalar,
+)
+
+coordinate = st.floats(-50.0, 50.0)
+length = st.floats(0.1, 30.0)
+#: The valid domain: 0 < beta < pi, |theta| < pi/2 (margins keep the test away from the
+#: singular borders, where an inverse exists but is ill-conditioned).
+formation = st.tuples(
+    coordinate, coordinate, coordinate, length, length,
+    st.floats(0.02, math.pi - 0.02),
+    st.floats(-math.pi, math.pi),
+    st.floats(-math.pi / 2 + 0.02, math.pi / 2 - 0.02),
+    st.floats(-math.pi, math.pi),
+).map(np.array)
+
+
+def angle_aware_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a - b, dtype=float)
+    d[..., 6:] = wrap_angle(d[..., 6:])
+    return d
+
+
+@settings(max_examples=400, deadline=None)
+@given(formation)
+def test_forward_inverts_inverse(q: np.ndarray) -> None:
+    assert np.max(np.abs(angle_aware_diff(forward(inverse(q)), q))) <= 1e-9
+
+
+@st.composite
+def non_degenerate_positions(draw: st.DrawFn) -> np.ndarray:
+    x = np.array(draw(st.lists(coordinate, min_size=9, max_size=9))).reshape(3, 3)
+    corner, cos_theta = triangle_quality(x)
+    # inverse(forward(x)) = x needs a well-defined frame: not collinear, e_x not vertical.
+    from hypothesis import assume
+
+    assume(corner > 0.02 and cos_theta > 0.02)
+    return x
+
+
+@settings(max_examples=400, deadline=None)
+@given(non_degenerate_positions())
+def test_inverse_inverts_forward(x: np.ndarray) -> None:
+    assert np.max(np.abs(inverse(forward(x)) - x)) <= 1e-9 * max(1.0, np.abs(x).max())
+
+
+def central_difference_jacobian(x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    flat = x.ravel()
+    jac = np.zeros((9, 9))
+    for k in range(9):
+        step = np.zeros(9)
+        step[k] = h
+        jac[:, k] = angle_aware_diff(forward(flat + step), forward(flat - step)) / (2 * h)
+    return jac
+
+
+@settings(max_examples=200, deadline=None)
+@given(non_degenerate_positions())
+def test_analytic_jacobian_matches_central_differences(x: np.ndarray) -> None:
+    corner, cos_theta = triangle_quality(x)
+    from hypothesis import assume
+
+    assume(corner > 0.1 and cos_theta > 0.1)  # away from where the derivatives blow up
+    analytic = jacobian(x)
+    numeric = central_difference_jacobian(x)
+    scale = max(1.0, np.abs(numeric).max())
+    assert np.max(np.abs(analytic - numeric)) / scale <= 1e-6
+
+
+def test_paper_table1_formation_is_where_the_notes_say() -> None:
+    # formation.md: with the centroid at 2 m all three drones are between 1.8 m and 2.4 m.
+    x = inverse(np.array([0, 0, 2.0, 3.5, 3.5, math.pi / 3, 0, -math.pi / 18, 0]))
+    assert np.all((x[:, 2] > 1.8) & (x[:, 2] < 2.4))
+    assert x[0, 0] > 0 and abs(x[0, 1]) < 1e-12  # R1 ahead on +x (psi = 0)
+    assert x[1, 1] > 0 > x[2, 1]  # R2 on the +e_y side, R3 on the -e_y side
+    assert np.linalg.norm(x[0] - x[1]) == pytest.approx(3.5)
+    assert np.linalg.norm(x[0] - x[2]) == pytest.approx(3.5)
+
+
+def test_ground_constraint_values_from_the_notes() -> None:
+    # Table 2 mirrored (theta = +pi/3), R1 on the ground: z_F = 2 h_F / 3 sin(theta) ~ 1.633 m.
+    q2 = np.array([0, 0, 0, 4, 4, math.pi / 2, math.pi / 32, math.pi / 3, math.pi / 16])
+    x = inverse(q2)
+    z_f = -x[0, 2]
+    assert z_f == pytest.approx(1.633, abs=2e-3)
+    # Table 3 (theta = -pi/3, phi = 0, p = q), R2 and R3 on the ground: z_F ~ 0.816 m, z2 = z3.
+    q3 = np.array([0, 0, 0, 4, 4, math.pi / 2, 0, -math.pi / 3, math.pi / 16])
+    x = inverse(q3)
+    assert x[1, 2] == pytest.approx(x[2, 2], abs=1e-12)
+    assert -x[1, 2] == pytest.approx(0.816, abs=1e-3)
+
+
+def test_fused_paths_agree_with_the_separate_functions() -> None:
+    x = np.random.default_rng(3).uniform(-5, 5, (3, 3))
+    q, jac = forward_and_jacobian(x)
+    q2, jac2, corner, cos_theta = analyse(x)
+    assert np.array_equal(q, forward(x)) and np.array_equal(q2, q)
+    assert np.array_equal(jac, jacobian(x)) and np.array_equal(jac2, jac)
+    assert (corner, cos_theta) == pytest.approx(triangle_quality(x))
+
+
+@pytest.mark.parametrize(
+    "x",
+    [
+        np.zeros((3, 3)),  # coincident
+        np.array([[0, 0, 1.0], [1, 0, 1], [2, 0, 1]]),  # collinear
+        np.array([[0, 0, 5.0], [0, 1, 0], [0, -1, 0]]),  # e_x vertical: theta = -pi/2
+    ],
+    ids=["coincident", "collinear", "vertical"],
+)
+def test_degenerate_configurations_stay_finite_and_are_flagged(x: np.ndarray) -> None:
+    q, jac, corner, cos_theta = analyse(x)
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(jac))
+    assert min(corner, cos_theta) < 1e-6
+
+
+def test_bad_inputs_are_refused_with_a_message() -> None:
+    with pytest.raises(ValueError, match="shape"):
+        forward(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        forward(np.array([[0, 0, math.nan], [1, 0, 0], [0, 1, 0]]))
+    with pytest.raises(ValueError, match="beta_F"):
+        inverse(np.array([0, 0, 0, 1, 1, math.pi, 0, 0, 0]))
+    with pytest.raises(ValueError, match="p_F"):
+        inverse(np.array([0, 0, 0, -1, 1, 1, 0, 0, 0]))
+
+
+@given(st.floats(-1e4, 1e4))
+def test_wrapping_lands_in_half_open_interval(a: float) -> None:
+    for w in (float(wrap_angle(a)), wrap_scalar(a)):
+        assert -math.pi < w <= math.pi
+        assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
+        assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
+    assert float(wrap_angle(math.pi)) == pytest.approx(math.pi)
+    assert wrap_scalar(-math.pi) == pytest.approx(math.pi)
