@@ -1,0 +1,80 @@
+"""The rover's mode logic below the mode machine: drive commands per flight mode.
+
+Rover modes: MANUAL and POSCTL map the sticks to speed and turn rate (centred sticks stop);
+AUTO.LOITER (hold, also what "land" and the failsafes select) stops; OFFBOARD tracks the
+setpoint with the onboard controller. Every command is capped by GND_SPEED_MAX and
+RD_MAX_YAW_RATE (scaled together, so the path keeps its curvature). World ENU, SI units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sitl.autopilot.guidance import Sticks, limit_drive, rover_stick_command
+from sitl.autopilot.live_params import LiveParams
+from sitl.autopilot.modes import FlightMode
+from sitl.control.rover_control import RoverOnboardController
+from sitl.control.setpoint import Setpoint
+from sitl.plant.rover import RoverPlant, RoverState
+from sitl.profiles import RoverParams
+
+
+class RoverPilot:
+    """Plant + onboard controller of one rover, driven one mode step at a time."""
+
+    kind = "rover"
+
+    def __init__(
+        self,
+        params: RoverParams,
+        position: Sequence[float],
+        yaw: float,
+        rng: np.random.Generator | None,
+    ) -> None:
+        self.plant = RoverPlant(params, position=tuple(position[:2]), heading=yaw, rng=rng)
+        self.controller = RoverOnboardController(params)
+        self.state: RoverState = self.plant.measured()
+
+    def sense(self) -> RoverState:
+        """Read the estimator (measured state, seeded noise) once per step."""
+        self.state = self.plant.measured()
+        return self.state
+
+    @property
+    def on_ground(self) -> bool:
+        return True
+
+    def position_xyz(self) -> tuple[float, float, float]:
+        x, y, _ = self.state.position.tolist()
+        return x, y, 0.0
+
+    def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
+              hold_point: tuple[float, float, float] | None = None) -> None:
+        """Nothing to initialise: the rover's hold is a stop, and its law is static (the
+        keyword arguments exist for the quad's modes and are ignored)."""
+        self.controller.reset()
+
+    def fly(
+        self,
+        mode: FlightMode,
+        dt: float,
+        motors_on: bool,
+        offboard: Setpoint | None,
+        sticks: Sticks,
+        lp: LiveParams,
+    ) -> None:
+        """Advance the plant by ``dt`` s in ``mode``; ``sticks`` are already CENTRED if stale."""
+        if not motors_on:
+            self.plant.step(dt, 0.0, 0.0, False)
+            return
+        u_max, w_max = lp.ground_speed_max_m_s, lp.ground_yaw_rate_max_rad_s
+        if mode is FlightMode.OFFBOARD and offboard is not None:
+            u, w = self.controller.command(self.state, offboard, dt)
+        elif mode is FlightMode.MANUAL or mode is FlightMode.POSCTL:
+            u, w = rover_stick_command(sticks.x, sticks.r, u_max, w_max)
+        else:  # AUTO.LOITER, or OFFBOARD without a setpoint yet: stop
+            u = w = 0.0
+        u, w = limit_drive(u, w, u_max, w_max)
+        self.plant.step(dt, u, w, True)

@@ -1,0 +1,442 @@
+"""The onboard autopilot of one emulated vehicle: arming, the PX4-like mode machine, failsafes,
+auto-disarm, parameters, and the telemetry snapshot.
+
+The MAVLink endpoint calls the methods below with the emulator's sim time (seconds); the
+autopilot never reads a clock, which is what makes ``--speedup`` and replays exact. Per step:
+sense (measured state) -> failsafes (so a reaction happens in the same step) -> the pilot of
+the vehicle kind turns the mode into a plant step -> land detection and auto-disarm.
+
+Behaviour (PX4 commander, simplified; see modes.py for the mode table):
+- boots in POSCTL, disarmed; home is the start position, then the position at each arming;
+- arming needs: alive, on the ground, battery >= BAT_LOW_THR, an armable mode (not TAKEOFF or
+  LAND), and fresh setpoints in OFFBOARD / fresh sticks in MANUAL. ``force`` skips the checks
+  except "alive";
+- disarm in the air without force is TEMPORARILY_REJECTED; with force the motors stop (flight
+  termination: the quad falls) but the vehicle stays alive;
+- failsafes: offboard setpoints older than COM_OF_LOSS_T -> AUTO.LOITER (hold); MANUAL
+  without input for COM_RC_LOSS_T -> hold; no GCS heartbeat for COM_DL_LOSS_T (only after a
+  first one) -> NAV_DLL_ACT (land; rover: stop); battery below BAT_CRIT_THR -> land (rover:
+  stop); a quad auto-disarms COM_DISARM_LAND after touching down and COM_DISARM_PRFLT after
+  arming if it never took off (a rover never auto-disarms, as in PX4);
+- takeoff on a rover is UNSUPPORTED; land on a rover means stop (AUTO.LOITER).
+Every mode change and failsafe queues a STATUSTEXT (severity, text <= 50 chars).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from sitl.autopilot.failsafe import (
+    AutoDisarmTimer,
+    BatteryLevel,
+    BatteryMonitor,
+    DisarmReason,
+    LinkLossMonitor,
+    setpoint_is_fresh,
+)
+from sitl.autopilot.guidance import CENTRED, Sticks
+from sitl.autopilot.live_params import LiveParams
+from sitl.autopilot.modes import (
+    ARMABLE_MODES,
+    FlightMode,
+    check_transition,
+    mode_from_custom_mode,
+    px4_mode_name,
+)
+from sitl.autopilot.params import (
+    DLL_ACT_DISABLED,
+    DLL_ACT_HOLD,
+    ParamTable,
+    px4_param_specs,
+)
+from sitl.autopilot.quad_pilot import QuadPilot
+from sitl.autopilot.rover_pilot import RoverPilot
+from sitl.autopilot.types import (
+    CommandResult,
+    LandedState,
+    Severity,
+    VehicleKind,
+    VehicleSnapshot,
+)
+from sitl.control.setpoint import Setpoint
+from sitl.profiles import QuadParams, RoverParams
+
+INITIAL_MODE = FlightMode.POSCTL
+MAX_QUEUED_EVENTS = 64  # nobody draining must not grow memory; oldest events are dropped
+_R = CommandResult
+
+
+def _profile_defaults(params: QuadParams | RoverParams) -> dict[str, float]:
+    """Speed-limit defaults of the parameter table taken from the vehicle profile."""
+    if isinstance(params, QuadParams):
+        return {
+            "xy_vel_max_m_s": round(min(20.0, max(0.1, params.max_horizontal_speed_m_s)), 2),
+            "z_vel_max_up_m_s": min(8.0, params.max_climb_m_s),
+            "z_vel_max_dn_m_s": min(8.0, params.max_descent_m_s),
+        }
+    return {
+        "ground_speed_max_m_s": params.max_linear_m_s,
+        "ground_yaw_rate_max_deg_s": round(math.degrees(params.max_angular_rad_s), 2),
+    }
+
+
+class Autopilot:
+    """One vehicle's onboard autopilot (see module docstring). All times are sim seconds."""
+
+    def __init__(
+        self,
+        kind: VehicleKind,
+        params: QuadParams | RoverParams,
+        *,
+        position: Sequence[float] = (0.0, 0.0, 0.0),
+        yaw: float = 0.0,
+        rng: np.random.Generator | None = None,
+        param_overrides: Mapping[str, float] | None = None,
+    ) -> None:
+        """Raises ValueError (ParamError for ``param_overrides``) naming what is wrong."""
+        if kind == "quad":
+            if not isinstance(params, QuadParams):
+                raise ValueError(f"a quad needs QuadParams, got {type(params).__name__}")
+        elif kind == "rover":
+            if not isinstance(params, RoverParams):
+                raise ValueError(f"a rover needs RoverParams, got {type(params).__name__}")
+        else:
+            raise ValueError(f"vehicle kind must be 'quad' or 'rover', got {kind!r}")
+        self.kind: VehicleKind = kind
+        self.params = ParamTable(px4_param_specs(kind, **_profile_defaults(params)),
+                                 param_overrides)
+        self._lp = LiveParams(self.params)
+        self._pilot: QuadPilot | RoverPilot
+        if isinstance(params, QuadParams):
+            self._pilot = QuadPilot(params, position, yaw, rng)
+        else:
+            self._pilot = RoverPilot(params, position, yaw, rng)
+        self._quad = isinstance(self._pilot, QuadPilot)
+        self._now = 0.0
+        self._armed = False
+        self._alive = True
+        self._mode = INITIAL_MODE
+        self._home = self._pilot.position_xyz()
+        self._offboard_sp: Setpoint | None = None
+        self._offboard_time: float | None = None
+        self._sticks = Sticks()
+        self._link = LinkLossMonitor()
+        self._battery = BatteryMonitor()
+        self._disarm_timer = AutoDisarmTimer()
+        self._events: deque[tuple[int, str]] = deque(maxlen=MAX_QUEUED_EVENTS)
+        self._pilot.enter(self._mode, self._lp)
+
+    # --- helpers -------------------------------------------------------------------------
+    def _emit(self, severity: Severity, text: str) -> None:
+        self._events.append((int(severity), text))
+
+    def _offboard_fresh(self, now_s: float) -> bool:
+        return setpoint_is_fresh(now_s, self._offboard_time, self._lp.offboard_loss_s)
+
+    def _sticks_fresh(self, now_s: float) -> bool:
+        return setpoint_is_fresh(now_s, self._sticks.time_s, self._lp.rc_loss_s)
+
+    def _refresh_params(self) -> None:
+        if self.params.version != self._lp.version:
+            self._lp.refresh(self.params)
+
+    def _switch(self, mode: FlightMode, reason: str | None = None,
+                severity: Severity = Severity.INFO, *, takeoff_z: float = 0.0,
+                hold_point: tuple[float, float, float] | None = None) -> None:
+        """Enter ``mode`` now and queue its STATUSTEXT (``reason`` replaces the default)."""
+        self._mode = mode
+        self._pilot.enter(mode, self._lp, takeoff_z=takeoff_z, hold_point=hold_point)
+        self._emit(severity, reason or f"Mode: {mode.px4_name}")
+
+    def _in_air(self) -> bool:
+        return self._quad and not self._pilot.on_ground
+
+    def _failsafe_action(self, text: str, land: bool = True) -> None:
+        """Land a quad (hold if ``land`` is False), stop a rover; one CRITICAL STATUSTEXT."""
+        if self._quad and land:
+            if self._mode is not FlightMode.AUTO_LAND:
+                self._switch(FlightMode.AUTO_LAND, f"Failsafe: {text}, landing", Severity.CRITICAL)
+        elif self._mode is not FlightMode.AUTO_LOITER:
+            self._switch(FlightMode.AUTO_LOITER, f"Failsafe: {text}, holding", Severity.CRITICAL)
+
+    def _arming_refusal(self, now_s: float) -> tuple[CommandResult, str] | None:
+        """Why arming is refused now (without force), or None if the vehicle is ready."""
+        if not self._alive:
+            return _R.DENIED, "Arming denied: vehicle is dead"
+        if self._armed:
+            return None
+        if not self._pilot.on_ground:
+            return _R.DENIED, "Arming denied: not on the ground"
+        fraction = self._pilot.plant.battery.fraction
+        if fraction < self._lp.bat_low_thr:
+            return _R.DENIED, f"Arming denied: battery low ({fraction:.0%})"
+        if self._mode not in ARMABLE_MODES:
+            return _R.DENIED, f"Arming denied: not possible in {self._mode.px4_name}"
+        if self._mode is FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
+            return _R.TEMPORARILY_REJECTED, "Arming denied: no offboard setpoints"
+        if self._mode is FlightMode.MANUAL and not self._sticks_fresh(now_s):
+            return _R.TEMPORARILY_REJECTED, "Arming denied: no manual control"
+        return None
+
+    def _do_disarm(self, text: str, severity: Severity = Severity.INFO) -> None:
+        self._armed = False
+        self._emit(severity, text)
+        if self._mode in (FlightMode.AUTO_TAKEOFF, FlightMode.AUTO_LAND):
+            # Arming is refused in these modes: leave the vehicle ready for the next flight.
+            self._switch(FlightMode.AUTO_LOITER)
+
+    # --- commands (the endpoint's API) ---------------------------------------------------
+    def arm(self, now_s: float, force: bool = False) -> CommandResult:
+        self._now = now_s
+        self._refresh_params()
+        if self._armed:
+            return _R.ACCEPTED
+        refusal = self._arming_refusal(now_s)
+        if refusal is not None and (not force or not self._alive):
+            self._emit(Severity.CRITICAL, refusal[1])
+            return refusal[0]
+        self._armed = True
+        self._home = self._pilot.position_xyz()
+        self._disarm_timer.armed(now_s)
+        if self._mode is FlightMode.AUTO_LAND or self._mode is FlightMode.AUTO_TAKEOFF:
+            self._mode = FlightMode.AUTO_LOITER  # forced arming in a non-armable mode
+        self._pilot.enter(self._mode, self._lp)  # hold where the vehicle is now
+        self._emit(Severity.INFO, "Armed (forced)" if refusal is not None else "Armed")
+        return _R.ACCEPTED
+
+    def disarm(self, now_s: float, force: bool = False) -> CommandResult:
+        self._now = now_s
+        if not self._alive:
+            return _R.DENIED
+        if not self._armed:
+            return _R.ACCEPTED
+        if self._in_air():
+            if not force:
+                self._emit(Severity.CRITICAL, "Disarming denied: vehicle in the air")
+                return _R.TEMPORARILY_REJECTED
+            self._do_disarm("Flight termination: motors stopped", Severity.EMERGENCY)
+            return _R.ACCEPTED
+        self._do_disarm("Disarmed")
+        return _R.ACCEPTED
+
+    def takeoff(self, now_s: float, altitude_m: float | None) -> CommandResult:
+        """Climb to ``altitude_m`` above home (None or NaN: MIS_TAKEOFF_ALT), then hold."""
+        self._now = now_s
+        self._refresh_params()
+        if not self._alive:
+            return _R.DENIED
+        if not isinstance(self._pilot, QuadPilot):
+            self._emit(Severity.WARNING, "Takeoff not supported on a rover")
+            return _R.UNSUPPORTED
+        if altitude_m is None or math.isnan(altitude_m):
+            altitude_m = self._lp.takeoff_alt_m
+        target_z = self._home[2] + altitude_m
+        if not (math.isfinite(altitude_m) and altitude_m > 0.0):
+            self._emit(Severity.CRITICAL, f"Takeoff denied: altitude {altitude_m:g} m")
+            return _R.DENIED
+        if target_z > self._pilot.altitude_max_m:
+            self._emit(Severity.CRITICAL,
+                       f"Takeoff denied: above ceiling {self._pilot.altitude_max_m:g} m")
+            return _R.DENIED
+        if not self._armed:
+            self._emit(Severity.CRITICAL, "Takeoff denied: vehicle not armed")
+            return _R.DENIED
+        self._switch(FlightMode.AUTO_TAKEOFF, f"Takeoff to {altitude_m:.1f} m",
+                     takeoff_z=target_z)
+        return _R.ACCEPTED
+
+    def land(self, now_s: float) -> CommandResult:
+        """Quad: AUTO.LAND. Rover: stop and hold (AUTO.LOITER)."""
+        self._now = now_s
+        self._refresh_params()
+        if not self._alive:
+            return _R.DENIED
+        if not self._quad:
+            if self._mode is not FlightMode.AUTO_LOITER:
+                self._switch(FlightMode.AUTO_LOITER, "Land on a rover: stopping")
+            return _R.ACCEPTED
+        if not self._armed:
+            self._emit(Severity.CRITICAL, "Land denied: vehicle not armed")
+            return _R.DENIED
+        if self._mode is not FlightMode.AUTO_LAND:
+            self._switch(FlightMode.AUTO_LAND)
+        return _R.ACCEPTED
+
+    def set_mode(self, now_s: float, custom_mode: int) -> CommandResult:
+        """Switch to a PX4 ``custom_mode``; the snapshot shows the new mode at once."""
+        self._now = now_s
+        self._refresh_params()
+        if not self._alive:
+            return _R.DENIED
+        target = mode_from_custom_mode(custom_mode)
+        if target is None:
+            name = px4_mode_name(custom_mode) if 0 <= custom_mode <= 0xFFFFFFFF else "invalid"
+            self._emit(Severity.WARNING, f"Mode {name} not supported"[:50])
+            return _R.UNSUPPORTED
+        if target is self._mode:
+            return _R.ACCEPTED
+        if target is FlightMode.AUTO_TAKEOFF:
+            return self.takeoff(now_s, None) if self._quad else _R.UNSUPPORTED
+        result, reason = check_transition(
+            self.kind, target, armed=self._armed,
+            offboard_setpoints_fresh=self._offboard_fresh(now_s),
+            manual_input_fresh=self._sticks_fresh(now_s),
+        )
+        if result is not _R.ACCEPTED:
+            self._emit(Severity.WARNING if result is _R.UNSUPPORTED else Severity.CRITICAL,
+                       reason)
+            return result
+        self._switch(target)
+        return _R.ACCEPTED
+
+    def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None:
+        """Latest offboard setpoint (world ENU); followed only in OFFBOARD and while fresh."""
+        self._offboard_sp = setpoint
+        self._offboard_time = now_s
+
+    def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None:
+        """MANUAL_CONTROL sticks in [-1000, 1000] (clipped): x + forward, y + right,
+        z + climb (centred 0 = hold altitude, AR.Drone style), r + yaw right."""
+        def norm(v: int) -> float:
+            f = float(v) / 1000.0
+            return 0.0 if not math.isfinite(f) else (1.0 if f > 1.0 else (-1.0 if f < -1.0 else f))
+        self._sticks.update(now_s, norm(x), norm(y), norm(z), norm(r))
+
+    def on_gcs_heartbeat(self, now_s: float) -> None:
+        self._link.heartbeat(now_s)
+
+    def kill(self, now_s: float) -> None:
+        """The "vehicle dies" fault: motors off for good (a quad falls), ``alive`` False."""
+        self._now = now_s
+        if not self._alive:
+            return
+        self._alive = False
+        self._armed = False
+        self._emit(Severity.EMERGENCY, "Vehicle lost: power failure")
+
+    def inject_battery_fraction(self, fraction: float) -> None:
+        """Fault injection: force the state of charge to ``fraction`` in [0, 1]."""
+        self._pilot.plant.battery.set_fraction(fraction)
+
+    def drain_events(self) -> list[tuple[int, str]]:
+        """Queued (MAV_SEVERITY, text) STATUSTEXT events, oldest first; the queue is emptied."""
+        events = list(self._events)
+        self._events.clear()
+        return events
+
+    # --- the step ------------------------------------------------------------------------
+    def step(self, now_s: float, dt: float) -> None:
+        """Advance by ``dt`` s of sim time, ending at ``now_s``: failsafes, control, physics."""
+        self._now = now_s
+        if self.params.version != self._lp.version:
+            self._lp.refresh(self.params)
+        lp = self._lp
+        pilot = self._pilot
+        if self._alive:
+            self._check_failsafes(now_s)
+        mode = self._mode
+        sticks = self._sticks if self._sticks_fresh(now_s) else CENTRED
+        offboard = self._offboard_sp if self._offboard_fresh(now_s) else None
+        pilot.fly(mode, dt, self._armed, offboard, sticks, lp)  # control from the last sense
+        pilot.sense()  # the estimate at now_s: what telemetry and the next step use
+        if not self._armed:
+            return
+        if mode is FlightMode.AUTO_TAKEOFF and isinstance(pilot, QuadPilot) \
+                and pilot.takeoff_done():
+            self._switch(FlightMode.AUTO_LOITER, "Takeoff complete: holding",
+                         hold_point=pilot.takeoff_point)
+        if self._quad:
+            reason = self._disarm_timer.update(now_s, pilot.on_ground, lp.disarm_land_s,
+                                               lp.disarm_preflight_s)
+            if reason is DisarmReason.LANDED:
+                self._do_disarm("Auto-disarmed after landing")
+            elif reason is DisarmReason.PREFLIGHT:
+                self._do_disarm("Auto-disarmed: no takeoff")
+
+    def _check_failsafes(self, now_s: float) -> None:
+        lp = self._lp
+        mode = self._mode
+        if mode is FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
+            self._switch(FlightMode.AUTO_LOITER, "Failsafe: offboard lost, holding",
+                         Severity.WARNING)
+        elif mode is FlightMode.MANUAL and self._armed and not self._sticks_fresh(now_s):
+            self._switch(FlightMode.AUTO_LOITER, "Failsafe: manual control lost, holding",
+                         Severity.WARNING)
+        if self._link.check(now_s, lp.dl_loss_s):
+            if not self._armed or lp.dll_action == DLL_ACT_DISABLED:
+                self._emit(Severity.WARNING, "GCS link lost")
+            else:
+                self._failsafe_action("GCS link lost", land=lp.dll_action != DLL_ACT_HOLD)
+        elif self._link.take_regained():
+            self._emit(Severity.INFO, "GCS link regained")
+        fraction = self._pilot.plant.battery.fraction
+        level = self._battery.check(fraction, lp.bat_low_thr, lp.bat_crit_thr)
+        if level is BatteryLevel.LOW:
+            self._emit(Severity.WARNING, f"Low battery: {fraction:.0%} remaining")
+        elif level is BatteryLevel.CRITICAL:
+            if self._armed:
+                self._failsafe_action(f"battery critical ({fraction:.0%})")
+            else:
+                self._emit(Severity.CRITICAL, f"Battery critical: {fraction:.0%} remaining")
+
+    # --- telemetry -----------------------------------------------------------------------
+    def _landed_state(self) -> LandedState:
+        if not self._quad:
+            return LandedState.ON_GROUND
+        on_ground = self._pilot.on_ground
+        if self._armed and self._mode is FlightMode.AUTO_TAKEOFF:
+            return LandedState.TAKEOFF
+        if on_ground:
+            return LandedState.ON_GROUND
+        if self._armed and self._mode is FlightMode.AUTO_LAND:
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    @property
+    def mode(self) -> FlightMode:
+        return self._mode
+
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    def snapshot(self) -> VehicleSnapshot:
+        """The state telemetry reports (the measurement of the last step; no new noise drawn)."""
+        st = self._pilot.state
+        px, py, pz = st.position.tolist()
+        vx, vy, vz = st.velocity.tolist()
+        battery = self._pilot.plant.battery
+        if isinstance(self._pilot, QuadPilot):
+            q = self._pilot.state
+            roll, pitch, yaw = q.roll, q.pitch, q.yaw
+            roll_rate, pitch_rate, yaw_rate = q.roll_rate, q.pitch_rate, q.yaw_rate
+        else:
+            r = self._pilot.state
+            roll = pitch = roll_rate = pitch_rate = 0.0
+            yaw, yaw_rate = r.heading, r.yaw_rate
+        return VehicleSnapshot(
+            time_boot_s=self._now,
+            kind=self.kind,
+            armed=self._armed,
+            custom_mode=self._mode.custom_mode,
+            mode_name=self._mode.px4_name,
+            landed_state=self._landed_state(),
+            position=(px, py, pz),
+            velocity=(vx, vy, vz),
+            roll=roll,
+            pitch=pitch,
+            yaw=yaw,
+            roll_rate=roll_rate,
+            pitch_rate=pitch_rate,
+            yaw_rate=yaw_rate,
+            battery_fraction=battery.fraction,
+            battery_voltage_v=battery.voltage_v,
+            battery_current_a=battery.current_a,
+            home_position=self._home,
+            ready_to_arm=not self._armed and self._arming_refusal(self._now) is None,
+            alive=self._alive,
+        )
