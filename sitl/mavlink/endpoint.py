@@ -16,7 +16,6 @@ falls silent and deaf for the rest of the run.
 from __future__ import annotations
 
 import asyncio
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -33,7 +32,15 @@ from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
 from sitl.mavlink.signing import configure_signing, message_is_authorised
 from sitl.mavlink.telemetry import BUILDERS, IntervalScheduler, TelemetryContext
-from sitl.mavlink.transport import Address, PeerTable, UdpTransport, new_codec, open_udp
+from sitl.mavlink.transport import (
+    Address,
+    PeerTable,
+    UdpTransport,
+    drop_partial_frame,
+    new_codec,
+    open_udp,
+    starts_with_complete_frame,
+)
 
 COMPID_AUTOPILOT = 1
 MAV_TYPE_GCS = 6
@@ -49,7 +56,7 @@ class EmulatedVehicle(commands.VehicleCommands, Protocol):
 
     def snapshot(self) -> VehicleSnapshot: ...
     def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
-    def on_manual_control(self, now_s: float, x: float, y: float, z: float, r: float) -> None: ...
+    def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None: ...
     def on_gcs_heartbeat(self, now_s: float) -> None: ...
     def kill(self, now_s: float) -> None: ...
     def drain_events(self) -> list[tuple[int, str]]: ...
@@ -255,6 +262,8 @@ class VehicleEndpoint:
         parser = self._peers.parser_for(addr)
         if len(self._peers) != known or addr not in self._destinations:
             self._refresh_destinations()
+        if parser.buf_len() and starts_with_complete_frame(data) and drop_partial_frame(parser):
+            self.counters.bad_data += 1  # a truncated frame from an earlier datagram
         try:
             msgs = parser.parse_buffer(data)
         except Exception:  # robust_parsing should prevent this; never let input kill us
@@ -400,9 +409,8 @@ class VehicleEndpoint:
         self.vehicle.on_offboard_setpoint(self._now(), setpoint)
 
     def _on_manual_control(self, msg: Any) -> None:
-        axes = (msg.x, msg.y, msg.z, msg.r)
-        if any(not math.isfinite(a) or abs(a) > MANUAL_CONTROL_LIMIT for a in axes):
+        x, y, z, r = (int(msg.x), int(msg.y), int(msg.z), int(msg.r))  # int16 on the wire
+        if any(abs(a) > MANUAL_CONTROL_LIMIT for a in (x, y, z, r)):
             self.counters.bad_manual_control += 1
             return
-        x, y, z, r = axes
         self.vehicle.on_manual_control(self._now(), x, y, z, r)

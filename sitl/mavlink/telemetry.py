@@ -97,11 +97,12 @@ def sys_status(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
 
 
 def attitude(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
-    # Body FLU (ENU world) -> body FRD (NED world): roll keeps its sign, pitch and yaw flip
-    # (nose-up is positive pitch in FRD) and yaw is re-referenced to north.
+    # The snapshot's roll and pitch already use the aerospace (FRD body) convention: right wing
+    # down = positive roll, nose up = positive pitch. Only yaw changes reference: ENU 0 = east
+    # counter-clockwise -> NED 0 = north clockwise (so the yaw rate flips sign).
     return common.MAVLink_attitude_message(
-        _ms(s.time_boot_s), s.roll, -s.pitch, yaw_enu_to_ned(s.yaw),
-        s.roll_rate, -s.pitch_rate, -s.yaw_rate,
+        _ms(s.time_boot_s), s.roll, s.pitch, yaw_enu_to_ned(s.yaw),
+        s.roll_rate, s.pitch_rate, -s.yaw_rate,
     )
 
 
@@ -114,11 +115,14 @@ def local_position_ned(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
 def _geo(position: tuple[float, float, float], ctx: TelemetryContext) -> tuple[int, int, int]:
     lat, lon, alt = enu_to_geodetic(position, ctx.origin_lat_deg, ctx.origin_lon_deg,
                                     ctx.origin_alt_m)
-    return round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0)
+    # Clamped: a diverged or NaN state must still produce a valid frame, never an exception.
+    return (_clamp_int(lat * 1e7, -900_000_000, 900_000_000),
+            _clamp_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
+            _clamp_int(alt * 1000.0, -(2**31), 2**31 - 1))
 
 
 def _heading_cdeg(yaw_enu: float) -> int:
-    return round(math.degrees(yaw_enu_to_ned(yaw_enu)) * 100.0) % 36000
+    return _clamp_int(math.degrees(yaw_enu_to_ned(yaw_enu)) * 100.0, -36000, 36000) % 36000
 
 
 def global_position_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
@@ -135,7 +139,8 @@ def global_position_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
 def gps_raw_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
     lat, lon, alt = _geo(s.position, ctx)
     ground_speed = math.hypot(s.velocity[0], s.velocity[1])
-    cog = (round(math.degrees(math.atan2(s.velocity[0], s.velocity[1])) * 100.0) % 36000
+    cog = (_clamp_int(math.degrees(math.atan2(s.velocity[0], s.velocity[1])) * 100.0,
+                      -36000, 36000) % 36000
            if ground_speed > 0.2 else 65535)
     return common.MAVLink_gps_raw_int_message(
         ctx.unix_usec(s.time_boot_s), 3, lat, lon, alt, 70, 100,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import asyncio
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 from pymavlink.dialects.v20 import common
 
@@ -33,6 +33,48 @@ def new_codec(sysid: int, compid: int) -> Any:
     mav = common.MAVLink(_NullFile(), sysid, compid)
     mav.robust_parsing = True
     return mav
+
+
+def starts_with_complete_frame(data: bytes) -> bool:
+    """True if `data` begins with a whole MAVLink frame whose CRC checks out.
+
+    Used to recover from a truncated frame left over from a previous datagram: pymavlink keeps
+    waiting for its declared length and would swallow (and then CRC-reject) the next, valid
+    frame. A datagram that starts with a verifiable frame cannot be the tail of that one.
+    """
+    if len(data) < 8:
+        return False
+    magic = data[0]
+    if magic == common.PROTOCOL_MARKER_V2:
+        header_len = common.HEADER_LEN_V2
+        if len(data) < header_len:
+            return False
+        signed = bool(data[2] & common.MAVLINK_IFLAG_SIGNED)
+        msg_id = data[7] | (data[8] << 8) | (data[9] << 16)
+        frame_len = header_len + data[1] + 2 + (common.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
+        crc_end = header_len + data[1]
+    elif magic == common.PROTOCOL_MARKER_V1:
+        header_len = common.HEADER_LEN_V1
+        msg_id = data[5]
+        frame_len = header_len + data[1] + 2
+        crc_end = header_len + data[1]
+    else:
+        return False
+    msg_type = common.mavlink_map.get(msg_id)
+    if msg_type is None or len(data) < frame_len:
+        return False
+    crc = common.x25crc(bytearray(data[1:crc_end]) + bytes([msg_type.crc_extra]))
+    return bool(crc.crc == (data[crc_end] | (data[crc_end + 1] << 8)))
+
+
+def drop_partial_frame(parser: Any) -> bool:
+    """Discard a partial frame buffered in a pymavlink parser; True if there was one."""
+    if parser.buf_len() == 0:
+        return False
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = common.HEADER_LEN_V1 + 2
+    return True
 
 
 class PeerTable:
@@ -71,8 +113,8 @@ class UdpTransport(asyncio.DatagramProtocol):
         self.closed = asyncio.Event()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.DatagramTransport)  # asyncio guarantees it
-        self._transport = transport
+        # create_datagram_endpoint always hands a datagram transport here.
+        self._transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         self._on_datagram(data, (addr[0], addr[1]))

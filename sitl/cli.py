@@ -1,0 +1,171 @@
+"""`nsf-sitl`: run a set of emulated vehicles until SIGINT/SIGTERM (or --duration).
+
+Examples::
+
+    nsf-sitl configs/vehicles/set_3quad.toml
+    nsf-sitl --vehicles quad,quad,rover:fast_rover --speedup 5 --seed 7
+    nsf-sitl set_2quad_1rover --loss 0.05 --latency-ms 20 --kill 2@30
+
+A bare set name is looked up in configs/vehicles/ (with or without `set_` and `.toml`).
+Command-line fault options apply to every vehicle and override the file's faults. Exit codes:
+0 clean stop, 2 bad configuration or arguments (message on stderr), 1 could not bind a port.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from sitl.config import (
+    ConfigError,
+    VehicleSetConfig,
+    load_vehicle_set,
+    parse_vehicles_spec,
+    validate_vehicle_set,
+)
+from sitl.profiles import ProfileError
+from sitl.runner import Simulation
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "vehicles"
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    def error(self, message: str) -> Any:  # argparse exits 2 already; keep its message short
+        self.exit(2, f"nsf-sitl: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _ArgumentParser(prog="nsf-sitl", description="Emulated PX4-like MAVLink vehicles.")
+    p.add_argument("config", nargs="?", help="vehicle-set TOML file or set name")
+    p.add_argument("--vehicles", help="e.g. quad,quad,rover or quad:ardrone2,rover:fast_rover")
+    p.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
+    p.add_argument("--seed", type=int, default=0, help="seed of noise and faults")
+    p.add_argument("--base-bind-port", type=int, help="vehicle i binds this + i (14580)")
+    p.add_argument("--base-remote-port", type=int, help="vehicle i sends to this + i (14540)")
+    p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    f = p.add_argument_group("faults (all vehicles, both directions unless stated)")
+    f.add_argument("--loss", type=float, help="packet loss probability [0, 1]")
+    f.add_argument("--latency-ms", type=float, help="one-way latency, ms of sim time")
+    f.add_argument("--jitter-ms", type=float, help="extra uniform random delay, ms of sim time")
+    f.add_argument("--duplicate", type=float, help="duplication probability [0, 1]")
+    f.add_argument("--reorder", type=float, help="reordering probability [0, 1]")
+    f.add_argument("--outage", action="append", default=[], metavar="START:END",
+                   help="link outage window in sim seconds (repeatable)")
+    f.add_argument("--kill", action="append", default=[], metavar="INDEX@TIME",
+                   help="vehicle INDEX (0-based) dies at sim TIME s (repeatable)")
+    return p
+
+
+def _resolve_config_path(name: str) -> Path:
+    path = Path(name)
+    if path.exists() or path.suffix == ".toml" or "/" in name:
+        return path
+    for candidate in (f"{name}.toml", f"set_{name}.toml"):
+        if (CONFIG_DIR / candidate).exists():
+            return CONFIG_DIR / candidate
+    return path
+
+
+def _parse_window(text: str, option: str) -> tuple[float, float]:
+    start, sep, end = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(start), float(end)
+    except ValueError:
+        raise ConfigError(f"{option} {text!r}: expected START:END in sim seconds") from None
+
+
+def build_config(args: argparse.Namespace) -> VehicleSetConfig:
+    """The vehicle set the arguments describe; ConfigError on any problem."""
+    if (args.config is None) == (args.vehicles is None):
+        raise ConfigError("give either a vehicle-set file or --vehicles (exactly one)")
+    if args.config is not None:
+        path = _resolve_config_path(args.config)
+        data = load_vehicle_set(path).model_dump()
+        source = str(path)
+    else:
+        data = {"vehicles": parse_vehicles_spec(args.vehicles)}
+        source = "--vehicles"
+    for key in ("base_bind_port", "base_remote_port"):
+        if getattr(args, key) is not None:
+            data[key] = getattr(args, key)
+    link: dict[str, Any] = {}
+    for opt, key, scale in (("loss", "loss_rate", 1.0), ("latency_ms", "latency_s", 1e-3),
+                            ("jitter_ms", "jitter_s", 1e-3), ("duplicate", "duplicate_rate", 1.0),
+                            ("reorder", "reorder_rate", 1.0)):
+        if getattr(args, opt) is not None:
+            link[key] = getattr(args, opt) * scale
+    if args.outage:
+        link["outages_s"] = [_parse_window(w, "--outage") for w in args.outage]
+    deaths: dict[int, float] = {}
+    for item in args.kill:
+        idx, sep, when = item.partition("@")
+        try:
+            if not sep:
+                raise ValueError
+            deaths[int(idx)] = float(when)
+        except ValueError:
+            raise ConfigError(f"--kill {item!r}: expected INDEX@TIME, e.g. 1@30") from None
+    n = len(data["vehicles"])
+    for idx in deaths:
+        if not 0 <= idx < n:
+            raise ConfigError(f"--kill {idx}: vehicle index must be in 0..{n - 1}")
+    for i, vehicle in enumerate(data["vehicles"]):
+        faults = dict(vehicle.get("faults") or {})
+        for direction in ("uplink", "downlink"):
+            faults[direction] = {**dict(faults.get(direction) or {}), **link}
+        if i in deaths:
+            faults["death_time_s"] = deaths[i]
+        vehicle["faults"] = faults
+    return validate_vehicle_set(data, source)
+
+
+async def _serve(sim: Simulation, duration_s: float | None) -> int:
+    try:
+        await sim.open()
+    except OSError as err:
+        print(f"nsf-sitl: cannot bind UDP port: {err}", file=sys.stderr)
+        return 1
+    for ports in sim.vehicles:
+        print(ports.describe(), flush=True)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    if duration_s is not None:
+        loop.call_later(duration_s, stop.set)
+    try:
+        await sim.run(stop)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+        sim.close()
+    print(f"nsf-sitl: stopped at sim time {sim.sim_time():.3f} s "
+          f"({sim.stats.steps} steps, {sim.stats.behind_ticks} behind)", flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if not (0.0 < args.speedup <= 1000.0):
+            raise ConfigError(f"--speedup {args.speedup}: must be in (0, 1000]")
+        if args.duration is not None and not args.duration > 0.0:
+            raise ConfigError(f"--duration {args.duration}: must be > 0 s")
+        config = build_config(args)
+        # Construction builds every autopilot: bad profiles or parameter overrides fail here.
+        sim = Simulation(config, speedup=args.speedup, seed=args.seed)
+    except (ConfigError, ProfileError, ValueError) as err:  # ParamError is a ValueError
+        print(f"nsf-sitl: {err}", file=sys.stderr)
+        return 2
+    return asyncio.run(_serve(sim, args.duration))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

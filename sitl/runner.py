@@ -1,0 +1,180 @@
+"""Runs a set of emulated vehicles in one asyncio loop.
+
+Physics advances in fixed steps (`physics_dt_s`, 5 ms of sim time by default, i.e. 200 Hz) to
+catch up with the sim clock; after every step each endpoint sends the telemetry that became due
+at that step's sim time, so stream rates and time stamps are exact in sim time at any speed-up.
+If a catch-up takes more than `MAX_CATCHUP_WALL_S` of wall time the loop yields to the network
+anyway and counts a "behind" tick; no step is ever skipped or stretched (no drift of the
+physics), the lag is reported in `PhysicsStats` and made up as soon as the CPU allows.
+
+In-process API::
+
+    async with run_vehicles(config, speedup=10, seed=1) as sim:
+        sim.vehicles[0].bind_port  # where to send to vehicle 1
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.autopilot.vehicle import Autopilot
+from sitl.clock import SimClock
+from sitl.config import VehicleSetConfig
+from sitl.faults import derive_seed
+from sitl.mavlink.endpoint import VehicleEndpoint
+from sitl.mavlink.telemetry import TelemetryContext, default_rates
+from sitl.profiles import load_profile
+
+MAX_CATCHUP_WALL_S = 0.02
+MIN_SLEEP_WALL_S = 0.0005
+
+
+@dataclass(frozen=True)
+class VehiclePorts:
+    """Where vehicle `index` (sysid index+1) listens and where it sends by default."""
+
+    index: int
+    sysid: int
+    kind: str
+    profile: str
+    host: str
+    bind_port: int
+    remote_port: int
+
+    def describe(self) -> str:
+        return (f"vehicle {self.index} sysid {self.sysid} {self.kind}/{self.profile}: "
+                f"listening udp://{self.host}:{self.bind_port}, "
+                f"sending to udp://{self.host}:{self.remote_port}")
+
+
+@dataclass
+class PhysicsStats:
+    """Physics-loop statistics (the benchmark reads them)."""
+
+    steps: int = 0
+    ticks: int = 0
+    behind_ticks: int = 0
+    max_lag_s: float = 0.0
+    busy_wall_s: float = 0.0
+
+    @property
+    def lag_free(self) -> bool:
+        return self.behind_ticks == 0
+
+
+class Simulation:
+    """A started set of vehicles; see `run_vehicles`."""
+
+    def __init__(self, config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0) -> None:
+        self.config = config
+        self.clock = SimClock(speedup)
+        self.stats = PhysicsStats()
+        self._t = 0.0
+        self._dt = config.physics_dt_s
+        self.vehicles: list[VehiclePorts] = []
+        self.autopilots: list[Autopilot] = []
+        self.endpoints: list[VehicleEndpoint] = []
+        rates = default_rates(**config.telemetry.model_dump())
+        origin = config.origin
+        for i, v in enumerate(config.vehicles):
+            sysid = i + 1
+            params = load_profile(v.profile_name, {})
+            autopilot = Autopilot(
+                v.kind, params, position=v.position_enu_m, yaw=v.yaw_rad,
+                rng=np.random.default_rng(derive_seed(seed, i, "vehicle")),
+                param_overrides={"SYSID_THISMAV": float(sysid), **v.params},
+            )
+            ctx = TelemetryContext(sysid, origin.lat_deg, origin.lon_deg, origin.alt_m,
+                                   self.clock.unix_usec)
+            endpoint = VehicleEndpoint(
+                autopilot, sysid=sysid, clock=self.clock, sim_now=self.sim_time, ctx=ctx,
+                rates_hz=rates, faults=v.faults.to_spec(),
+                fault_seed=derive_seed(seed, i, "faults"), signing_key=v.signing_key,
+            )
+            self.autopilots.append(autopilot)
+            self.endpoints.append(endpoint)
+            self.vehicles.append(VehiclePorts(
+                i, sysid, v.kind, v.profile_name, config.host,
+                config.base_bind_port + i, config.base_remote_port + i,
+            ))
+
+    def sim_time(self) -> float:
+        """Sim time the physics has reached (s); every event is stamped with it."""
+        return self._t
+
+    async def open(self) -> None:
+        try:
+            for ports, endpoint in zip(self.vehicles, self.endpoints, strict=True):
+                await endpoint.open(ports.host, ports.bind_port, ports.remote_port)
+        except OSError:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for endpoint in self.endpoints:
+            endpoint.close()
+
+    def step_once(self) -> None:
+        """One physics step of every vehicle, then due telemetry."""
+        t_next = self._t + self._dt
+        dt = self._dt
+        for autopilot in self.autopilots:
+            autopilot.step(t_next, dt)
+        self._t = t_next
+        for endpoint in self.endpoints:
+            endpoint.on_step(t_next)
+        self.stats.steps += 1
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Step physics until `stop` is set."""
+        clock, dt, stats = self.clock, self._dt, self.stats
+        while not stop.is_set():
+            tick_start = time.monotonic()
+            deadline = tick_start + MAX_CATCHUP_WALL_S
+            while self._t + dt <= clock.now():
+                self.step_once()
+                if time.monotonic() > deadline:
+                    stats.behind_ticks += 1
+                    break
+            stats.ticks += 1
+            stats.busy_wall_s += time.monotonic() - tick_start
+            lag = clock.now() - self._t
+            if lag > stats.max_lag_s and stats.ticks > 1:
+                stats.max_lag_s = lag
+            sleep_s = max(MIN_SLEEP_WALL_S, clock.wall_until(self._t + dt))
+            # A plain sleep (not wait_for on the event): it is cheap at thousands of ticks per
+            # second, and `stop` is seen within one physics step of wall time.
+            await asyncio.sleep(sleep_s)
+
+
+@contextlib.asynccontextmanager
+async def run_vehicles(
+    config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0
+) -> AsyncIterator[Simulation]:
+    """Open every vehicle's socket, run the physics loop in the background, and stop and close
+    everything on exit (also on error or cancellation). Errors of the body propagate as they
+    are (not wrapped in an ExceptionGroup); an error of the physics loop is raised on exit."""
+    sim = Simulation(config, speedup=speedup, seed=seed)
+    await sim.open()
+    stop = asyncio.Event()
+    physics = asyncio.create_task(sim.run(stop), name="sitl-physics")
+    try:
+        yield sim
+    finally:
+        stop.set()
+        try:
+            # The loop sees `stop` within one sleep (<= one physics step of wall time).
+            async with asyncio.timeout(5.0):
+                await asyncio.shield(physics)
+        except TimeoutError:
+            physics.cancel()
+        finally:
+            sim.close()
+        if physics.done() and not physics.cancelled() and physics.exception() is not None:
+            raise physics.exception()  # type: ignore[misc]
