@@ -81,7 +81,7 @@ def execute(
     p1, p2, p3, _p4, _p5, _p6, p7 = req.params
     cmd = req.command
     if cmd == common.MAV_CMD_COMPONENT_ARM_DISARM:
-        if not _finite(p1, p2) or p1 not in (0.0, 1.0):
+        if p1 not in (0.0, 1.0):  # NaN fails too; p2 may be NaN ("unused"), as MAVSDK sends
             return CommandOutcome(MAV_RESULT_DENIED)
         force = p2 == ARM_FORCE_MAGIC
         r = vehicle.arm(now_s, force) if p1 == 1.0 else vehicle.disarm(now_s, force)
