@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final, Literal
+from typing import Final, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -87,9 +87,12 @@ class DegeneracyGuard:
             raise ValueError("fallback slope and saturation must be > 0")
 
 
-@dataclass(frozen=True)
-class ControllerOutput:
-    """One control step's result; world frame, z up, SI units."""
+class ControllerOutput(NamedTuple):
+    """One control step's result; world frame, z up, SI units.
+
+    A NamedTuple rather than a frozen dataclass: it is built at every control step of every
+    formation, and a frozen dataclass's per-field ``object.__setattr__`` costs several us.
+    """
 
     velocity: NDArray[np.float64]  # (3, 3) commanded robot velocities; z = 0 for ground robots
     position_ref: NDArray[np.float64]  # (3, 3) integrated position reference x_d
@@ -97,7 +100,9 @@ class ControllerOutput:
     error: NDArray[np.float64]  # (9,) q_ref - q, orientation angles wrapped to (-pi, pi]
     mode: Mode
     task_scales: tuple[float, ...]  # speed-limit scale applied to each task's contribution
-    min_singular_value: float  # of the highest-priority task's Jacobian (0 in fallback)
+    #: Of the highest-priority task's Jacobian: exact when damping engaged, otherwise a lower
+    #: bound that is at least the damping threshold (0 in fallback, nan if never computed).
+    min_singular_value: float
 
     def velocity_for(self, robot: int, ground: bool) -> NDArray[np.float64]:
         """Robot ``robot``'s velocity reference: 3 values, or 2 (x, y) for a ground vehicle."""
@@ -106,7 +111,7 @@ class ControllerOutput:
 
 
 def _finite_vector9(values: ArrayLike, what: str) -> NDArray[np.float64]:
-    arr = np.asarray(values, dtype=float)
+    arr = values if type(values) is np.ndarray else np.asarray(values, dtype=float)
     if arr.shape != (9,):
         raise ValueError(f"{what} must have shape (9,), got {arr.shape}")
     if not math.isfinite(float(arr.sum())):
@@ -140,6 +145,7 @@ class FormationController:
         max_climb_m_s: ArrayLike = math.inf,
         damping: Damping | None = None,
         guard: DegeneracyGuard | None = None,
+        fast_path: bool = True,
     ) -> None:
         self.tasks: list[PriorityTask] = list(default_tasks() if tasks is None else tasks)
         if not self.tasks:
@@ -159,8 +165,34 @@ class FormationController:
         #: None when every column is active (no ground robot): skips a fancy-index per task.
         self._active = None if len(self._active_list) == 9 else self.columns
         self._pinv_cache: dict[int, NDArray[np.float64]] = {}
+        pair = self._decoupled_pair() if fast_path else None
+        self._decoupled = pair is not None
+        if pair is not None:
+            by_row = sorted(pair, key=lambda t: t.rows[0])
+            self._saturation_q = np.concatenate([t.saturation for t in by_row])
+            self._gain_q = np.concatenate([t.slope / t.saturation for t in by_row])
+            self._centroid_first = pair[0].rows[0] == 0
+        eps = self.damping.threshold
+        # trace((J1 J1^T)^-1) <= 1 / eps^2 proves sigma_min(J1) >= eps (no damping needed).
+        self._trace_limit = 1.0 / (eps * eps) if eps > 0.0 else math.inf
         self._position_ref: NDArray[np.float64] | None = None
         self._mode: Mode = "nullspace"
+
+    def _decoupled_pair(self) -> list[Task] | None:
+        """The tasks if they are the paper's two (either order) on three aerial robots.
+
+        Then eq. (22) is exactly xdot_d = J^-1 r: the centroid rows of J span the translations,
+        shape and orientation are translation-invariant, so the two tasks' row spaces are
+        orthogonal complements; the columns of J^-1 for each task are that task's
+        pseudo-inverse and already lie in the other's null space. One 9 x 9 inverse replaces
+        two pseudo-inverses and the projection (the controller's hot path).
+        """
+        tasks = [t for t in self.tasks if isinstance(t, Task)]
+        if len(tasks) != 2 or len(self.tasks) != 2 or any(self.ground):
+            return None
+        rows = [set(t.rows) for t in tasks]
+        centroid, rest = set(range(3)), set(range(3, 9))
+        return tasks if rows in ([centroid, rest], [rest, centroid]) else None
 
     # -- state ------------------------------------------------------------------------------
     def reset(self, x0: ArrayLike) -> None:
@@ -213,6 +245,11 @@ class FormationController:
             velocity = self._joint_fallback(xa, qr, qrd)
             return ControllerOutput(velocity, xa, q, error, self._mode, (), 0.0)
 
+        if self._decoupled:
+            fast = self._decoupled_command(jac, error, qrd)
+            if fast is not None:
+                return ControllerOutput(fast[0], xa, q, error, "nullspace", fast[1], fast[2])
+
         cols = self._active
         v: NDArray[np.float64] | None = None
         prev: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -248,6 +285,29 @@ class FormationController:
         return ControllerOutput(
             v.reshape(3, 3), xa, q, error, "nullspace", tuple(scales), min_sigma
         )
+
+    def _decoupled_command(
+        self, jac: NDArray[np.float64], error: NDArray[np.float64], qrd: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], tuple[float, float], float] | None:
+        """Eq. (22) as J^-1 r (see ``_decoupled_pair``); None near a singularity."""
+        try:
+            jac_inv = np.linalg.inv(jac)
+        except np.linalg.LinAlgError:
+            return None
+        shape_cols = jac_inv[:, 3:]
+        trace = float(np.einsum("ij,ij->", shape_cols, shape_cols))  # trace((J1 J1^T)^-1)
+        if not 0.0 < trace <= self._trace_limit:
+            return None  # damping may be needed: take the general path
+        # Both tasks' rates r = qdot_d + L tanh(k L^-1 e) at once, in q order.
+        rate = qrd + self._saturation_q * np.tanh(self._gain_q * error)
+        centroid = jac_inv[:, :3] @ rate[:3]
+        shape = shape_cols @ rate[3:]
+        contributions = (centroid, shape) if self._centroid_first else (shape, centroid)
+        first_scale = self._max_feasible_scale(None, contributions[0])
+        v = first_scale * contributions[0]
+        second_scale = self._max_feasible_scale(v, contributions[1])
+        v = v + second_scale * contributions[1]
+        return v.reshape(3, 3), (first_scale, second_scale), math.sqrt(1.0 / trace)
 
     def _pinv(
         self, index: int, task: PriorityTask, jac_i: NDArray[np.float64]

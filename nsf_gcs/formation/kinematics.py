@@ -141,26 +141,9 @@ class _Frame:
         inv_a = 1.0 / max(self.a_norm, _TINY)
         inv_b = 1.0 / max(self.b_norm, _TINY)
 
-        def through_ex(g: Vec3) -> Vec3:
-            # g . de_x = h . da with h = (I - e_x e_x^T) g / |a|; da/dR = (2/3, -1/3, -1/3) I
-            s = _dot(ex, g)
-            return ((g[0] - ex[0] * s) * inv_a, (g[1] - ex[1] * s) * inv_a,
-                    (g[2] - ex[2] * s) * inv_a)
-
-        def through_ez(g: Vec3) -> tuple[Vec3, Vec3, Vec3]:
-            # g . de_z = k . db, k = (I - e_z e_z^T) g / |b|, db = du x v + u x dv
-            s = _dot(ez, g)
-            k = ((g[0] - ez[0] * s) * inv_b, (g[1] - ez[1] * s) * inv_b,
-                 (g[2] - ez[2] * s) * inv_b)
-            on_r2 = _cross(v, k)
-            on_r3 = _cross(k, u)
-            on_r1 = (-on_r2[0] - on_r3[0], -on_r2[1] - on_r3[1], -on_r2[2] - on_r3[2])
-            return on_r1, on_r2, on_r3
-
-        def row_from_ex(h: Vec3) -> list[float]:
-            t, m = _TWO_THIRDS, -_THIRD
-            return [t * h[0], t * h[1], t * h[2], m * h[0], m * h[1], m * h[2],
-                    m * h[0], m * h[1], m * h[2]]
+        t3, m3 = _TWO_THIRDS, -_THIRD
+        ex0, ex1, ex2 = ex
+        ez0, ez1, ez2 = ez
 
         # shape: distances and the angle at R1 (d beta/du = -(n x u_hat)/|u|, n = e_z)
         uh = _scale(u, inv_d1)
@@ -172,17 +155,35 @@ class _Frame:
         row_beta = [-gb_u[0] - gb_v[0], -gb_u[1] - gb_v[1], -gb_u[2] - gb_v[2],
                     gb_u[0], gb_u[1], gb_u[2], gb_v[0], gb_v[1], gb_v[2]]
 
-        # orientation: psi = atan2(ex_y, ex_x), theta = -asin(ex_z), phi = atan2(ey_z, ez_z)
-        c2 = max(ex[0] * ex[0] + ex[1] * ex[1], _TINY)  # cos^2(theta)
-        c = math.sqrt(c2)
-        row_psi = row_from_ex(through_ex((-ex[1] / c2, ex[0] / c2, 0.0)))
-        row_theta = row_from_ex(through_ex((0.0, 0.0, -1.0 / c)))
-        s2 = max(ey[2] * ey[2] + ez[2] * ez[2], _TINY)  # also cos^2(theta)
-        # d ey_z = de_z . (e_x x z) + de_x . (z x e_z);  d phi = (ez_z d ey_z - ey_z d ez_z) / s2
-        phi_x = row_from_ex(through_ex((-ez[2] * ez[1] / s2, ez[2] * ez[0] / s2, 0.0)))
-        z1, z2, z3 = through_ez((ez[2] * ex[1] / s2, -ez[2] * ex[0] / s2, -ey[2] / s2))
+        # orientation: psi = atan2(ex_y, ex_x), theta = -asin(ex_z), phi = atan2(ey_z, ez_z).
+        # Each angle depends on e_x through a gradient g: g . de_x = h . da, where
+        # h = (I - e_x e_x^T) g / |a| and da/dR = (2/3, -1/3, -1/3) I; phi also depends on e_z:
+        # g . de_z = k . db, k = (I - e_z e_z^T) g / |b|, db = du x v + u x dv. Written out with
+        # plain floats: this is the hot path, and helper calls cost more than the arithmetic.
+        c2 = max(ex0 * ex0 + ex1 * ex1, _TINY)  # cos^2(theta)
+        s2 = max(ey[2] * ey[2] + ez2 * ez2, _TINY)  # also cos^2(theta)
+        rows = []
+        for g0, g1, g2 in (
+            (-ex1 / c2, ex0 / c2, 0.0),  # psi
+            (0.0, 0.0, -1.0 / math.sqrt(c2)),  # theta
+            (-ez2 * ez1 / s2, ez2 * ez0 / s2, 0.0),  # phi through e_x (z x e_z term)
+        ):
+            proj = ex0 * g0 + ex1 * g1 + ex2 * g2
+            h0 = (g0 - ex0 * proj) * inv_a
+            h1 = (g1 - ex1 * proj) * inv_a
+            h2 = (g2 - ex2 * proj) * inv_a
+            rows.append([t3 * h0, t3 * h1, t3 * h2, m3 * h0, m3 * h1, m3 * h2,
+                         m3 * h0, m3 * h1, m3 * h2])
+        row_psi, row_theta, phi_x = rows
+        # phi through e_z: d ey_z = de_z . (e_x x z) + ...; d phi = (ez_z d ey_z - ey_z d ez_z)/s2
+        g0, g1, g2 = ez2 * ex1 / s2, -ez2 * ex0 / s2, -ey[2] / s2
+        proj = ez0 * g0 + ez1 * g1 + ez2 * g2
+        k: Vec3 = ((g0 - ez0 * proj) * inv_b, (g1 - ez1 * proj) * inv_b,
+                   (g2 - ez2 * proj) * inv_b)
+        z2 = _cross(v, k)  # on R2
+        z3 = _cross(k, u)  # on R3
         row_phi = [
-            phi_x[0] + z1[0], phi_x[1] + z1[1], phi_x[2] + z1[2],
+            phi_x[0] - z2[0] - z3[0], phi_x[1] - z2[1] - z3[1], phi_x[2] - z2[2] - z3[2],
             phi_x[3] + z2[0], phi_x[4] + z2[1], phi_x[5] + z2[2],
             phi_x[6] + z3[0], phi_x[7] + z3[1], phi_x[8] + z3[2],
         ]

@@ -213,7 +213,7 @@ def test_a_third_task_runs_in_the_null_space_of_the_first_two() -> None:
             return row, np.array([1.0 * (3.0 - state["z1"])])
 
     tasks.append(R1Height())
-    controller = FormationController(tasks)  # type: ignore[arg-type]
+    controller = FormationController(tasks)
     q_ref = TABLE1_Q.copy()
     x = inverse(q_ref) + 0.2
     dt = 0.02
@@ -295,3 +295,21 @@ def test_bad_configuration_and_inputs_are_refused() -> None:
         controller.command(x, np.full(9, math.nan), np.zeros(9))
     with pytest.raises(ValueError, match="dt"):
         controller.step(x, TABLE1_Q, np.zeros(9), 0.0)
+
+
+@settings(max_examples=100, deadline=None)
+@given(positions, st.lists(st.floats(-2, 2), min_size=9, max_size=9), st.booleans())
+def test_decoupled_fast_path_equals_the_general_law(
+    x: np.ndarray, offset: list[float], centroid_first: bool
+) -> None:
+    """J^-1 r (the hot path for the paper's two tasks) is eq. (22) computed the long way."""
+    assume(healthy(x))
+    order = ("centroid", "shape_orientation") if centroid_first else None
+    tasks = default_tasks(order) if order else default_tasks()
+    q_ref = forward(x) + np.array(offset)
+    q_ref_dot = np.array(offset[::-1]) * 0.1
+    limits = {"max_speed_m_s": [1.0, 2.0, 3.0], "max_climb_m_s": 0.5}
+    fast = FormationController(tasks, **limits).command(x, q_ref, q_ref_dot)
+    slow = FormationController(tasks, fast_path=False, **limits).command(x, q_ref, q_ref_dot)
+    assert np.allclose(fast.velocity, slow.velocity, atol=1e-9)
+    assert fast.task_scales == pytest.approx(slow.task_scales, abs=1e-9)
