@@ -15,6 +15,9 @@ Layout (see ``configs/missions/*.toml``)::
     [criteria]           transient_s, RMS thresholds, settling tolerances
     [safety]             min_altitude_m, min_separation_m, ground_tolerance_m, check_step_s
     [simulation]         initial, seed, perturbation_m
+    [runtime]            flying on MAVLink vehicles: control rate, setpoint type, link-loss
+                         policy, timeouts (all optional)
+    [flight_criteria]    pass criteria of a flown mission (default: [criteria])
 
 Extension points kept open on purpose: the runtime issue adds link settings to ``[safety]`` and
 ``[[vehicles]]`` (new optional fields), and several formations would add ``[[formations]]``
@@ -49,6 +52,7 @@ __all__ = [
     "Mission",
     "MissionInfo",
     "ReferenceConfig",
+    "RuntimeConfig",
     "SafetyConfig",
     "SimulationConfig",
     "VehicleConfig",
@@ -87,6 +91,9 @@ class VehicleConfig(_Strict):
     max_climb_m_s: ClimbSpeed = 0.0  # vertical speed limit; must be 0 for a rover
     initial_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # ENU, z up
     link_url: str | None = None  # e.g. "udp://127.0.0.1:14541" (used by the MAVLink runtime)
+    # MAVLink system id of the vehicle (default: its 1-based position in [[vehicles]], the
+    # PX4 SITL numbering). Compid 1 (autopilot) is assumed.
+    sysid: Annotated[int, Field(ge=1, le=254)] | None = None
 
     @property
     def ground(self) -> bool:
@@ -210,6 +217,63 @@ class SafetyConfig(_Strict):
     min_separation_m: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
     ground_tolerance_m: Annotated[float, Field(gt=0.0, le=1.0)] = 0.01  # |z| of a rover
     check_step_s: Annotated[float, Field(gt=0.0, le=0.1)] = 0.02  # reference sampling
+    # In flight (the safety supervisor): closer than min_separation_m warns, closer than
+    # abort_separation_m aborts; outside the geofence box (world ENU, m) aborts; a measured
+    # horizontal speed above speed_margin x the vehicle's max_speed_m_s aborts.
+    abort_separation_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.5
+    geofence_min_m: tuple[float, float, float] = (-100.0, -100.0, -1.0)
+    geofence_max_m: tuple[float, float, float] = (100.0, 100.0, 10.0)
+    speed_margin: Annotated[float, Field(ge=1.0, le=5.0)] = 1.5
+    # Longest gap between two setpoints of a vehicle being driven (clock s) before the
+    # supervisor holds everything (the loop stalled).
+    setpoint_max_age_s: Annotated[float, Field(gt=0.0, le=5.0)] = 0.5
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Self:
+        if self.abort_separation_m > self.min_separation_m:
+            raise ValueError(
+                f"abort_separation_m ({self.abort_separation_m:g}) must not exceed "
+                f"min_separation_m ({self.min_separation_m:g}): the warning comes first"
+            )
+        if not all(math.isfinite(v) for v in (*self.geofence_min_m, *self.geofence_max_m)):
+            raise ValueError("geofence_min_m / geofence_max_m must be finite numbers")
+        if any(lo >= hi for lo, hi in zip(self.geofence_min_m, self.geofence_max_m,
+                                          strict=True)):
+            raise ValueError("geofence_min_m must be below geofence_max_m on every axis")
+        return self
+
+
+class RuntimeConfig(_Strict):
+    """How the GCS flies the mission on MAVLink vehicles (``nsf-gcs run``).
+
+    Times are clock seconds (sim seconds under ``--speedup``).
+    """
+
+    control_rate_hz: Annotated[float, Field(ge=10.0, le=100.0)] = 30.0
+    # velocity: SET_POSITION_TARGET_LOCAL_NED velocities; position_velocity: the integrated
+    # position reference plus the velocity as feed-forward; manual: the GCS runs the AR.Drone
+    # dynamic compensator and sends MANUAL_CONTROL to the quads (rovers get velocities).
+    setpoint: Literal["velocity", "position_velocity", "manual"] = "velocity"
+    # A vehicle's position older than this is never used: the link-loss policy applies.
+    telemetry_timeout_s: Annotated[float, Field(gt=0.0, le=2.0)] = 0.25
+    # hold: every vehicle holds and the mission resumes when the link is back (landing after
+    # link_loss_abort_s without it); land: land every quad and stop every rover at once.
+    link_loss: Literal["hold", "land"] = "hold"
+    link_loss_abort_s: Annotated[float, Field(gt=0.0, le=600.0)] = 10.0
+    connect_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 20.0
+    command_timeout_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
+    command_retries: Annotated[int, Field(ge=0, le=10)] = 3
+    takeoff_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 30.0
+    # Form-up: converge to the reference's start (speed-limited) before tracking; done when
+    # every error is within the tolerances for formup_settle_s.
+    formup_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 60.0
+    formup_tolerance_m: Annotated[float, Field(gt=0.0, le=5.0)] = 0.1
+    formup_tolerance_rad: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
+    formup_settle_s: Annotated[float, Field(ge=0.0, le=60.0)] = 1.0
+    land_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 30.0
+    min_battery_frac: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
+    takeoff_altitude_m: Annotated[float, Field(gt=0.0, le=100.0)] | None = None  # default:
+    # each quad's initial_position_m z (where the form-up starts)
 
 
 class SimulationConfig(_Strict):
@@ -233,6 +297,18 @@ class Mission(_Strict):
     criteria: CriteriaConfig = Field(default_factory=CriteriaConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+    runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
+    flight_criteria: CriteriaConfig | None = None  # None: [criteria] applies to flights too
+
+    @property
+    def criteria_for_flight(self) -> CriteriaConfig:
+        return self.flight_criteria if self.flight_criteria is not None else self.criteria
+
+    def sysid_of(self, vehicle: VehicleConfig) -> int:
+        """The vehicle's MAVLink sysid: configured, else its 1-based index in [[vehicles]]."""
+        if vehicle.sysid is not None:
+            return vehicle.sysid
+        return 1 + next(i for i, v in enumerate(self.vehicles) if v is vehicle)
 
     @model_validator(mode="after")
     def _robots_name_vehicles(self) -> Self:
@@ -278,3 +354,12 @@ class Mission(_Strict):
     def formations(self) -> list[FormationConfig]:
         """All formations of the mission (one for now)."""
         return [self.formation]
+
+    @model_validator(mode="after")
+    def _unique_sysids(self) -> Self:
+        sysids = [v.sysid if v.sysid is not None else i + 1 for i, v in enumerate(self.vehicles)]
+        duplicates = sorted({s for s in sysids if sysids.count(s) > 1})
+        if duplicates:
+            raise ValueError(f"vehicles: duplicate sysid(s) {duplicates} (a vehicle without "
+                             "sysid takes its 1-based index)")
+        return self
