@@ -20,6 +20,31 @@ from sitl.plant.quadrotor import QuadCommand
 
 STICK_DEADBAND = 0.05  # |stick| below this counts as centred
 
+_new = object.__new__
+_set = object.__setattr__
+
+
+def trusted_setpoint(
+    position: tuple[float | None, float | None, float | None],
+    velocity: tuple[float | None, float | None, float | None],
+    acceleration: tuple[float | None, float | None, float | None],
+    yaw: float | None,
+    yaw_rate: float | None,
+) -> Setpoint:
+    """A Setpoint built without re-validation, for the per-step hot path.
+
+    Only for values derived from an already validated Setpoint and the (finite) vehicle
+    state: validation costs ~5 us a call, more than the rest of the shaping. A test checks
+    that the result equals the validated constructor's, field for field.
+    """
+    sp = _new(Setpoint)
+    _set(sp, "position", position)
+    _set(sp, "velocity", velocity)
+    _set(sp, "acceleration", acceleration)
+    _set(sp, "yaw", yaw)
+    _set(sp, "yaw_rate", yaw_rate)
+    return sp
+
 
 def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else (hi if v > hi else v)
@@ -98,9 +123,10 @@ class SpeedLimiter:
     ) -> Setpoint:
         """``sp`` limited to the speeds given (m/s); ``pos``/``vel`` are the vehicle's."""
         (px, py, pz) = sp.position
-        (vx, vy, vz), _ = clip_velocity(sp.velocity, xy_max, up_max, down_max)
+        (vx, vy, vz), clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
         out_x, out_y, out_z = px, py, pz
         acx, acy, acz = sp.acceleration
+        passed_xy = passed_z = True  # axis groups that need no shaping this step
         # --- horizontal -------------------------------------------------------------------
         if px is None and py is None:
             self._cx, self._cy = pos[0], pos[1]
@@ -115,56 +141,68 @@ class SpeedLimiter:
             dx = 0.0 if px is None else px - self._cx
             dy = 0.0 if py is None else py - self._cy
             d = math.hypot(dx, dy)
-            wx, wy = ffx, ffy
-            if d > 1e-9:
-                s = min(xy_max, math.sqrt(2.0 * self._ax * d), d / dt)
-                wx += dx / d * s
-                wy += dy / d * s
-            n = math.hypot(wx, wy)
-            if n > xy_max:
-                wx *= xy_max / n
-                wy *= xy_max / n
-            ex, ey = wx - self._cvx, wy - self._cvy
-            e = math.hypot(ex, ey)
             dv = self._ax * dt
-            if e > dv:
-                ex *= dv / e
-                ey *= dv / e
-            self._cvx += ex
-            self._cvy += ey
-            self._cx += self._cvx * dt
-            self._cy += self._cvy * dt
-            # The carrot's own acceleration as feed-forward lets the controller keep up with
-            # it instead of lagging and then overshooting the speed limit to catch up.
-            if px is not None:
-                out_x, vx = self._cx, self._cvx
-                acx = ex / dt if acx is None else acx
-            if py is not None:
-                out_y, vy = self._cy, self._cvy
-                acy = ey / dt if acy is None else acy
+            if d <= dv * dt and math.hypot(ffx - self._cvx, ffy - self._cvy) <= dv:
+                # Settled on the target (within one step's acceleration): ride it exactly.
+                self._cx += dx
+                self._cy += dy
+                self._cvx, self._cvy = ffx, ffy
+            else:
+                passed_xy = False
+                wx, wy = ffx, ffy
+                if d > 1e-9:
+                    s = min(xy_max, math.sqrt(2.0 * self._ax * d), d / dt)
+                    wx += dx / d * s
+                    wy += dy / d * s
+                n = math.hypot(wx, wy)
+                if n > xy_max:
+                    wx *= xy_max / n
+                    wy *= xy_max / n
+                ex, ey = wx - self._cvx, wy - self._cvy
+                e = math.hypot(ex, ey)
+                if e > dv:
+                    ex *= dv / e
+                    ey *= dv / e
+                self._cvx += ex
+                self._cvy += ey
+                self._cx += self._cvx * dt
+                self._cy += self._cvy * dt
+                # The carrot's own acceleration as feed-forward lets the controller keep up
+                # with it instead of lagging and then overshooting the speed limit.
+                if px is not None:
+                    out_x, vx = self._cx, self._cvx
+                    acx = ex / dt if acx is None else acx
+                if py is not None:
+                    out_y, vy = self._cy, self._cvy
+                    acy = ey / dt if acy is None else acy
         # --- vertical ---------------------------------------------------------------------
         if pz is None:
             self._cz, self._cvz = pos[2], vel[2]
         else:
             dz = pz - self._cz
-            w = vz or 0.0
+            ff = vz or 0.0
             d = abs(dz)
-            if d > 1e-9:
-                s = min(up_max if dz > 0.0 else down_max, math.sqrt(2.0 * self._az * d), d / dt)
-                w += s if dz > 0.0 else -s
-            w = _clip(w, -down_max, up_max)
             dv = self._az * dt
-            ez = _clip(w - self._cvz, -dv, dv)
-            self._cvz += ez
-            self._cz += self._cvz * dt
-            out_z, vz = self._cz, self._cvz
-            acz = ez / dt if acz is None else acz
-        return Setpoint(
-            position=(out_x, out_y, out_z),
-            velocity=(vx, vy, vz),
-            acceleration=(acx, acy, acz),
-            yaw=sp.yaw,
-            yaw_rate=sp.yaw_rate,
+            if d <= dv * dt and abs(ff - self._cvz) <= dv:
+                self._cz = pz
+                self._cvz = ff
+            else:
+                passed_z = False
+                w = ff
+                if d > 1e-9:
+                    s = min(up_max if dz > 0.0 else down_max, math.sqrt(2.0 * self._az * d),
+                            d / dt)
+                    w += s if dz > 0.0 else -s
+                w = _clip(w, -down_max, up_max)
+                ez = _clip(w - self._cvz, -dv, dv)
+                self._cvz += ez
+                self._cz += self._cvz * dt
+                out_z, vz = self._cz, self._cvz
+                acz = ez / dt if acz is None else acz
+        if passed_xy and passed_z and not clipped:
+            return sp  # nothing to shape: no allocation on the steady-state hot path
+        return trusted_setpoint(
+            (out_x, out_y, out_z), (vx, vy, vz), (acx, acy, acz), sp.yaw, sp.yaw_rate
         )
 
 
