@@ -332,48 +332,55 @@ class Autopilot:
     def step(self, now_s: float, dt: float) -> None:
         """Advance by ``dt`` s of sim time, ending at ``now_s``: failsafes, control, physics."""
         self._now = now_s
-        if self.params.version != self._lp.version:
-            self._lp.refresh(self.params)
         lp = self._lp
+        if self.params.version != lp.version:
+            lp.refresh(self.params)
         pilot = self._pilot
+        # Freshness once per step (inlined setpoint_is_fresh: this runs for every vehicle).
+        t_sp, t_sticks = self._offboard_time, self._sticks.time_s
+        offboard_fresh = t_sp is not None and now_s - t_sp <= lp.offboard_loss_s
+        sticks_fresh = t_sticks is not None and now_s - t_sticks <= lp.rc_loss_s
         if self._alive:
-            self._check_failsafes(now_s)
+            self._check_failsafes(now_s, offboard_fresh, sticks_fresh)
         mode = self._mode
-        sticks = self._sticks if self._sticks_fresh(now_s) else CENTRED
-        offboard = self._offboard_sp if self._offboard_fresh(now_s) else None
-        pilot.fly(mode, dt, self._armed, offboard, sticks, lp)  # control from the last sense
+        armed = self._armed
+        pilot.fly(mode, dt, armed, self._offboard_sp if offboard_fresh else None,
+                  self._sticks if sticks_fresh else CENTRED, lp)  # control from the last sense
         pilot.sense()  # the estimate at now_s: what telemetry and the next step use
-        if not self._armed:
+        if not armed or not self._quad:
             return
         if mode is FlightMode.AUTO_TAKEOFF and isinstance(pilot, QuadPilot) \
                 and pilot.takeoff_done():
             self._switch(FlightMode.AUTO_LOITER, "Takeoff complete: holding",
                          hold_point=pilot.takeoff_point)
-        if self._quad:
-            reason = self._disarm_timer.update(now_s, pilot.on_ground, lp.disarm_land_s,
-                                               lp.disarm_preflight_s)
-            if reason is DisarmReason.LANDED:
-                self._do_disarm("Auto-disarmed after landing")
-            elif reason is DisarmReason.PREFLIGHT:
-                self._do_disarm("Auto-disarmed: no takeoff")
+        reason = self._disarm_timer.update(now_s, pilot.on_ground, lp.disarm_land_s,
+                                           lp.disarm_preflight_s)
+        if reason is DisarmReason.LANDED:
+            self._do_disarm("Auto-disarmed after landing")
+        elif reason is DisarmReason.PREFLIGHT:
+            self._do_disarm("Auto-disarmed: no takeoff")
 
-    def _check_failsafes(self, now_s: float) -> None:
+    def _check_failsafes(self, now_s: float, offboard_fresh: bool, sticks_fresh: bool) -> None:
         lp = self._lp
         mode = self._mode
-        if mode is FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
+        if mode is FlightMode.OFFBOARD and not offboard_fresh:
             self._switch(FlightMode.AUTO_LOITER, "Failsafe: offboard lost, holding",
                          Severity.WARNING)
-        elif mode is FlightMode.MANUAL and self._armed and not self._sticks_fresh(now_s):
+        elif mode is FlightMode.MANUAL and self._armed and not sticks_fresh:
             self._switch(FlightMode.AUTO_LOITER, "Failsafe: manual control lost, holding",
                          Severity.WARNING)
-        if self._link.check(now_s, lp.dl_loss_s):
-            if not self._armed or lp.dll_action == DLL_ACT_DISABLED:
-                self._emit(Severity.WARNING, "GCS link lost")
-            else:
-                self._failsafe_action("GCS link lost", land=lp.dll_action != DLL_ACT_HOLD)
-        elif self._link.take_regained():
-            self._emit(Severity.INFO, "GCS link regained")
+        link = self._link
+        if link.seen:
+            if link.check(now_s, lp.dl_loss_s):
+                if not self._armed or lp.dll_action == DLL_ACT_DISABLED:
+                    self._emit(Severity.WARNING, "GCS link lost")
+                else:
+                    self._failsafe_action("GCS link lost", land=lp.dll_action != DLL_ACT_HOLD)
+            elif link.take_regained():
+                self._emit(Severity.INFO, "GCS link regained")
         fraction = self._pilot.plant.battery.fraction
+        if fraction >= lp.bat_low_thr:
+            return  # the common case; the monitor latches levels, it never needs an "ok"
         level = self._battery.check(fraction, lp.bat_low_thr, lp.bat_crit_thr)
         if level is BatteryLevel.LOW:
             self._emit(Severity.WARNING, f"Low battery: {fraction:.0%} remaining")
