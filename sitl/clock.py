@@ -46,6 +46,11 @@ class SimClock:
         self._wall_start = monotonic()
         self._unix_start_s = unix_time()
 
+    def restart(self) -> None:
+        """Make sim time 0 now (the runner calls it when its loop starts, so set-up time
+        before the first step does not count as lag)."""
+        self._wall_start = self._monotonic()
+
     @property
     def speedup(self) -> float:
         """Sim seconds per wall second."""

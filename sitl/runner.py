@@ -134,6 +134,8 @@ class Simulation:
     async def run(self, stop: asyncio.Event) -> None:
         """Step physics until `stop` is set."""
         clock, dt, stats = self.clock, self._dt, self.stats
+        if stats.steps == 0:
+            clock.restart()
         while not stop.is_set():
             tick_start = time.monotonic()
             deadline = tick_start + MAX_CATCHUP_WALL_S
@@ -145,7 +147,7 @@ class Simulation:
             stats.ticks += 1
             stats.busy_wall_s += time.monotonic() - tick_start
             lag = clock.now() - self._t
-            if lag > stats.max_lag_s and stats.ticks > 1:
+            if lag > stats.max_lag_s:
                 stats.max_lag_s = lag
             sleep_s = max(MIN_SLEEP_WALL_S, clock.wall_until(self._t + dt))
             # A plain sleep (not wait_for on the event): it is cheap at thousands of ticks per

@@ -29,7 +29,12 @@ from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
 from sitl.mavlink.params import ParamProtocol
-from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
+from sitl.mavlink.setpoints import (
+    FRAME_BODY_NED,
+    PositionTarget,
+    SetpointError,
+    decode_position_target,
+)
 from sitl.mavlink.signing import configure_signing, message_is_authorised
 from sitl.mavlink.telemetry import BUILDERS, IntervalScheduler, TelemetryContext
 from sitl.mavlink.transport import (
@@ -47,6 +52,7 @@ MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 STATUSTEXT_LEN = 50
 MANUAL_CONTROL_LIMIT = 1000
+MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 
 
 class EmulatedVehicle(commands.VehicleCommands, Protocol):
@@ -189,28 +195,51 @@ class VehicleEndpoint:
                 self.dead = True
                 return
             ctx = self._ctx
-            for msg_id in due:
-                self.send(BUILDERS[msg_id](snap, ctx))
-        for severity, text in self.vehicle.drain_events():
-            self.send_statustext(int(severity), text)
+            self.send_many([BUILDERS[msg_id](snap, ctx) for msg_id in due])
+        events = self.vehicle.drain_events()
+        if events:
+            self.send_many([self._statustext(int(sev), text) for sev, text in events])
+
+    @staticmethod
+    def _statustext(severity: int, text: str) -> object:
+        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_LEN]
+        return common.MAVLink_statustext_message(severity, raw, 0, 0)
 
     def send_statustext(self, severity: int, text: str) -> None:
-        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_LEN]
-        self.send(common.MAVLink_statustext_message(severity, raw, 0, 0))
+        self.send(self._statustext(severity, text))
 
     def send(self, msg: Any) -> None:
-        """Pack `msg` once (one sequence number) and send it to every destination."""
+        """Pack `msg` (one sequence number) and send it to every destination."""
+        self.send_many([msg])
+
+    def send_many(self, msgs: list[Any]) -> None:
+        """Pack `msgs` in order and send them bundled in as few datagrams as fit in
+        MAX_DATAGRAM_BYTES (several frames per datagram is normal MAVLink-over-UDP practice and
+        saves a system call per message)."""
         if self.dead or self._transport is None:
             return
         out = self._out
-        buf = msg.pack(out)
-        out.seq = (out.seq + 1) & 0xFF
-        self.counters.tx_messages += 1
+        bundle = bytearray()
+        for msg in msgs:
+            frame = msg.pack(out)
+            out.seq = (out.seq + 1) & 0xFF
+            if bundle and len(bundle) + len(frame) > MAX_DATAGRAM_BYTES:
+                self._send_datagram(bytes(bundle))
+                bundle = bytearray()
+            bundle += frame
+        self.counters.tx_messages += len(msgs)
+        if bundle:
+            self._send_datagram(bytes(bundle))
+
+    def _send_datagram(self, buf: bytes) -> None:
+        transport = self._transport
+        if transport is None:
+            return
         now = self._now()
         for addr in self._destinations:
             for delay in self.downlink.plan(now):
                 if delay <= 0.0:
-                    self._transport.sendto(buf, addr)
+                    transport.sendto(buf, addr)
                     self.counters.tx_datagrams += 1
                 else:
                     self._later(delay, self._send_late, buf, addr)
@@ -327,10 +356,9 @@ class VehicleEndpoint:
         outcome = commands.execute(
             req, self.vehicle, self.vehicle.snapshot(), now, self.scheduler, self._ctx
         )
-        self.send(commands.command_ack(req.command, int(outcome.result),
-                                       msg.get_srcSystem(), msg.get_srcComponent()))
-        for followup in outcome.followups:
-            self.send(followup)
+        ack = commands.command_ack(req.command, int(outcome.result), msg.get_srcSystem(),
+                                   msg.get_srcComponent())
+        self.send_many([ack, *outcome.followups])
 
     def _on_command_long(self, msg: Any) -> None:
         req = commands.CommandRequest(
@@ -359,8 +387,7 @@ class VehicleEndpoint:
 
     def _on_param_request_list(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
-            for reply in self._params.request_list():
-                self.send(reply)
+            self.send_many(self._params.request_list())
 
     def _on_param_request_read(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
@@ -393,15 +420,18 @@ class VehicleEndpoint:
     def _on_position_target(self, msg: Any) -> None:
         if not self._addressed_to_us(msg):
             return
-        snap = self.vehicle.snapshot()
+        frame = int(msg.coordinate_frame)
+        if frame == FRAME_BODY_NED:  # only body-frame targets need the current pose
+            snap = self.vehicle.snapshot()
+            here, yaw = snap.position, snap.yaw
+        else:
+            here, yaw = (0.0, 0.0, 0.0), 0.0
         target = PositionTarget(
-            int(msg.coordinate_frame), int(msg.type_mask), msg.x, msg.y, msg.z, msg.vx, msg.vy,
+            frame, int(msg.type_mask), msg.x, msg.y, msg.z, msg.vx, msg.vy,
             msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate,
         )
         try:
-            setpoint = decode_position_target(
-                target, position_enu_now=snap.position, yaw_enu_now=snap.yaw
-            )
+            setpoint = decode_position_target(target, position_enu_now=here, yaw_enu_now=yaw)
         except SetpointError:
             self.counters.bad_setpoints += 1
             return

@@ -1,4 +1,5 @@
-"""UDP transport for one vehicle: an asyncio DatagramProtocol plus a parser per peer address.
+"""UDP transport for one vehicle: a non-blocking socket read by the asyncio loop, plus a parser
+per peer address.
 
 Each peer (ip, port) that sends to us gets its own pymavlink MAVLink codec object with
 `robust_parsing=True`, so sequence numbers, partial frames and signing streams of different
@@ -10,9 +11,10 @@ to every known peer, so `udpin` clients on any port also receive telemetry.
 from __future__ import annotations
 
 import asyncio
+import socket
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any
 
 from pymavlink.dialects.v20 import common
 
@@ -103,56 +105,75 @@ class PeerTable:
         return len(self._peers)
 
 
-class UdpTransport(asyncio.DatagramProtocol):
-    """Hands each datagram to `on_datagram`; counts socket errors instead of raising."""
+MAX_READS_PER_WAKEUP = 512
+RECEIVE_BUFFER_BYTES = 1 << 20
 
-    def __init__(self, on_datagram: Callable[[bytes, Address], None]) -> None:
+
+class UdpTransport:
+    """A non-blocking UDP socket on the running loop; hands each datagram to `on_datagram`.
+
+    Not asyncio's DatagramProtocol: its transport reads one datagram per loop iteration per
+    socket, which starves a vehicle receiving setpoints at hundreds of Hz while the physics
+    loop is busy catching up. Here each wake-up drains everything that is queued (bounded, so
+    a flood cannot monopolise the loop), and a 1 MiB receive buffer absorbs bursts. Socket
+    errors (e.g. ICMP port unreachable when nobody listens on the remote port yet) are counted,
+    never raised.
+    """
+
+    def __init__(self, sock: socket.socket, on_datagram: Callable[[bytes, Address], None]
+                 ) -> None:
+        self._sock: socket.socket | None = sock
         self._on_datagram = on_datagram
-        self._transport: asyncio.DatagramTransport | None = None
+        self._loop = asyncio.get_running_loop()
         self.socket_errors = 0
-        self.closed = asyncio.Event()
+        self._loop.add_reader(sock.fileno(), self._read_ready)
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        # create_datagram_endpoint always hands a datagram transport here.
-        self._transport = cast(asyncio.DatagramTransport, transport)
-
-    def datagram_received(self, data: bytes, addr: Address) -> None:
-        self._on_datagram(data, (addr[0], addr[1]))
-
-    def error_received(self, exc: Exception) -> None:
-        # ICMP port unreachable when nobody listens on the remote port yet: expected.
-        self.socket_errors += 1
-
-    def connection_lost(self, exc: Exception | None) -> None:
-        self._transport = None
-        self.closed.set()
+    def _read_ready(self) -> None:
+        sock = self._sock
+        if sock is None:
+            return
+        for _ in range(MAX_READS_PER_WAKEUP):
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.socket_errors += 1
+                continue
+            self._on_datagram(data, (addr[0], addr[1]))
 
     def sendto(self, data: bytes, addr: Address) -> None:
-        if self._transport is None:
+        if self._sock is None:
             return
         try:
-            self._transport.sendto(data, addr)
-        except OSError:
+            self._sock.sendto(data, addr)
+        except OSError:  # includes BlockingIOError: a full send buffer drops, like a radio
             self.socket_errors += 1
 
     def close(self) -> None:
-        if self._transport is not None:
-            self._transport.close()
+        if self._sock is not None:
+            self._loop.remove_reader(self._sock.fileno())
+            self._sock.close()
+            self._sock = None
 
     @property
     def local_address(self) -> Address | None:
-        if self._transport is None:
+        if self._sock is None:
             return None
-        host, port = self._transport.get_extra_info("sockname")[:2]
+        host, port = self._sock.getsockname()[:2]
         return (str(host), int(port))
 
 
 async def open_udp(
     host: str, port: int, on_datagram: Callable[[bytes, Address], None]
 ) -> UdpTransport:
-    """Bind a UDP socket on (host, port) and return its protocol object."""
-    loop = asyncio.get_running_loop()
-    _, protocol = await loop.create_datagram_endpoint(
-        lambda: UdpTransport(on_datagram), local_addr=(host, port)
-    )
-    return protocol
+    """Bind a UDP socket on (host, port) and start reading it on the running loop."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        sock.setblocking(False)
+        sock.bind((host, port))
+    except OSError:
+        sock.close()
+        raise
+    return UdpTransport(sock, on_datagram)
