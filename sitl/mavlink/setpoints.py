@@ -67,6 +67,8 @@ def _axes(
     values: tuple[float, float, float], bits: tuple[int, int, int], mask: int, name: str,
     limit: float,
 ) -> tuple[float | None, float | None, float | None] | None:
+    if mask & bits[0] and mask & bits[1] and mask & bits[2]:
+        return None  # the common case for two of the three groups: nothing to check
     out: list[float | None] = []
     for value, bit, axis in zip(values, bits, "xyz", strict=True):
         if mask & bit:

@@ -1,0 +1,39 @@
+"""A flight at K = 20 behaves like the same flight at K = 1 (within noise): the speed-up only
+changes how fast sim time passes, not what happens in it."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from pymavlink.dialects.v20 import common
+
+
+async def _takeoff_profile(sitl: Any, speedup: float) -> list[float]:
+    """Altitudes (m) 1, 2, 3 and 4 s of sim time after lift-off, from LOCAL_POSITION_NED."""
+    async with sitl.sim_with_client([{"kind": "quad"}], speedup=speedup, seed=5) as (sim,
+                                                                                     client):
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        async with sitl.periodic(client.heartbeat, sim, 2.0):
+            await sitl.sim_sleep(sim, 1.0)
+            assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+            nan = math.nan
+            assert await client.command(1, common.MAV_CMD_NAV_TAKEOFF,
+                                        nan, nan, nan, nan, nan, nan, nan) == 0
+            await sitl.sim_sleep(sim, 7.0)
+        track = [(m.time_boot_ms / 1000.0, -m.z) for m in client.messages
+                 if m.get_type() == "LOCAL_POSITION_NED"]
+    liftoff = next(t for t, alt in track if alt > 0.2)
+
+    def alt_at(t: float) -> float:
+        return min(track, key=lambda p: abs(p[0] - t))[1]
+
+    return [alt_at(liftoff + dt) for dt in (1.0, 2.0, 3.0, 4.0)]
+
+
+async def test_takeoff_at_speedup_20_matches_speedup_1(sitl: Any) -> None:
+    slow = await _takeoff_profile(sitl, 1.0)
+    fast = await _takeoff_profile(sitl, 20.0)
+    assert slow[-1] > 2.0  # it did climb to the take-off altitude
+    for a, b in zip(slow, fast, strict=True):
+        assert abs(a - b) < 0.15, (slow, fast)
