@@ -1,26 +1,44 @@
 """``nsf-gcs`` command line: a thin layer over the mission package.
 
-Exit codes: 0 flown (or simulated) within the pass criteria; 1 flown but outside them;
-2 bad configuration or infeasible reference (the message is on stderr).
+    nsf-gcs run MISSION.toml [MORE.toml ...] [--sitl] [--speedup K] [--out DIR]
+    nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
+    nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
+
+Exit codes: 0 flown (or simulated) within the pass criteria; 1 flown but outside them (or
+aborted by the safety supervisor); 2 bad configuration or infeasible reference (the message is
+on stderr, nothing armed); 3 link or vehicle failure; 4 interrupted (SIGINT / SIGTERM: the
+vehicles were commanded to land first).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from nsf_gcs.formation.constraints import InfeasibleReference
 from nsf_gcs.formation.references import ReferenceDefinitionError
 from nsf_gcs.mission.loader import ConfigError, load_mission
 from nsf_gcs.mission.results import RunSummary
 
-__all__ = ["EXIT_BAD_CONFIG", "EXIT_FAILED_CRITERIA", "EXIT_OK", "main"]
+__all__ = [
+    "EXIT_BAD_CONFIG",
+    "EXIT_FAILED_CRITERIA",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_VEHICLE_FAILURE",
+    "main",
+]
 
 EXIT_OK = 0
 EXIT_FAILED_CRITERIA = 1
 EXIT_BAD_CONFIG = 2
+EXIT_VEHICLE_FAILURE = 3
+EXIT_INTERRUPTED = 4
 
 DEMO_MISSION = Path(__file__).resolve().parent.parent / "configs" / "missions" / "table1_3uav.toml"
 
@@ -36,10 +54,31 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("mission", type=Path, help="mission TOML file")
     sim.add_argument("--out", type=Path, required=True, help="output directory")
     _simulation_options(sim)
-    demo = commands.add_parser("demo", help="offline simulation of the paper's Table 1 mission")
+    run = commands.add_parser("run", help="fly missions on MAVLink vehicles (or the emulator)")
+    run.add_argument("mission", type=Path, nargs="+",
+                     help="mission TOML file(s); several files fly several formations at once")
+    run.add_argument("--out", type=Path, default=None,
+                     help="output directory (default: runs/<mission name>)")
+    _flight_options(run, default_speedup=1.0)
+    demo = commands.add_parser(
+        "demo", help="fly the paper's Table 1 mission on the built-in emulator")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
+    demo.add_argument("--offline", action="store_true",
+                      help="offline simulation (perfect velocity tracking) instead")
     _simulation_options(demo)
+    demo.add_argument("--speedup", type=float, default=4.0, metavar="K",
+                      help="emulator speed-up (sim seconds per real second, default 4)")
     return parser
+
+
+def _flight_options(parser: argparse.ArgumentParser, default_speedup: float) -> None:
+    parser.add_argument("--sitl", action="store_true",
+                        help="start the built-in emulator with the mission's vehicles")
+    parser.add_argument("--speedup", type=float, default=default_speedup, metavar="K",
+                        help="sim seconds per real second (with --sitl, or an external "
+                             "emulator run at K)")
+    parser.add_argument("--seed", type=int, default=0, help="emulator seed (noise, faults)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
@@ -81,9 +120,87 @@ def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
     return EXIT_OK if summary.passed else EXIT_FAILED_CRITERIA
 
 
+class _Display:
+    """A one-line progress display on a terminal; plain log lines (every 5 s) otherwise."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stdout.isatty()
+        self.start = time.monotonic()
+        self._last_line = -1e9
+        self._width = 0
+
+    def say(self, text: str) -> None:
+        self._clear()
+        print(f"[{time.monotonic() - self.start:7.1f} s] {text}", flush=True)
+
+    def progress(self, phase: str, t_clock: float, errors: dict[str, float]) -> None:
+        elapsed = time.monotonic() - self.start
+        if errors and phase == "track":
+            detail = (f"t = {errors['t_mission']:5.1f} s  |e_centroid| {errors['centroid_m']:.3f}"
+                      f" m  |e_shape| {errors['shape_m']:.3f} m  |e_angle| "
+                      f"{errors['angles_deg']:.2f} deg")  # fmt: skip
+        else:
+            detail = f"clock {t_clock:7.1f} s"
+        line = f"{phase:>9}  {elapsed:6.1f} s  {detail}"
+        if self.tty:
+            self._width = max(self._width, len(line))
+            print("\r" + line.ljust(self._width), end="", flush=True)
+        elif elapsed - self._last_line >= 5.0:
+            self._last_line = elapsed
+            print(f"[{elapsed:7.1f} s] progress: {line.strip()}", flush=True)
+
+    def _clear(self) -> None:
+        if self.tty and self._width:
+            print("\r" + " " * self._width + "\r", end="")
+
+
+def _print_flight(summary: dict[str, Any], code: int, reason: str, out_dir: Path) -> None:
+    formations = summary.get("formations") or [summary]
+    for entry in formations:
+        if not isinstance(entry, dict) or "rms_error" not in entry:
+            continue
+        print(f"mission {entry['mission']}: flown, tracking phase t >= {entry['transient_s']:g} s")
+        print(f"{'variable':>8} {'rms error':>11} {'max error':>11}")
+        for name, rms in entry["rms_error"].items():
+            print(f"{name:>8} {rms:11.3e} {entry['max_error'][name]:11.3e}")
+        for c in entry["criteria"]:
+            value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
+            print(f"  [{'PASS' if c['passed'] else 'FAIL'}] {c['name']}: {value} (limit "
+                  f"{c['limit']:g} {c['unit']})")
+    latency = summary.get("loop_latency_ms") or {}
+    if isinstance(latency, dict) and latency.get("p50") is not None:
+        print(f"loop: {summary.get('loop_ticks')} ticks, {summary.get('missed_cycles')} missed; "
+              f"compute p50 {latency['p50']:.3f} ms, p99 {latency['p99']:.3f} ms")
+    verdict = "PASS" if code == EXIT_OK else "FAIL"
+    print(f"result: {verdict} ({reason}); exit {code}; files in {out_dir}")
+
+
+def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Namespace) -> int:
+    from nsf_gcs.mission.fly import fly
+
+    if not (0.0 < args.speedup <= 100.0):
+        raise ConfigError(f"--speedup must be in (0, 100], got {args.speedup}")
+    missions = [load_mission(p) for p in mission_paths]
+    out = out_dir or Path("runs") / "+".join(m.mission.name for m in missions)
+    display = _Display()
+    outcome = asyncio.run(fly(
+        missions, out, sitl=args.sitl, speedup=args.speedup, seed=args.seed or 0, say=display.say,
+        progress=display.progress, plots=not args.no_plots, handle_signals=True))
+    display.say("done")
+    if outcome.code == EXIT_BAD_CONFIG:
+        print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
+    _print_flight(outcome.summary, int(outcome.code), outcome.reason, out)
+    return int(outcome.code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.command == "run":
+            return _fly(args.mission, args.out, args)
+        if args.command == "demo" and not args.offline:
+            args.sitl = True
+            return _fly([DEMO_MISSION], args.out, args)
         mission_path = args.mission if args.command == "simulate" else DEMO_MISSION
         return _simulate(mission_path, args)
     except (ConfigError, ReferenceDefinitionError, InfeasibleReference) as exc:

@@ -1,0 +1,211 @@
+"""Start the built-in emulator (`nsf-sitl`) as a separate process with a mission's vehicles.
+
+A subprocess keeps `sitl` independent of the GCS (nothing of it is imported here) and gives the
+physics its own core. The vehicle set is written as a TOML file next to the results: vehicle j
+of the mission is emulator vehicle j (sysid j + 1) on the ground under its configured
+initial position, on a free block of loopback ports; the GCS listens on
+udpin://127.0.0.1:<remote port of j>. The emulator's output goes to `emulator.log`.
+
+On Linux the child gets PR_SET_PDEATHSIG, so a GCS killed with SIGKILL does not leave an
+orphan emulator running.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import ctypes
+import os
+import random
+import re
+import signal
+import socket
+import sys
+from collections.abc import AsyncIterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from nsf_gcs.mission.loader import ConfigError
+from nsf_gcs.mission.model import VehicleConfig
+
+__all__ = ["EmulatedVehicle", "EmulatorError", "run_emulator", "vehicle_set_toml"]
+
+HOST = "127.0.0.1"
+PROFILES_DIR = Path(__file__).resolve().parent.parent.parent / "configs" / "vehicles"
+_READY_LINE = re.compile(r"^vehicle (\d+) sysid (\d+) ")
+_PR_SET_PDEATHSIG = 1
+
+
+class EmulatorError(RuntimeError):
+    """The emulator could not be started (or stopped); the message includes its output."""
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatedVehicle:
+    index: int
+    sysid: int
+    gcs_url: str  # where the GCS listens for this vehicle
+    bind_port: int  # where the vehicle listens
+
+
+def free_port_block(n: int, tries: int = 50) -> int:
+    """A base port with base .. base + n - 1 free for UDP on 127.0.0.1 right now."""
+    for _ in range(tries):
+        base = random.randrange(20000, 60000 - n)
+        socks: list[socket.socket] = []
+        try:
+            for port in range(base, base + n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind((HOST, port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise EmulatorError(f"no block of {n} free UDP ports found on {HOST}")
+
+
+def _check_vehicles(vehicles: Sequence[VehicleConfig]) -> None:
+    for j, v in enumerate(vehicles):
+        if not (PROFILES_DIR / f"{v.profile}.toml").is_file():
+            known = sorted(p.stem for p in PROFILES_DIR.glob("*.toml")
+                           if not p.stem.startswith("set_"))  # fmt: skip
+            raise ConfigError(f"vehicles[{j}].profile: unknown vehicle profile {v.profile!r} "
+                              f"(the emulator knows {', '.join(known)})")  # fmt: skip
+        if v.sysid is not None and v.sysid != j + 1:
+            raise ConfigError(f"vehicles[{j}].sysid = {v.sysid}: the built-in emulator numbers "
+                              f"vehicles 1..n in file order, so it must be {j + 1} (or absent)")
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def vehicle_set_toml(
+    vehicles: Sequence[VehicleConfig],
+    base_bind_port: int,
+    base_remote_port: int,
+    faults: Mapping[int, Mapping[str, Any]] | None = None,
+) -> str:
+    """The emulator's vehicle-set file for `vehicles` (on the ground under their initial
+    positions). `faults` maps a vehicle index to its `[vehicles.faults]` table, e.g.
+    ``{1: {"downlink": {"outages_s": [[20.0, 22.0]]}}}`` (sim seconds since emulator start)."""
+    _check_vehicles(vehicles)
+    lines = ["# Written by nsf-gcs for this run.",
+             f"base_bind_port = {base_bind_port}", f"base_remote_port = {base_remote_port}",
+             f'host = "{HOST}"', ""]  # fmt: skip
+    for j, v in enumerate(vehicles):
+        x, y, _ = v.initial_position_m
+        lines += ["[[vehicles]]", f'kind = "{v.kind}"', f'profile = "{v.profile}"',
+                  f"position_enu_m = {_toml_value([x, y, 0.0])}"]  # fmt: skip
+        vehicle_faults = (faults or {}).get(j, {})
+        # Scalars (death_time_s) before the sub-tables: a key after a [header] would land in it.
+        for key, value in vehicle_faults.items():
+            if not isinstance(value, Mapping):
+                lines.append(f"faults.{key} = {_toml_value(value)}")
+        for key, value in vehicle_faults.items():
+            if isinstance(value, Mapping):
+                lines.append(f"[vehicles.faults.{key}]")
+                lines += [f"{k} = {_toml_value(val)}" for k, val in value.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _write_config(workdir: Path, text: str) -> tuple[Path, Path]:
+    # Small local files: synchronous I/O is instant here.
+    workdir.mkdir(parents=True, exist_ok=True)
+    config = workdir / "emulator_vehicles.toml"
+    config.write_text(text, encoding="utf-8")
+    return config, workdir / "emulator.log"
+
+
+def _read_log(path: Path) -> str:
+    return path.read_text(encoding="utf-8", errors="replace")
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    with contextlib.suppress(Exception):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
+@contextlib.asynccontextmanager
+async def run_emulator(
+    vehicles: Sequence[VehicleConfig],
+    workdir: Path,
+    *,
+    speedup: float = 1.0,
+    seed: int = 0,
+    faults: Mapping[int, Mapping[str, Any]] | None = None,
+    start_timeout_s: float = 20.0,
+) -> AsyncIterator[list[EmulatedVehicle]]:
+    """Run `nsf-sitl` with `vehicles` until the block exits; yields where each vehicle is.
+
+    Raises ConfigError for a vehicle the emulator does not know (before starting anything) and
+    EmulatorError when it does not come up within `start_timeout_s` real seconds.
+    """
+    n = len(vehicles)
+    base = free_port_block(2 * n)
+    config, log_path = _write_config(workdir, vehicle_set_toml(vehicles, base, base + n, faults))
+    cmd = [sys.executable, "-m", "sitl.cli", str(config), "--speedup", f"{speedup:g}",
+           "--seed", str(seed)]  # fmt: skip
+    with open(log_path, "wb") as log:  # noqa: ASYNC230 - opening a local log file is instant
+        proc = await asyncio.create_subprocess_exec(
+            *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=log, stderr=asyncio.subprocess.STDOUT,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+    try:
+        ready = await _wait_ready(proc, log_path, n, start_timeout_s)
+        yield [EmulatedVehicle(j, sysid, f"udpin://{HOST}:{base + n + j}", base + j)
+               for j, sysid in enumerate(ready)]  # fmt: skip
+    finally:
+        await _stop(proc)
+
+
+async def _wait_ready(proc: asyncio.subprocess.Process, log_path: Path, n: int,
+                      timeout_s: float) -> list[int]:  # fmt: skip
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while True:
+        text = _read_log(log_path)
+        sysids = {int(m.group(1)): int(m.group(2))
+                  for m in map(_READY_LINE.match, text.splitlines()) if m}  # fmt: skip
+        if len(sysids) >= n:
+            return [sysids[j] for j in range(n)]
+        if proc.returncode is not None:
+            detail = text.strip() or "(no output)"
+            if proc.returncode == 2:
+                raise ConfigError(f"the emulator refused the vehicle set: {detail}")
+            raise EmulatorError(f"emulator exited with code {proc.returncode}: {detail}")
+        if loop.time() > deadline:
+            raise EmulatorError(f"emulator not ready within {timeout_s:g} s; output: {text!r}")
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(0.05):
+                await proc.wait()
+
+
+async def _stop(proc: asyncio.subprocess.Process) -> None:
+    if proc.returncode is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        proc.terminate()
+    try:
+        async with asyncio.timeout(5.0):
+            await proc.wait()
+    except TimeoutError:
+        with contextlib.suppress(ProcessLookupError):
+            proc.kill()
+        async with asyncio.timeout(5.0):
+            await proc.wait()

@@ -1,0 +1,143 @@
+"""Wiring of a flight: (optionally) the emulator, the clock, the tlog, the vehicle links and the
+mission runner; writes ``summary.json``. What ``nsf-gcs run`` and ``nsf-gcs demo`` call.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from nsf_gcs.mission.emulator import EmulatorError, run_emulator
+from nsf_gcs.mission.loader import ConfigError
+from nsf_gcs.mission.model import Mission
+from nsf_gcs.mission.runner import (
+    ExitCode,
+    FlightOutcome,
+    MissionRunner,
+    ProgressFn,
+    open_tlog,
+    plan_vehicles,
+    write_summary,
+)
+from nsf_gcs.mission.setup import prepare_mission
+from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.sim_clock import FollowedClock
+from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
+
+__all__ = ["fly"]
+
+
+@contextlib.asynccontextmanager
+async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool,
+                          speedup: float, seed: int,
+                          faults: Mapping[int, Mapping[str, Any]] | None,
+                          ) -> AsyncIterator[dict[int, str] | None]:  # fmt: skip
+    if not sitl:
+        yield None
+        return
+    vehicles = [v for m in missions for v in m.vehicles]
+    if len(missions) > 1:
+        for m_index, m in enumerate(missions):
+            for j, v in enumerate(m.vehicles):
+                if v.sysid is None or v.sysid != 3 * m_index + j + 1:
+                    raise ConfigError(
+                        f"--sitl with several missions numbers the vehicles 1..n across the "
+                        f"files: give {m.mission.name} vehicle {v.name} sysid = "
+                        f"{3 * m_index + j + 1}")  # fmt: skip
+    async with run_emulator(vehicles, out_dir, speedup=speedup, seed=seed,
+                            faults=faults) as emulated:  # fmt: skip
+        yield {e.sysid: e.gcs_url for e in emulated}
+
+
+async def fly(
+    missions: Sequence[Mission],
+    out_dir: Path,
+    *,
+    sitl: bool = False,
+    speedup: float = 1.0,
+    seed: int = 0,
+    faults: Mapping[int, Mapping[str, Any]] | None = None,
+    say: Callable[[str], None] | None = None,
+    progress: ProgressFn | None = None,
+    plots: bool = True,
+    handle_signals: bool = False,
+) -> FlightOutcome:
+    """Fly `missions` (one formation each) and write the results in `out_dir`.
+
+    Config problems and infeasible references give exit code 2 before anything starts (no
+    emulator, no link). With `sitl` the built-in emulator runs the missions' vehicles as a
+    subprocess at `speedup`; otherwise the vehicles are reached at their configured URLs
+    (and a `speedup` other than 1 means an external emulator at that speed-up).
+    """
+    if not missions:
+        raise ConfigError("no mission given")
+    try:
+        plan_vehicles(missions)  # sysid conflicts
+        for m in missions:
+            prepare_mission(m)  # the whole-horizon check before anything starts
+    except ConfigError as exc:
+        return FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
+    except ValueError as exc:  # ReferenceDefinitionError, InfeasibleReference
+        return FlightOutcome(ExitCode.BAD_CONFIG, f"reference cannot be flown: {exc}")
+    _make_dir(out_dir)
+    try:
+        async with _maybe_emulator(missions, out_dir, sitl, speedup, seed, faults) as urls:
+            outcome = await _fly_on_links(missions, out_dir, urls, speedup, follow=sitl or
+                                          speedup != 1.0, say=say, progress=progress,
+                                          plots=plots, handle_signals=handle_signals)  # fmt: skip
+    except ConfigError as exc:
+        outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
+    except EmulatorError as exc:
+        outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, f"emulator: {exc}")
+    summary = outcome.summary or {"exit_code": int(outcome.code), "exit_reason": outcome.reason}
+    write_summary(out_dir / "summary.json", summary)
+    return outcome
+
+
+async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[int, str] | None,
+                        speedup: float, *, follow: bool, say: Callable[[str], None] | None,
+                        progress: ProgressFn | None, plots: bool,
+                        handle_signals: bool) -> FlightOutcome:  # fmt: skip
+    plans = plan_vehicles(missions, urls)
+    rt = missions[0].runtime
+    clock: Clock = FollowedClock(speedup) if follow else ScaledClock(speedup)
+    endpoints = [VehicleEndpoint(p.url, p.sysid) for p in plans]
+    with open_tlog(out_dir) as tlog:
+        try:
+            async with open_vehicles(endpoints, clock=clock, tlog=tlog,
+                                     command_timeout_s=rt.command_timeout_s,
+                                     command_retries=rt.command_retries) as proxies:  # fmt: skip
+                if isinstance(clock, FollowedClock):
+                    first = plans[0].sysid
+                    proxies[first].link.subscribe(first, clock.follow(first))
+                vehicles: dict[int, VehicleBackend] = dict(proxies)
+                runner = MissionRunner(missions, plans, vehicles, clock, out_dir, say=say,
+                                       progress=progress, plots=plots)  # fmt: skip
+                with _signals(runner, handle_signals):
+                    return await runner.fly()
+        except OSError as exc:
+            return FlightOutcome(ExitCode.VEHICLE_FAILURE, f"cannot open the links: {exc}")
+
+
+def _make_dir(path: Path) -> None:
+    path.mkdir(parents=True, exist_ok=True)  # local and instant: no need for a thread
+
+
+@contextlib.contextmanager
+def _signals(runner: MissionRunner, enabled: bool) -> Any:
+    if not enabled:
+        yield
+        return
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, runner.request_stop, signal.Signals(sig).name)
+    try:
+        yield
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)

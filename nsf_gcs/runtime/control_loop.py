@@ -1,0 +1,475 @@
+"""The GCS control loop: a fixed-rate tick over telemetry snapshots, driving many formations.
+
+Every tick (period 1 / rate_hz in clock seconds, on a fixed grid: a late wake-up skips the
+missed ticks and counts them, it never bursts):
+
+1. snapshot every driven vehicle's latest position and velocity and their ages;
+2. the safety supervisor decides (link loss, setpoint age, geofence, altitude, separation,
+   speed); a HOLD finding puts every formation into hold, an ABORT finding too, and both are
+   reported to the mission runner as `LoopEvent`s;
+3. each formation, by phase: FORMUP steps its controller towards the reference's start
+   (q_ref(0), no feed-forward) and switches itself to TRACK once every error stayed within the
+   tolerances for `settle_s`; TRACK steps the controller along the reference (feed-forward
+   taken at the middle of the period, which the command is held for); HOLD / DONE send a
+   position hold at the points latched when the phase began; IDLE sends nothing;
+4. setpoints go out at once (velocity, position + velocity, or MANUAL_CONTROL through a
+   GCS-side compensator for quads).
+
+A vehicle whose position is older than the telemetry timeout is never driven from it: it gets
+no setpoint at all (its own offboard-loss failsafe holds it), and the others hold. Setpoints
+are built from this tick's snapshot only, so nothing stale is ever re-sent.
+
+The reference is tabulated once on the control grid (its expressions cost ~0.5 ms per
+evaluation, a table lookup nothing), which keeps a tick of 30 formations within a few ms.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import enum
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nsf_gcs.formation.controller import FormationController
+from nsf_gcs.formation.kinematics import WRAPPED_ROWS
+from nsf_gcs.formation.references import FormationReference
+from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.supervisor import Finding, SafetySupervisor, Severity
+
+__all__ = [
+    "Compensator",
+    "ControlLoop",
+    "EventQueue",
+    "FormationSlot",
+    "LoopEvent",
+    "LoopStats",
+    "Phase",
+    "ReferenceTable",
+    "SetpointKind",
+    "TickSample",
+]
+
+FloatArray = NDArray[np.float64]
+_ZERO3 = (0.0, 0.0, 0.0)
+_ANGLE_ROWS = np.zeros(9, dtype=bool)
+_ANGLE_ROWS[list(WRAPPED_ROWS)] = True
+
+
+class Phase(enum.Enum):
+    IDLE = "idle"
+    HOLD = "hold"
+    FORMUP = "formup"
+    TRACK = "track"
+    DONE = "done"
+
+
+class SetpointKind(enum.Enum):
+    VELOCITY = "velocity"
+    POSITION_VELOCITY = "position_velocity"
+    MANUAL = "manual"  # quads: GCS-side compensator -> MANUAL_CONTROL; rovers: velocity
+
+
+class Compensator(Protocol):
+    """GCS-side dynamic compensator of one quad: velocity reference -> normalized sticks."""
+
+    def command(self, position: FloatArray, velocity: FloatArray, yaw_rad: float,
+                position_ref: FloatArray, velocity_ref: FloatArray,
+                dt: float) -> tuple[float, float, float, float]:  # fmt: skip
+        """(forward, right, climb, yaw_cw) in [-1, 1] (MANUAL_CONTROL convention)."""
+        ...
+
+
+@dataclass(frozen=True)
+class ReferenceTable:
+    """The reference on the control grid: q_ref (N+1, 9) at t_k = k dt, q_ref_dot (N+1, 9) at
+    t_k + dt / 2 (the middle of the period the command is held for), angles unwrapped."""
+
+    dt_s: float
+    q_ref: FloatArray
+    q_ref_dot: FloatArray
+
+    @classmethod
+    def build(cls, reference: FormationReference, duration_s: float,
+              dt_s: float) -> ReferenceTable:  # fmt: skip
+        if not (math.isfinite(duration_s) and duration_s > 0 and dt_s > 0):
+            raise ValueError(f"need duration_s > 0 and dt_s > 0, got {duration_s}, {dt_s}")
+        steps = math.ceil(duration_s / dt_s - 1e-9)
+        t = np.arange(steps + 1, dtype=np.float64) * dt_s
+        return cls(dt_s, np.asarray(reference.q_ref(t)),
+                   np.asarray(reference.q_ref_dot(t + dt_s / 2.0)))  # fmt: skip
+
+    @property
+    def steps(self) -> int:
+        return self.q_ref.shape[0] - 1
+
+
+@dataclass(frozen=True, slots=True)
+class LoopEvent:
+    """What the loop tells the mission runner. kind: a supervisor finding's kind value, or
+    "track_started", "track_done"."""
+
+    kind: str
+    severity: Severity
+    formation: str | None
+    sysids: tuple[int, ...]
+    t_clock: float
+    message: str
+
+
+class EventQueue:
+    """Bounded FIFO of LoopEvents (when full the oldest is dropped and counted)."""
+
+    def __init__(self, maxsize: int = 256) -> None:
+        self._items: collections.deque[LoopEvent] = collections.deque(maxlen=maxsize)
+        self._event = asyncio.Event()
+        self.dropped = 0
+
+    def put(self, item: LoopEvent) -> None:
+        if len(self._items) == self._items.maxlen:
+            self.dropped += 1
+        self._items.append(item)
+        self._event.set()
+
+    def get_nowait(self) -> LoopEvent | None:
+        return self._items.popleft() if self._items else None
+
+    async def get(self, timeout_s: float) -> LoopEvent:
+        """Oldest event; TimeoutError after timeout_s REAL seconds with none."""
+        async with asyncio.timeout(timeout_s):
+            while not self._items:
+                self._event.clear()
+                await self._event.wait()
+        return self._items.popleft()
+
+
+@dataclass(slots=True)
+class TickSample:
+    """One controlled step of one formation (FORMUP or TRACK), for the flight recorder.
+
+    t_mission [s] reference time (0 at the start of tracking; the formup samples carry 0);
+    x (3, 3) positions [m ENU]; q, q_ref, error (9,); velocity (3, 3) commanded [m/s];
+    compute_ms: real ms from the tick's snapshot to this formation's last setpoint sent;
+    age_ms: real ms between the newest position used and the send; missed: ticks skipped
+    before this one."""
+
+    formation: str
+    phase: Phase
+    t_mission: float
+    t_clock: float
+    x: FloatArray
+    q: FloatArray
+    q_ref: FloatArray
+    error: FloatArray
+    velocity: FloatArray
+    fallback: bool
+    compute_ms: float
+    age_ms: float
+    missed: int
+
+
+class FormationSlot:
+    """One formation bound to its three vehicles (R1, R2, R3) and its controller."""
+
+    def __init__(
+        self,
+        name: str,
+        vehicles: Sequence[VehicleBackend],
+        ground: Sequence[bool],
+        controller: FormationController,
+        table: ReferenceTable,
+        *,
+        formup_tolerance_m: float = 0.1,
+        formup_tolerance_rad: float = 0.05,
+        settle_s: float = 1.0,
+    ) -> None:
+        if len(vehicles) != 3 or len(ground) != 3:
+            raise ValueError(f"formation {name!r} needs 3 vehicles, got {len(vehicles)}")
+        self.name = name
+        self.vehicles = tuple(vehicles)
+        self.ground = tuple(bool(g) for g in ground)
+        self.controller = controller
+        self.table = table
+        self.tolerance = np.where(_ANGLE_ROWS, formup_tolerance_rad, formup_tolerance_m)
+        self.settle_s = settle_s
+        self.phase = Phase.IDLE
+        self.k = 0  # grid index of the reference during TRACK
+        self.hold_points: FloatArray = np.zeros((3, 3))
+        self.hold_reason = ""
+        self.hold_stale = [False, False, False]  # no fresh position since the hold began
+        self.resume_phase: Phase | None = None
+        self._formup_ok_since: float | None = None
+        self.controller_steps = 0
+
+    @property
+    def t_mission(self) -> float:
+        return self.k * self.table.dt_s
+
+
+@dataclass
+class LoopStats:
+    ticks: int = 0
+    missed_cycles: int = 0
+    compute_ms: list[float] = field(default_factory=list)  # per tick, all formations
+    max_compute_ms: float = 0.0
+
+
+class ControlLoop:
+    """Fixed-rate loop over `formations`; see the module docstring."""
+
+    def __init__(
+        self,
+        clock: Clock,
+        formations: Sequence[FormationSlot],
+        supervisor: SafetySupervisor,
+        *,
+        rate_hz: float = 30.0,
+        setpoint: SetpointKind = SetpointKind.VELOCITY,
+        max_speed_m_s: dict[int, float] | None = None,
+        compensators: dict[int, Compensator] | None = None,
+        on_sample: Callable[[TickSample], None] | None = None,
+    ) -> None:
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
+            raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
+        names = [f.name for f in formations]
+        if len(set(names)) != len(names):
+            raise ValueError(f"formation names must be unique, got {names}")
+        self.clock = clock
+        self.formations = list(formations)
+        self.supervisor = supervisor
+        self.period_s = 1.0 / rate_hz
+        self.setpoint = setpoint
+        self.compensators = compensators or {}
+        if setpoint is SetpointKind.MANUAL:
+            missing = [v.sysid for f in formations for v, g in zip(f.vehicles, f.ground,
+                       strict=True) if not g and v.sysid not in self.compensators]  # fmt: skip
+            if missing:
+                raise ValueError(f"setpoint 'manual' needs a compensator for quads {missing}")
+        self.on_sample = on_sample
+        self.events = EventQueue()
+        self.stats = LoopStats()
+        self._vehicles = [v for f in formations for v in f.vehicles]
+        self._sysids = tuple(v.sysid for v in self._vehicles)
+        if len(set(self._sysids)) != len(self._sysids):
+            raise ValueError(f"a vehicle may fly in one formation only; sysids {self._sysids}")
+        self._aerial = np.array([not g for f in formations for g in f.ground])
+        limits = max_speed_m_s or {}
+        self._max_speed = np.array([limits.get(s, math.inf) for s in self._sysids])
+        self._slot_of_vehicle = [f for f in formations for _ in range(3)]
+        self.aborted = False
+
+    # --- commands from the runner (synchronous: take effect at the next tick) ----------------
+    def formup(self, slot: FormationSlot) -> None:
+        slot.phase = Phase.FORMUP
+        slot._formup_ok_since = None
+        slot.controller.reset(self._positions(slot))
+
+    def hold(self, slot: FormationSlot, reason: str) -> None:
+        """Hold at the current positions (the phase to resume is remembered)."""
+        if slot.phase in (Phase.FORMUP, Phase.TRACK):
+            slot.resume_phase = slot.phase
+        if slot.phase is not Phase.HOLD:
+            slot.hold_points = self._positions(slot)
+            slot.hold_stale = [False, False, False]
+        slot.phase = Phase.HOLD
+        slot.hold_reason = reason
+
+    def hold_all(self, reason: str) -> None:
+        for slot in self.formations:
+            if slot.phase is not Phase.IDLE:
+                self.hold(slot, reason)
+
+    def resume(self, slot: FormationSlot) -> None:
+        """Back to the phase the hold interrupted; the reference continues where it paused."""
+        phase = slot.resume_phase
+        if phase is None or slot.phase is not Phase.HOLD:
+            return
+        slot.resume_phase = None
+        slot.controller.reset(self._positions(slot))
+        slot.phase = phase
+        slot._formup_ok_since = None
+
+    def stop(self, slot: FormationSlot) -> None:
+        """Send nothing more to this formation (e.g. once landing was commanded)."""
+        slot.phase = Phase.IDLE
+
+    @staticmethod
+    def _positions(slot: FormationSlot) -> FloatArray:
+        x = np.zeros((3, 3))
+        for i, v in enumerate(slot.vehicles):
+            pos = v.telemetry.position
+            if pos is not None:
+                x[i] = pos.position_enu
+        return x
+
+    # --- the loop ----------------------------------------------------------------------------
+    async def run(self, stop: asyncio.Event) -> None:
+        """Tick on the fixed grid until `stop` is set."""
+        clock, period = self.clock, self.period_s
+        next_t = clock.now()
+        while not stop.is_set():
+            await clock.sleep_until(next_t)
+            now = clock.now()
+            missed = int((now - next_t) // period)
+            if missed > 0:  # woke up late: skip the lost ticks, stay on the grid
+                self.stats.missed_cycles += missed
+                next_t += missed * period
+            self.tick(now, missed)
+            next_t += period
+
+    def tick(self, now: float, missed: int = 0) -> None:
+        """One control period at clock time `now` (`missed` ticks were skipped before it)."""
+        t0 = time.perf_counter()
+        n = len(self._vehicles)
+        x = np.zeros((n, 3))
+        v = np.zeros((n, 3))
+        age = np.full(n, math.inf)
+        newest = np.full(n, -math.inf)
+        sp_age = np.full(n, math.nan)
+        airborne = np.zeros(n, dtype=bool)
+        for i, vehicle in enumerate(self._vehicles):
+            tel = vehicle.telemetry
+            pos = tel.position
+            stamp = tel.received_at("position")
+            if pos is not None and stamp is not None:
+                x[i] = pos.position_enu
+                v[i] = pos.velocity_enu
+                age[i] = now - stamp
+                newest[i] = stamp
+            phase = self._slot_of_vehicle[i].phase
+            if phase is not Phase.IDLE and vehicle.last_setpoint_sent_at is not None:
+                sp_age[i] = now - vehicle.last_setpoint_sent_at
+            airborne[i] = phase in (Phase.FORMUP, Phase.TRACK)
+        findings = self.supervisor.check(self._sysids, x, v, age, sp_age, self._aerial,
+                                         airborne, self._max_speed)  # fmt: skip
+        if findings:
+            self._react(findings, now)
+        lost = self.supervisor.lost_sysids
+        k = self.clock.speedup
+        for index, slot in enumerate(self.formations):
+            if slot.phase is Phase.IDLE:
+                continue
+            rows = slice(3 * index, 3 * index + 3)
+            xs = x[rows]
+            fresh = [vh.sysid not in lost for vh in slot.vehicles]
+            if slot.phase in (Phase.FORMUP, Phase.TRACK) and not all(fresh):
+                self.hold(slot, "link lost")
+            if slot.phase in (Phase.HOLD, Phase.DONE):
+                for i in range(3):
+                    if not fresh[i]:
+                        slot.hold_stale[i] = True
+                    elif slot.hold_stale[i]:  # back after a loss: hold where it is now
+                        slot.hold_points[i] = xs[i]
+                        slot.hold_stale[i] = False
+                self._send_hold(slot, fresh)
+                continue
+            sample = self._step(slot, xs, now, missed)
+            if sample is not None and self.on_sample is not None:
+                sample.compute_ms = (time.perf_counter() - t0) * 1e3
+                sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
+                self.on_sample(sample)
+        elapsed_ms = (time.perf_counter() - t0) * 1e3
+        self.stats.ticks += 1
+        self.stats.compute_ms.append(elapsed_ms)
+        if elapsed_ms > self.stats.max_compute_ms:
+            self.stats.max_compute_ms = elapsed_ms
+
+    def _react(self, findings: list[Finding], now: float) -> None:
+        for f in findings:
+            slot_names = {s.name for s in self.formations
+                          if any(vh.sysid in f.sysids for vh in s.vehicles)}  # fmt: skip
+            name = next(iter(slot_names)) if len(slot_names) == 1 else None
+            if f.severity in (Severity.HOLD, Severity.ABORT):
+                # Link policy "every vehicle holds": one lost vehicle stops every formation.
+                self.hold_all(f.kind.value)
+                if f.severity is Severity.ABORT:
+                    self.aborted = True
+            self.events.put(LoopEvent(f.kind.value, f.severity, name, f.sysids, now, f.message))
+
+    def _step(self, slot: FormationSlot, x: FloatArray, now: float,
+              missed: int) -> TickSample | None:  # fmt: skip
+        table = slot.table
+        dt = self.period_s * (1 + missed)
+        if slot.phase is Phase.FORMUP:
+            q_ref = table.q_ref[0]
+            out = slot.controller.step(x, q_ref, np.zeros(9), dt)
+            t_mission = 0.0
+            within = bool(np.all(np.abs(out.error) <= slot.tolerance))
+            if not within:
+                slot._formup_ok_since = None
+            elif slot._formup_ok_since is None:
+                slot._formup_ok_since = now
+            elif now - slot._formup_ok_since >= slot.settle_s:
+                self._send(slot, out.velocity, out.position_ref, x, dt)
+                slot.phase = Phase.TRACK
+                slot.k = 0
+                slot.controller.reset(x)
+                self.events.put(LoopEvent("track_started", Severity.INFO, slot.name,
+                                          tuple(vh.sysid for vh in slot.vehicles), now,
+                                          f"formation {slot.name}: formed up, tracking"))
+                return None
+        else:
+            kk = slot.k
+            if kk > table.steps:
+                slot.phase = Phase.DONE
+                slot.hold_points = x.copy()
+                self._send_hold(slot, [True, True, True])
+                self.events.put(LoopEvent("track_done", Severity.INFO, slot.name,
+                                          tuple(vh.sysid for vh in slot.vehicles), now,
+                                          f"formation {slot.name}: reference completed"))
+                return None
+            q_ref = table.q_ref[kk]
+            out = slot.controller.step(x, q_ref, table.q_ref_dot[kk], dt)
+            t_mission = kk * table.dt_s
+            slot.k = kk + 1 + missed
+        self._send(slot, out.velocity, out.position_ref, x, dt)
+        slot.controller_steps += 1
+        return TickSample(slot.name, slot.phase, t_mission, now, x.copy(), out.q, q_ref,
+                          out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed)
+
+    def _send(self, slot: FormationSlot, velocity: FloatArray, position_ref: FloatArray,
+              x: FloatArray, dt: float) -> None:  # fmt: skip
+        kind = self.setpoint
+        for i, vehicle in enumerate(slot.vehicles):
+            vel = velocity[i].tolist()
+            if slot.ground[i]:
+                vel[2] = 0.0
+            if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and slot.ground[i]):
+                vehicle.send_velocity_setpoint(vel)
+            elif kind is SetpointKind.POSITION_VELOCITY:
+                p = position_ref[i].tolist()
+                if slot.ground[i]:
+                    p[2] = 0.0
+                vehicle.send_position_velocity_setpoint(p, vel)
+            else:
+                self._send_manual(vehicle, x[i], position_ref[i], np.asarray(vel), dt)
+
+    def _send_manual(self, vehicle: VehicleBackend, x: FloatArray, p_ref: FloatArray,
+                     v_ref: FloatArray, dt: float) -> None:  # fmt: skip
+        tel = vehicle.telemetry
+        pos, att = tel.position, tel.attitude
+        if pos is None or att is None:
+            return  # cannot compensate without the state: send nothing (the vehicle holds)
+        sticks = self.compensators[vehicle.sysid].command(
+            x, np.asarray(pos.velocity_enu), att.yaw_rad, p_ref, v_ref, dt)
+        vehicle.send_manual_control(*sticks)
+
+    def _send_hold(self, slot: FormationSlot, fresh: Sequence[bool]) -> None:
+        for i, vehicle in enumerate(slot.vehicles):
+            if not fresh[i]:
+                continue  # no fresh data: send nothing, the vehicle's failsafe holds it
+            p = slot.hold_points[i]
+            if self.setpoint is SetpointKind.MANUAL and not slot.ground[i]:
+                pos = vehicle.telemetry.position
+                if pos is not None:
+                    self._send_manual(vehicle, np.asarray(pos.position_enu), p, np.zeros(3),
+                                      self.period_s)  # fmt: skip
+                continue
+            vehicle.send_position_velocity_setpoint(p.tolist(), _ZERO3)
