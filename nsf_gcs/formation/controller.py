@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 Mode = Literal["nullspace", "joint_fallback"]
+#: Contribution components below this are rounding noise (the J^-1 path leaves ~1e-17 m/s where
+#: the long path has exact zeros); at a saturated limit they must not block a whole task.
+_NOISE_M_S: Final = 1e-12
 # The wrapped rows are contiguous, so a slice (a view, cheaper than fancy indexing) covers them.
 _ANGLES: Final = slice(WRAPPED_ROWS[0], WRAPPED_ROWS[-1] + 1)
 if tuple(range(9)[_ANGLES]) != WRAPPED_ROWS:  # pragma: no cover - guards a layout change
@@ -349,7 +352,7 @@ class FormationController:
             i = 3 * r
             cx, cy, cz = fc[i], fc[i + 1], fc[i + 2]
             a = cx * cx + cy * cy
-            if a > 0.0 and vmax < math.inf:
+            if a > _NOISE_M_S * _NOISE_M_S and vmax < math.inf:
                 # |v_h + s c_h|^2 <= vmax^2: the largest root of a s^2 + 2 b s + c0 = 0
                 vx, vy = fv[i], fv[i + 1]
                 b = vx * cx + vy * cy
@@ -360,7 +363,7 @@ class FormationController:
                 if s_r < scale:
                     scale = s_r
             climb = self.max_climb[r]
-            if cz != 0.0 and climb < math.inf and not self.ground[r]:
+            if abs(cz) > _NOISE_M_S and climb < math.inf and not self.ground[r]:
                 vz = fv[i + 2]
                 room = (climb - vz) if cz > 0.0 else (climb + vz)
                 s_r = (room if room > 0.0 else 0.0) / abs(cz)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from nsf_gcs.formation.controller import DegeneracyGuard, FormationController
@@ -299,6 +299,11 @@ def test_bad_configuration_and_inputs_are_refused() -> None:
 
 @settings(max_examples=100, deadline=None)
 @given(positions, st.lists(st.floats(-2, 2), min_size=9, max_size=9), st.booleans())
+@example(  # a vertical limit hit exactly by the primary task, rounding noise in the second's z
+    x=np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]).reshape(3, 3),
+    offset=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+    centroid_first=False,
+)
 def test_decoupled_fast_path_equals_the_general_law(
     x: np.ndarray, offset: list[float], centroid_first: bool
 ) -> None:
