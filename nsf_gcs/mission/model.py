@@ -254,6 +254,9 @@ class RuntimeConfig(_Strict):
     # position reference plus the velocity as feed-forward; manual: the GCS runs the AR.Drone
     # dynamic compensator and sends MANUAL_CONTROL to the quads (rovers get velocities).
     setpoint: Literal["velocity", "position_velocity", "manual"] = "velocity"
+    # Send the derivative of the commanded velocities as acceleration feed-forward to quads:
+    # without it the quad's velocity loop lags its command by ~0.5 s.
+    acceleration_feedforward: bool = True
     # A vehicle's position older than this is never used: the link-loss policy applies.
     telemetry_timeout_s: Annotated[float, Field(gt=0.0, le=2.0)] = 0.25
     # hold: every vehicle holds and the mission resumes when the link is back (landing after

@@ -240,6 +240,7 @@ class MissionRunner:
             setpoint=SetpointKind(rt.setpoint), max_speed_m_s={
                 p.sysid: p.config.max_speed_m_s for p in self.plans},
             compensators=self._compensators(), on_sample=self._sampler(recorder),
+            acceleration_feedforward=rt.acceleration_feedforward,
         )  # fmt: skip
         self.loop = loop
         stop_loop = asyncio.Event()

@@ -51,5 +51,12 @@ class VehicleBackend(Protocol):
         yaw_rate: float | None = None,
     ) -> None: ...  # fmt: skip
 
+    def send_setpoint(
+        self, *, position_enu: Sequence[float] | None = None,
+        velocity_enu: Sequence[float] | None = None,
+        acceleration_enu: Sequence[float] | None = None, yaw: float | None = None,
+        yaw_rate: float | None = None,
+    ) -> None: ...  # fmt: skip
+
     def send_manual_control(self, forward: float, right: float, climb: float,
                             yaw_cw: float) -> None: ...  # fmt: skip

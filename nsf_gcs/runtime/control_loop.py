@@ -206,6 +206,9 @@ class FormationSlot:
         self.hold_stale = [False, False, False]  # no fresh position since the hold began
         self.resume_phase: Phase | None = None
         self._formup_ok_since: float | None = None
+        # Acceleration feed-forward: derivative of the commanded velocities, low-passed.
+        self.prev_velocity: FloatArray | None = None
+        self.accel: FloatArray = np.zeros((3, 3))
         self.controller_steps = 0
 
     @property
@@ -235,6 +238,9 @@ class ControlLoop:
         max_speed_m_s: dict[int, float] | None = None,
         compensators: dict[int, Compensator] | None = None,
         on_sample: Callable[[TickSample], None] | None = None,
+        acceleration_feedforward: bool = True,
+        accel_filter_s: float = 0.1,
+        max_accel_m_s2: float = 3.0,
     ) -> None:
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
             raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
@@ -253,6 +259,9 @@ class ControlLoop:
             if missing:
                 raise ValueError(f"setpoint 'manual' needs a compensator for quads {missing}")
         self.on_sample = on_sample
+        self.acceleration_feedforward = acceleration_feedforward
+        self.accel_filter_s = accel_filter_s
+        self.max_accel_m_s2 = max_accel_m_s2
         self.events = EventQueue()
         self.stats = LoopStats()
         self._vehicles = [v for f in formations for v in f.vehicles]
@@ -269,6 +278,7 @@ class ControlLoop:
     def formup(self, slot: FormationSlot) -> None:
         slot.phase = Phase.FORMUP
         slot._formup_ok_since = None
+        slot.prev_velocity = None
         slot.controller.reset(self._positions(slot))
 
     def hold(self, slot: FormationSlot, reason: str) -> None:
@@ -292,6 +302,7 @@ class ControlLoop:
         if phase is None or slot.phase is not Phase.HOLD:
             return
         slot.resume_phase = None
+        slot.prev_velocity = None
         slot.controller.reset(self._positions(slot))
         slot.phase = phase
         slot._formup_ok_since = None
@@ -411,6 +422,7 @@ class ControlLoop:
                 slot.phase = Phase.TRACK
                 slot.k = 0
                 slot.controller.reset(x)
+                slot.prev_velocity = None
                 self.events.put(LoopEvent("track_started", Severity.INFO, slot.name,
                                           tuple(vh.sysid for vh in slot.vehicles), now,
                                           f"formation {slot.name}: formed up, tracking"))
@@ -434,20 +446,42 @@ class ControlLoop:
         return TickSample(slot.name, slot.phase, t_mission, now, x.copy(), out.q, q_ref,
                           out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed)
 
+    def _feedforward(self, slot: FormationSlot, velocity: FloatArray, dt: float) -> FloatArray:
+        """Low-passed derivative of the commanded velocities (3, 3) [m/s^2], norm-limited."""
+        prev = slot.prev_velocity
+        slot.prev_velocity = velocity.copy()
+        if prev is None:
+            slot.accel = np.zeros((3, 3))
+            return slot.accel
+        alpha = dt / (self.accel_filter_s + dt)
+        slot.accel = slot.accel + alpha * ((velocity - prev) / dt - slot.accel)
+        norms = np.linalg.norm(slot.accel, axis=1)
+        over = norms > self.max_accel_m_s2
+        if over.any():
+            slot.accel[over] *= (self.max_accel_m_s2 / norms[over])[:, None]
+        return slot.accel
+
     def _send(self, slot: FormationSlot, velocity: FloatArray, position_ref: FloatArray,
               x: FloatArray, dt: float) -> None:  # fmt: skip
         kind = self.setpoint
+        accel = self._feedforward(slot, velocity, dt) if self.acceleration_feedforward else None
         for i, vehicle in enumerate(slot.vehicles):
             vel = velocity[i].tolist()
-            if slot.ground[i]:
+            ground = slot.ground[i]
+            if ground:
                 vel[2] = 0.0
-            if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and slot.ground[i]):
-                vehicle.send_velocity_setpoint(vel)
+            # Rovers ignore an acceleration feed-forward: send them none.
+            acc = None if accel is None or ground else accel[i].tolist()
+            if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and ground):
+                if acc is None:
+                    vehicle.send_velocity_setpoint(vel)
+                else:
+                    vehicle.send_setpoint(velocity_enu=vel, acceleration_enu=acc)
             elif kind is SetpointKind.POSITION_VELOCITY:
                 p = position_ref[i].tolist()
-                if slot.ground[i]:
+                if ground:
                     p[2] = 0.0
-                vehicle.send_position_velocity_setpoint(p, vel)
+                vehicle.send_setpoint(position_enu=p, velocity_enu=vel, acceleration_enu=acc)
             else:
                 self._send_manual(vehicle, x[i], position_ref[i], np.asarray(vel), dt)
 

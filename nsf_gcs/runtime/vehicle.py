@@ -233,6 +233,20 @@ class VehicleProxy:
             yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
         self.last_setpoint_sent_at = self.clock.now()
 
+    def send_setpoint(
+        self, *, position_enu: Sequence[float] | None = None,
+        velocity_enu: Sequence[float] | None = None,
+        acceleration_enu: Sequence[float] | None = None, yaw: float | None = None,
+        yaw_rate: float | None = None,
+    ) -> None:  # fmt: skip
+        """Any combination of position [m], velocity [m/s] and acceleration feed-forward
+        [m/s^2], world ENU (None = not commanded); optional yaw [rad ENU] or yaw rate."""
+        self.link.send(messages.position_target_local_ned(
+            self.sysid, self.compid, time_boot_ms=self._time_boot_ms(), position_enu=position_enu,
+            velocity_enu=velocity_enu, acceleration_enu=acceleration_enu, yaw_enu_rad=yaw,
+            yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
+        self.last_setpoint_sent_at = self.clock.now()
+
     def send_manual_control(self, forward: float, right: float, climb: float,
                             yaw_cw: float) -> None:  # fmt: skip
         """Normalized [-1, 1] stick commands (see messages.manual_control for the mapping)."""
