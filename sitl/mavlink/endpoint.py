@@ -289,8 +289,8 @@ class VehicleEndpoint:
             return
         known = len(self._peers)
         parser = self._peers.parser_for(addr)
-        if len(self._peers) != known or addr not in self._destinations:
-            self._refresh_destinations()
+        if len(self._peers) != known:
+            self._refresh_destinations()  # a peer may have been evicted
         if parser.buf_len() and starts_with_complete_frame(data) and drop_partial_frame(parser):
             self.counters.bad_data += 1  # a truncated frame from an earlier datagram
         try:
@@ -298,7 +298,16 @@ class VehicleEndpoint:
         except Exception:  # robust_parsing should prevent this; never let input kill us
             self.counters.bad_data += 1
             return
-        for msg in msgs or ():
+        if not msgs:
+            return
+        # Only a frame that decoded as a known message (CRC checked) makes a peer a
+        # destination, and before dispatch so that replies reach it; pymavlink returns unknown
+        # ids without checking their CRC.
+        if addr not in self._destinations and any(
+            not m.get_type().startswith(("BAD_DATA", "UNKNOWN")) for m in msgs
+        ) and self._peers.mark_speaking(addr):
+            self._refresh_destinations()
+        for msg in msgs:
             self._dispatch(msg)
 
     def _dispatch(self, msg: Any) -> None:

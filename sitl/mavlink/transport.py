@@ -80,26 +80,41 @@ def drop_partial_frame(parser: Any) -> bool:
 
 
 class PeerTable:
-    """Parser per peer address, bounded, most recently heard last."""
+    """Parser per peer address, bounded, most recently heard last.
+
+    A peer becomes a telemetry destination only once it has sent a valid MAVLink frame
+    (`mark_speaking`): random traffic must not make the vehicle send telemetry to arbitrary
+    ports.
+    """
 
     def __init__(self, make_parser: Callable[[], Any], max_peers: int = MAX_PEERS) -> None:
         self._make = make_parser
         self._max = max_peers
         self._peers: OrderedDict[Address, Any] = OrderedDict()
+        self._speaking: set[Address] = set()
 
     def parser_for(self, addr: Address) -> Any:
         parser = self._peers.get(addr)
         if parser is None:
             if len(self._peers) >= self._max:
-                self._peers.popitem(last=False)
+                evicted, _ = self._peers.popitem(last=False)
+                self._speaking.discard(evicted)
             parser = self._make()
             self._peers[addr] = parser
         else:
             self._peers.move_to_end(addr)
         return parser
 
+    def mark_speaking(self, addr: Address) -> bool:
+        """Record that `addr` speaks MAVLink; True if that is news."""
+        if addr in self._speaking or addr not in self._peers:
+            return False
+        self._speaking.add(addr)
+        return True
+
     def addresses(self) -> list[Address]:
-        return list(self._peers)
+        """Peers that speak MAVLink, oldest first."""
+        return [a for a in self._peers if a in self._speaking]
 
     def __len__(self) -> int:
         return len(self._peers)

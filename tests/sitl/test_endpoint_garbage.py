@@ -100,3 +100,15 @@ async def test_a_failing_handler_is_caught_and_counted(sitl: Any) -> None:
         await sitl.wait_until(lambda: sim.endpoints[0].counters.handler_errors == 2, 3.0,
                               "handler errors counted")
         assert await client.command(1, common.MAV_CMD_REQUEST_MESSAGE, 148) == 0
+
+
+async def test_garbage_sender_gets_no_telemetry_until_it_speaks_mavlink(sitl: Any) -> None:
+    async with sitl.sim_with_client(QUAD, speedup=10.0) as (sim, client):
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        async with sitl.mav_client(sim.vehicles[0].bind_port) as noise:
+            for i in range(20):
+                noise.send_raw(bytes([0xFD, 9, 0, 0, i]) + b"junk" * 3)
+            await sitl.sim_sleep(sim, 3.0)
+            assert noise.raw_datagrams == 0
+            noise.heartbeat()
+            await noise.wait_for("HEARTBEAT", within_s=3.0)
