@@ -1,0 +1,71 @@
+"""The paper's three missions flown end to end: GCS -> real UDP -> the emulator (subprocess),
+with the AR.Drone-like quads (tilt-limited, lagging) and unicycle rovers; pass criteria from the
+missions' [flight_criteria]. Also: the tlog parses with pymavlink, the CSV agrees with itself."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gcs_helpers import MISSIONS, SPEEDUP, read_timeseries
+from pymavlink import mavutil
+
+from nsf_gcs.formation.kinematics import Q_NAMES, forward, wrap_angle
+from nsf_gcs.mission.fly import fly
+from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.results import timeseries_columns
+from nsf_gcs.mission.runner import ExitCode
+
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.mark.parametrize("name", ["table1_3uav", "table2_2uav_1ugv", "table3_1uav_2ugv"])
+async def test_mission_flies_within_criteria(name: str, tmp_path: Path) -> None:
+    mission = load_mission(MISSIONS / f"{name}.toml")
+    notes: list[str] = []
+    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
+                        say=notes.append)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
+    assert summary["passed"] is True
+    assert summary["exit_code"] == 0
+    criteria = mission.criteria_for_flight
+    assert max(summary["rms_error"][n] for n in ("xF", "yF", "zF")) <= criteria.max_rms_centroid_m
+    assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
+    assert max(summary["rms_error"][n] for n in Q_NAMES[5:]) <= criteria.max_rms_angle_rad
+    assert summary["min_separation_flight_m"] >= mission.safety.min_separation_m
+    assert summary["holds"] == 0
+    assert summary["loop_latency_ms"]["p50"] is not None
+    for sysid in ("1", "2", "3"):
+        assert summary["links"][sysid]["received"] > 1000
+    assert notes[-1] == "landed and disarmed"
+
+    # The CSV: the offline columns plus loop timing; rows cover the whole reference; the
+    # formation variables are those of the recorded positions.
+    columns, table = read_timeseries(tmp_path / "timeseries.csv")
+    assert columns[: len(timeseries_columns())] == timeseries_columns()
+    assert {"t_clock", "compute_ms", "position_age_ms", "missed_cycles"} <= set(columns)
+    t = table[:, 0]
+    assert t[0] == 0.0
+    assert t[-1] == pytest.approx(mission.mission.duration_s, abs=0.1)
+    x = table[:, 1:10].reshape(-1, 3, 3)
+    q = table[:, 10:19]
+    for k in range(0, len(t), 97):
+        expected = forward(x[k])
+        diff = q[k] - expected
+        diff[5:] = wrap_angle(diff[5:])
+        assert np.max(np.abs(diff)) < 1e-6, (k, q[k], expected)
+
+    # The tlog: standard format, both directions, readable by pymavlink.
+    log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
+    counts: dict[tuple[int, str], int] = {}
+    while (msg := log.recv_match()) is not None:
+        key = (msg.get_srcSystem(), msg.get_type())
+        counts[key] = counts.get(key, 0) + 1
+    for sysid in (1, 2, 3):
+        assert counts.get((sysid, "LOCAL_POSITION_NED"), 0) > 500
+        assert counts.get((sysid, "HEARTBEAT"), 0) >= 20
+    assert counts.get((255, "SET_POSITION_TARGET_LOCAL_NED"), 0) > 2000
+    assert counts.get((255, "COMMAND_LONG"), 0) >= 9  # arm, takeoff, mode, land, ...
