@@ -44,12 +44,15 @@ async def test_dead_vehicle_stops_sending_and_falls(sitl: Any) -> None:
         async with sitl.periodic(client.heartbeat, sim, 2.0):
             await sitl.arm_and_take_off(client, sim)
             assert sim.sim_time() < 11.5, "take-off too slow for this test's death time"
-            await sitl.wait_until(lambda: sim.sim_time() > 12.5, 5.0, "death time")
+            assert sim.autopilots[0].snapshot().position[2] > 2.0  # hovering before death
+            await sitl.wait_until(lambda: sim.endpoints[0].dead, 5.0, "death")
+            died_at = sim.sim_time()
             silent_from = len(client.messages)
-            alt_at_death = sim.autopilots[0].snapshot().position[2]
-            await sitl.sim_sleep(sim, 3.0)
+            # Falling, not landing: from 2.5 m a powered landing (< 1.5 m/s) would still be
+            # in the air 1.5 s later; a vehicle without power is on the ground.
+            await sitl.wait_until(lambda: sim.sim_time() >= died_at + 1.5, 5.0, "1.5 s")
+            assert sim.autopilots[0].snapshot().position[2] < 0.3
+            await sitl.sim_sleep(sim, 1.5)
             assert len(client.messages) - silent_from <= 5  # at most frames in flight
-            assert sim.endpoints[0].dead
-            assert alt_at_death > 1.0
-            assert sim.autopilots[0].snapshot().position[2] < 0.3  # fell to the ground
+            assert not sim.autopilots[0].snapshot().alive
             assert sim.endpoints[0].counters.rx_while_dead > 0  # heartbeats went unheard
