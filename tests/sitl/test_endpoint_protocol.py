@@ -183,3 +183,40 @@ async def test_udpin_client_on_another_port_gets_telemetry_after_it_speaks(sitl:
             other.heartbeat()
             hb = await other.wait_for("HEARTBEAT", within_s=3.0)
             assert hb.get_srcSystem() == 1
+
+
+async def test_command_int_takeoff_relative_frame_and_request_message(sitl: Any) -> None:
+    async with sitl.sim_with_client(QUAD, speedup=10.0) as (sim, client):
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        async with sitl.periodic(client.heartbeat, sim, 2.0):
+            mark = len(client.messages)
+            client.send(common.MAVLink_command_int_message(
+                1, 1, 0, common.MAV_CMD_REQUEST_MESSAGE, 0, 0, 148, 0, 0, 0, 0, 0, 0))
+            await client.wait_for("AUTOPILOT_VERSION", within_s=2.0, since=mark)
+            assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+            client.send(common.MAVLink_command_int_message(
+                1, 1, common.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, common.MAV_CMD_NAV_TAKEOFF,
+                0, 0, math.nan, math.nan, math.nan, math.nan, 0, 0, 4.0))
+            ack = await client.wait_for("COMMAND_ACK", lambda m: m.command == 22, within_s=2.0)
+            assert ack.result == ACCEPTED
+            await sitl.wait_until(
+                lambda: (m := sitl.latest(client, "LOCAL_POSITION_NED")) is not None
+                and -m.z > 3.7, 5.0, "4 m take-off")
+            await sitl.sim_sleep(sim, 3.0)
+            assert -sitl.latest(client, "LOCAL_POSITION_NED").z == pytest.approx(4.0, abs=0.3)
+
+
+async def test_manual_control_reaches_the_autopilot(sitl: Any) -> None:
+    manual = 1 << 16  # PX4 MANUAL
+    async with sitl.sim_with_client(QUAD, speedup=10.0) as (sim, client):
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        assert await client.command(1, common.MAV_CMD_DO_SET_MODE, 1, 1, 0) == ACCEPTED
+        await client.wait_for("HEARTBEAT", lambda m: m.custom_mode == manual, within_s=3.0)
+        # MANUAL needs live sticks to arm: refused without MANUAL_CONTROL ...
+        assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 1) == TEMP_REJECTED
+        sticks = common.MAVLink_manual_control_message(1, 0, 0, 0, 0, 0)
+        async with sitl.periodic(lambda: client.send(sticks), sim, 20.0):
+            await sitl.sim_sleep(sim, 0.5)
+            # ... accepted while they stream.
+            assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+        assert sim.endpoints[0].counters.bad_manual_control == 0
