@@ -510,30 +510,47 @@ class MissionRunner:
         return held
 
     async def _reenter_offboard(self, sysid: int, v: VehicleBackend) -> None:
-        hb, flavour = v.telemetry.heartbeat, v.telemetry.flavour
-        if hb is not None and flavour is not None and \
-                intent_of_mode(flavour, hb.custom_mode) is self._driving_intent(sysid):  # fmt: skip
-            return
-        await self._enter_offboard(sysid, v)
+        """Command the driving mode again and wait for a heartbeat sent after the command
+        that shows it: a heartbeat from before a link loss proves nothing."""
+        intent = self._driving_intent(sysid)
+        sent_at = self.clock.now()
+        await v.set_mode(intent)
+
+        def switched(t: VehicleTelemetry) -> bool:
+            hb, flavour, stamp = t.heartbeat, t.flavour, t.received_at("heartbeat")
+            return (hb is not None and flavour is not None and stamp is not None
+                    and stamp > sent_at and intent_of_mode(flavour, hb.custom_mode) is intent)
+
+        await v.wait_until(switched, 3.0, f"mode {intent.value}")
 
     # --- ending ----------------------------------------------------------------------------
     async def _land_and_disarm(self, loop: ControlLoop, slots: list[FormationSlot]) -> None:
-        """Land every quad, stop every rover, disarm. Best effort, every step bounded."""
+        """Land every quad, stop every rover, disarm. Best effort, every step bounded.
+
+        A vehicle that does not acknowledge (e.g. its link is down) is asked again every
+        0.5 s until `land_timeout_s`; meanwhile the loop keeps the others holding."""
         if not self._armed:
             for slot in slots:
                 loop.stop(slot)
             return
         self.phase = "land"
         rt = self.runtime
+        clock = self.clock
         loop.hold_all("landing")
+        deadline = clock.now() + rt.land_timeout_s
 
         async def land(sysid: int, v: VehicleBackend) -> None:
-            with contextlib.suppress(Exception):
-                await v.land()
+            while clock.now() < deadline:
+                try:
+                    await v.land()
+                    return
+                except Exception as exc:
+                    log.warning("vehicle %d: land not acknowledged (%s); retrying", sysid, exc)
+                    await clock.sleep(0.5)
 
-        # Shielded from a stop request: landing is what a stop request wants.
-        with contextlib.suppress(MissionAborted):
-            await _bounded(self._all_unstoppable(10.0, land), self.clock.real_duration(12.0))
+        # Not interruptible by a stop request: landing is what a stop request wants.
+        await _bounded(self._all_unstoppable(rt.land_timeout_s + 2.0, land),
+                       clock.real_duration(rt.land_timeout_s + 3.0))  # fmt: skip
         for slot in slots:
             loop.stop(slot)
 
@@ -542,15 +559,18 @@ class MissionRunner:
 
         async def settle_and_disarm(sysid: int, v: VehicleBackend) -> None:
             with contextlib.suppress(Exception):
-                await v.wait_until(down, rt.land_timeout_s, "landed")
+                await v.wait_until(down, max(1.0, deadline - clock.now()), "landed")
             with contextlib.suppress(Exception):
                 await v.wait_until(lambda t: not t.armed, 3.0, "auto-disarm")
-            if v.telemetry.armed:
+            for _ in range(3):
+                if not v.telemetry.armed:
+                    return
                 with contextlib.suppress(Exception):
                     await v.disarm()
+                    await v.wait_until(lambda t: not t.armed, 2.0, "disarmed")
 
-        await _bounded(self._all_unstoppable(rt.land_timeout_s + 5.0, settle_and_disarm),
-                       self.clock.real_duration(rt.land_timeout_s + 6.0))  # fmt: skip
+        await _bounded(self._all_unstoppable(rt.land_timeout_s + 12.0, settle_and_disarm),
+                       clock.real_duration(rt.land_timeout_s + 13.0))  # fmt: skip
         still = [s for s, v in self.vehicles.items() if v.telemetry.armed]
         self._note("landed and disarmed" if not still else f"still armed: {still}")
 

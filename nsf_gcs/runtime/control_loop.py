@@ -272,6 +272,9 @@ class ControlLoop:
         limits = max_speed_m_s or {}
         self._max_speed = np.array([limits.get(s, math.inf) for s in self._sysids])
         self._slot_of_vehicle = [f for f in formations for _ in range(3)]
+        # Vehicles the previous tick sent a setpoint to: only their setpoint age is checked (a
+        # vehicle deliberately left alone, e.g. while its link was lost, is not a stall).
+        self._driven = np.zeros(len(self._vehicles), dtype=bool)
         self.aborted = False
 
     # --- commands from the runner (synchronous: take effect at the next tick) ----------------
@@ -355,8 +358,9 @@ class ControlLoop:
                 age[i] = now - stamp
                 newest[i] = stamp
             phase = self._slot_of_vehicle[i].phase
-            if phase is not Phase.IDLE and vehicle.last_setpoint_sent_at is not None:
-                sp_age[i] = now - vehicle.last_setpoint_sent_at
+            sent_at = vehicle.last_setpoint_sent_at
+            if self._driven[i] and phase is not Phase.IDLE and sent_at is not None:
+                sp_age[i] = now - sent_at
             airborne[i] = phase in (Phase.FORMUP, Phase.TRACK)
         findings = self.supervisor.check(self._sysids, x, v, age, sp_age, self._aerial,
                                          airborne, self._max_speed)  # fmt: skip
@@ -364,6 +368,7 @@ class ControlLoop:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
         k = self.clock.speedup
+        before = [vh.last_setpoint_sent_at for vh in self._vehicles]
         for index, slot in enumerate(self.formations):
             if slot.phase is Phase.IDLE:
                 continue
@@ -386,6 +391,8 @@ class ControlLoop:
                 sample.compute_ms = (time.perf_counter() - t0) * 1e3
                 sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
                 self.on_sample(sample)
+        for i, vehicle in enumerate(self._vehicles):
+            self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
         elapsed_ms = (time.perf_counter() - t0) * 1e3
         self.stats.ticks += 1
         self.stats.compute_ms.append(elapsed_ms)
