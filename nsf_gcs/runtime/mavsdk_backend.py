@@ -1,0 +1,909 @@
+"""`MavsdkVehicle`: the `VehicleBackend` on MAVSDK 4.x (Telemetry, Action, Offboard, ManualControl).
+
+An alternative to our own MAVLink stack (`runtime.vehicle.VehicleProxy`) with the same members,
+the same `VehicleTelemetry` (world ENU, SI units, each value stamped with the injected clock on
+arrival) and the same typed command errors, so the control loop and the mission runner cannot
+tell them apart. `open_mavsdk_vehicles` has the shape of `open_vehicles`.
+
+How MAVSDK is used, and why:
+- The native binding's blocking calls run on a ThreadPoolExecutor owned by the fleet (never the
+  event loop's default one, which other code shares), each bounded by an asyncio timeout.
+- Telemetry: the plugins' callback subscriptions (not the asyncio generators, whose queues are
+  unbounded). Callbacks arrive on MAVSDK's thread and only post into a latest-value inbox; the
+  event loop drains it (one wake-up per burst, latest value wins) and fills `VehicleTelemetry`.
+- MAVSDK gives no HEARTBEAT record: one is synthesised per heartbeat MAVSDK processed (its
+  armed / flight-mode callbacks fire once per heartbeat) from autopilot and vehicle type, armed
+  state and flight mode (encoded as the PX4 custom_mode the vehicle reports), so `flavour`,
+  `mode_name` and `wait_mode` behave as with the proxy. SYS_STATUS is likewise rebuilt from
+  MAVSDK's Health (sensor bits) and Battery. LOCAL_POSITION_NED's own time_boot_ms is not exposed
+  by MAVSDK: position records carry the boot time of the latest ATTITUDE.
+- Setpoints: `send_*` only store the latest setpoint (never block); one pump task per vehicle
+  hands it to Offboard.set_velocity_ned / set_position_velocity_ned. MAVSDK then RE-SENDS THE
+  LAST SETPOINT BY ITSELF at 20 Hz (wall clock) for as long as the vehicle reports OFFBOARD
+  (it stops only on a non-OFFBOARD heartbeat a few seconds after Offboard.start, or on
+  Offboard.stop). We therefore push a setpoint only when a new one arrived, drop a queued one
+  older than `setpoint_timeout_s`, and when the stream stops for `setpoint_timeout_s` while the
+  vehicle is in OFFBOARD we call Offboard.stop(): it ends MAVSDK's re-sending at once and
+  switches the vehicle to HOLD, the fallback its own offboard-loss failsafe would choose. So a
+  vehicle never follows a stale setpoint for more than `setpoint_timeout_s` (clock seconds).
+- Limitations of MAVSDK's API, raised as `BackendLimitation` naming them: no MANUAL mode switch
+  (ManualControl only starts POSCTL / ALTCTL); offboard NED setpoints always carry a yaw, so
+  yaw=None holds the yaw latched at the start of the streak and a yaw rate is integrated into a
+  moving yaw target; MAVSDK folds TEMPORARILY_REJECTED into COMMAND_DENIED (it is raised as
+  CommandDenied, except Offboard's NO_SETPOINT_SET / ManualControl's INPUT_NOT_SET / BUSY, which
+  become CommandTemporarilyRejected).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import enum
+import math
+import threading
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from mavsdk import Autopilot as MavsdkAutopilot
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk import Vehicle as MavsdkVehicleType
+from mavsdk.exceptions import MavsdkError
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.manual_control import ManualControl
+from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+from nsf_gcs.mavlink import frames, messages
+from nsf_gcs.mavlink.decoders import (
+    SENSOR_ACCEL,
+    SENSOR_GPS,
+    SENSOR_GYRO,
+    SENSOR_MAG,
+    SENSOR_PREARM_CHECK,
+    Attitude,
+    Battery,
+    CommandAck,
+    CommandResult,
+    ExtendedState,
+    GlobalPosition,
+    Heartbeat,
+    HomePosition,
+    LandedState,
+    LocalPosition,
+    SystemHealth,
+)
+from nsf_gcs.mavlink.messages import CommandSpec, SetpointError
+from nsf_gcs.mavlink.modes import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    ModeIntent,
+    ModeNotAvailable,
+    Px4MainMode,
+    Px4SubMode,
+    UnsupportedVehicle,
+    flavour_from_heartbeat,
+    intent_of_mode,
+    mode_request,
+    px4_custom_mode,
+)
+from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.commands import (
+    CommandDenied,
+    CommandTemporarilyRejected,
+    CommandTimeout,
+    CommandUnsupported,
+)
+from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.runtime.urls import Transport, parse_link_url
+from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
+
+__all__ = ["BackendLimitation", "MavsdkVehicle", "open_mavsdk_vehicles"]
+
+Predicate = Callable[[VehicleTelemetry], bool]
+T = TypeVar("T")
+
+# MAVSDK's command sender waits 0.5 s per attempt and makes 3 attempts (wall clock); a blocking
+# call that has not returned after this long is treated as lost.
+_MAVSDK_CALL_WALL_S = 6.0
+_PUSH_WALL_S = 1.0  # a setpoint push is a non-blocking send inside MAVSDK
+_MAVSDK_ATTEMPTS = 3
+_MAV_TYPE_OF_VEHICLE = {
+    MavsdkVehicleType.MULTICOPTER: 2,  # MAVSDK folds every multirotor into one kind
+    MavsdkVehicleType.FIXED_WING: 1,
+    MavsdkVehicleType.ROVER: 10,
+    MavsdkVehicleType.SUBMARINE: 12,
+}
+_MAV_AUTOPILOT_OF = {MavsdkAutopilot.PX4: MAV_AUTOPILOT_PX4,
+                     MavsdkAutopilot.ARDUPILOT: MAV_AUTOPILOT_ARDUPILOTMEGA}  # fmt: skip
+_A, _S = Px4MainMode.AUTO, Px4SubMode
+_PX4_MODE_OF_FLIGHT_MODE: dict[int, tuple[int, int]] = {
+    FlightMode.READY: (_A, _S.READY), FlightMode.TAKEOFF: (_A, _S.TAKEOFF),
+    FlightMode.HOLD: (_A, _S.LOITER), FlightMode.MISSION: (_A, _S.MISSION),
+    FlightMode.RETURN_TO_LAUNCH: (_A, _S.RTL), FlightMode.LAND: (_A, _S.LAND),
+    FlightMode.FOLLOW_ME: (_A, 8), FlightMode.OFFBOARD: (Px4MainMode.OFFBOARD, 0),
+    FlightMode.MANUAL: (Px4MainMode.MANUAL, 0), FlightMode.ALTCTL: (Px4MainMode.ALTCTL, 0),
+    FlightMode.POSCTL: (Px4MainMode.POSCTL, 0), FlightMode.ACRO: (Px4MainMode.ACRO, 0),
+    FlightMode.STABILIZED: (Px4MainMode.STABILIZED, 0),
+    FlightMode.RATTITUDE: (Px4MainMode.RATTITUDE, 0),
+}  # fmt: skip
+_INTENT_OF_FLIGHT_MODE: dict[int, ModeIntent] = {
+    FlightMode.OFFBOARD: ModeIntent.OFFBOARD, FlightMode.HOLD: ModeIntent.HOLD,
+    FlightMode.LAND: ModeIntent.LAND, FlightMode.TAKEOFF: ModeIntent.TAKEOFF,
+    FlightMode.RETURN_TO_LAUNCH: ModeIntent.RTL, FlightMode.POSCTL: ModeIntent.POSITION,
+    FlightMode.MANUAL: ModeIntent.MANUAL,
+}  # fmt: skip
+_UNKNOWN_CUSTOM_MODE = 0  # PX4 main mode 0: mode_name shows it as PX4(0,0)
+_MAV_STATE_STANDBY, _MAV_STATE_ACTIVE = 3, 4
+
+
+class BackendLimitation(NotImplementedError):
+    """The request is valid but MAVSDK's public API cannot express it; the message says what."""
+
+
+# --- MAVSDK result -> the GCS's typed command errors ----------------------------------------
+
+_DENIED_RESULTS = {"COMMAND_DENIED", "COMMAND_DENIED_LANDED_STATE_UNKNOWN",
+                   "COMMAND_DENIED_NOT_LANDED", "INVALID_ARGUMENT", "INPUT_OUT_OF_RANGE"}
+_LATER_RESULTS = {"BUSY", "NO_SETPOINT_SET", "INPUT_NOT_SET"}
+_UNREACHED_RESULTS = {"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"}  # fmt: skip
+
+
+def command_error(exc: MavsdkError, spec: CommandSpec, sysid: int, gcs_sysid: int) -> Exception:
+    """The GCS's CommandError for a failed MAVSDK request (ActionError, OffboardError, ...).
+
+    MAVSDK keeps only its own result enum, so the ACK is rebuilt from it: DENIED, FAILED,
+    UNSUPPORTED or TEMPORARILY_REJECTED; timeouts and lost links become CommandTimeout.
+    """
+    result = getattr(exc, "result", None)
+    name = getattr(result, "name", str(result))
+    message = f"{spec.description} (MAV_CMD {spec.command}) to sysid {sysid}: MAVSDK {name}"
+    if name in _UNREACHED_RESULTS:
+        return CommandTimeout(message, spec, sysid, _MAVSDK_ATTEMPTS)
+    error: type[CommandDenied]
+    if name == "UNSUPPORTED":
+        mav_result, error = CommandResult.UNSUPPORTED, CommandUnsupported
+    elif name in _LATER_RESULTS:
+        mav_result, error = CommandResult.TEMPORARILY_REJECTED, CommandTemporarilyRejected
+    elif name in _DENIED_RESULTS:
+        mav_result, error = CommandResult.DENIED, CommandDenied
+    else:  # FAILED, PARAMETER_ERROR, UNKNOWN, VTOL_*: the vehicle or MAVSDK could not do it
+        mav_result, error = CommandResult.FAILED, CommandDenied
+    ack = CommandAck(spec.command, mav_result, 0, 0, gcs_sysid, 0)
+    return error(message, spec, sysid, ack)
+
+
+def _accepted(spec: CommandSpec, gcs_sysid: int) -> CommandAck:
+    return CommandAck(spec.command, CommandResult.ACCEPTED, 0, 0, gcs_sysid, 0)
+
+
+# --- MAVSDK telemetry -> records ------------------------------------------------------------
+
+
+def px4_custom_mode_of(flight_mode: int) -> int:
+    """HEARTBEAT.custom_mode a PX4 vehicle reports in MAVSDK's `FlightMode` (0 if unknown)."""
+    main_sub = _PX4_MODE_OF_FLIGHT_MODE.get(flight_mode)
+    return _UNKNOWN_CUSTOM_MODE if main_sub is None else px4_custom_mode(*main_sub)
+
+
+def _finite3(name: str, value: Sequence[float]) -> frames.Vec3:
+    if len(value) != 3:
+        raise SetpointError(f"{name} must have 3 components (east, north, up), got {len(value)}")
+    x, y, z = (float(c) for c in value)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise SetpointError(f"{name} must be finite, got {tuple(value)!r}")
+    return (x, y, z)
+
+
+def _optional_finite(name: str, value: float | None) -> float | None:
+    if value is not None and not math.isfinite(value):
+        raise SetpointError(f"{name} must be finite or None, got {value!r}")
+    return value
+
+
+class _Kind(enum.Enum):
+    OFFBOARD = "offboard"
+    MANUAL = "manual"
+
+
+@dataclass(frozen=True, slots=True)
+class _Setpoint:
+    """One request of the control loop, in MAVSDK's terms (NED, degrees), stamped when queued.
+
+    Offboard: any of position [m], velocity [m/s], acceleration [m/s^2] (None = not commanded).
+    Manual: MAVSDK's (x, y, z, r) sticks.
+    """
+
+    kind: _Kind
+    queued_at: float
+    p_ned: frames.Vec3 | None = None
+    v_ned: frames.Vec3 | None = None
+    a_ned: frames.Vec3 | None = None
+    yaw_ned_deg: float = 0.0
+    sticks: tuple[float, float, float, float] = (0.0, 0.0, 0.5, 0.0)
+
+
+class _Inbox:
+    """Latest value per key from MAVSDK's callback thread, drained on the event loop in bursts."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop,
+                 drain: Callable[[dict[str, Any]], None]) -> None:  # fmt: skip
+        self._loop = loop
+        self._drain_cb = drain
+        self._lock = threading.Lock()
+        self._pending: dict[str, Any] = {}
+        self._scheduled = False
+        self.posted = 0
+
+    def post(self, key: str, value: Any) -> None:
+        with self._lock:
+            self._pending[key] = value
+            self.posted += 1
+            if self._scheduled:
+                return
+            self._scheduled = True
+        with contextlib.suppress(RuntimeError):  # the loop is closing: nobody reads any more
+            self._loop.call_soon_threadsafe(self._drain)
+
+    def _drain(self) -> None:
+        with self._lock:
+            items, self._pending, self._scheduled = self._pending, {}, False
+        self._drain_cb(items)
+
+
+_SUBSCRIPTIONS = ("position_velocity_ned", "attitude_euler", "attitude_angular_velocity_body",
+                  "armed", "flight_mode", "landed_state", "battery", "health", "home",
+                  "position")  # fmt: skip
+
+
+class MavsdkVehicle:
+    """Telemetry, commands and setpoints of vehicle `sysid` through one MAVSDK System.
+
+    Created unbound by `open_mavsdk_vehicles`; it binds to its System once MAVSDK discovers
+    it (until then telemetry is empty and commands raise VehicleStateError, as with a proxy
+    that has not heard a heartbeat). Setpoints are pushed by `run_pump` (a fleet task).
+    """
+
+    def __init__(
+        self,
+        sysid: int,
+        *,
+        clock: Clock,
+        executor: concurrent.futures.Executor,
+        gcs_sysid: int = 255,
+        setpoint_timeout_s: float = 0.5,
+        call_timeout_wall_s: float = _MAVSDK_CALL_WALL_S,
+    ) -> None:
+        if not 1 <= sysid <= 254:
+            raise ValueError(f"vehicle sysid must be in 1..254, got {sysid}")
+        if not (math.isfinite(setpoint_timeout_s) and 0.05 <= setpoint_timeout_s <= 10.0):
+            raise ValueError("setpoint_timeout_s must be in [0.05, 10] s, got "
+                             f"{setpoint_timeout_s}")  # fmt: skip
+        if not (math.isfinite(call_timeout_wall_s) and 0.1 <= call_timeout_wall_s <= 120.0):
+            raise ValueError("call_timeout_wall_s must be in [0.1, 120] s, got "
+                             f"{call_timeout_wall_s}")  # fmt: skip
+        self.sysid = sysid
+        self.clock = clock
+        self.gcs_sysid = gcs_sysid
+        self.setpoint_timeout_s = setpoint_timeout_s
+        self.call_timeout_wall_s = call_timeout_wall_s
+        self.telemetry = VehicleTelemetry()
+        self.last_setpoint_sent_at: float | None = None
+        self._executor = executor
+        self._t_open = clock.now()
+        self._system: Any = None
+        self._telemetry_plugin: Any = None
+        self._action: Any = None
+        self._offboard: Any = None
+        self._manual: Any = None
+        self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
+        self._inbox: _Inbox | None = None
+        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
+        # Latest raw MAVSDK values the synthesised records are built from.
+        self._armed = False
+        self._flight_mode: int = FlightMode.UNKNOWN
+        self._rates: frames.Vec3 = (0.0, 0.0, 0.0)
+        self._boot_ms = 0
+        self._velocity_enu: frames.Vec3 = (0.0, 0.0, 0.0)
+        self._health: Any = None
+        self._battery: Battery | None = None
+        # Setpoint state: the queued one, the last pushed one, yaw latched for yaw=None.
+        self._pending: _Setpoint | None = None
+        self._pushed: _Setpoint | None = None
+        self._new_setpoint = asyncio.Event()
+        self._push_lock = asyncio.Lock()
+        self._command_lock = asyncio.Lock()
+        self._yaw_target_enu: float | None = None
+        self._offboard_session = False
+        self._session_started_at = 0.0
+        self.setpoints_pushed = 0
+        self.setpoints_dropped_stale = 0
+        self.setpoint_errors = 0
+        self.feedforward_dropped = 0
+        self.last_setpoint_error: str | None = None
+        self.stale_stream_stops = 0
+
+    def __repr__(self) -> str:
+        return f"MavsdkVehicle(sysid={self.sysid}, bound={self.bound})"
+
+    @property
+    def bound(self) -> bool:
+        return self._system is not None
+
+    # --- binding and inbound telemetry ------------------------------------------------------
+
+    def bind(self, system: Any, loop: asyncio.AbstractEventLoop) -> None:
+        """Attach the discovered MAVSDK System: create the plugins and subscribe to telemetry."""
+        if self._system is not None:
+            raise VehicleStateError(f"vehicle {self.sysid} is already bound")
+        self._system = system
+        self._telemetry_plugin = Telemetry(system)
+        self._action = Action(system)
+        self._offboard = Offboard(system)
+        self._manual = ManualControl(system)
+        inbox = self._inbox = _Inbox(loop, self._on_items)
+        for name in _SUBSCRIPTIONS:
+            def callback(data: Any, _user_data: Any = None, _name: str = name) -> None:
+                inbox.post(_name, data)
+
+            handle = getattr(self._telemetry_plugin, f"subscribe_{name}")(callback)
+            unsubscribe = getattr(self._telemetry_plugin, f"unsubscribe_{name}")
+            self._subscriptions.append((unsubscribe, handle))
+
+    def close(self) -> None:
+        """Stop listening; pending waits fail with VehicleStateError."""
+        for unsubscribe, handle in self._subscriptions:
+            with contextlib.suppress(Exception):
+                unsubscribe(handle)
+        self._subscriptions.clear()
+        for _, fut in self._waiters:
+            if not fut.done():
+                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} backend closed"))
+        self._waiters.clear()
+
+    def _on_items(self, items: dict[str, Any]) -> None:
+        now = self.clock.now()
+        tel = self.telemetry
+        tel.link.received += len(items)  # MAVSDK callbacks, not frames: MAVSDK hides those
+        if (rates := items.get("attitude_angular_velocity_body")) is not None:
+            self._rates = frames.body_rates_ned_to_enu(rates.roll_rad_s, rates.pitch_rad_s,
+                                                       rates.yaw_rad_s)  # fmt: skip
+        if (euler := items.get("attitude_euler")) is not None:
+            self._boot_ms = int(euler.timestamp_us // 1000) & 0xFFFFFFFF
+            roll, pitch, yaw = frames.attitude_ned_to_enu(
+                math.radians(euler.roll_deg), math.radians(euler.pitch_deg),
+                math.radians(euler.yaw_deg))  # fmt: skip
+            tel.update(Attitude(self._boot_ms, roll, pitch, yaw, self._rates), now)
+        if (pv := items.get("position_velocity_ned")) is not None:
+            p, v = pv.position, pv.velocity
+            self._velocity_enu = frames.ned_to_enu(v.north_m_s, v.east_m_s, v.down_m_s)
+            tel.update(LocalPosition(self._boot_ms, frames.ned_to_enu(p.north_m, p.east_m,
+                                     p.down_m), self._velocity_enu), now)  # fmt: skip
+        if (pos := items.get("position")) is not None:
+            att = tel.attitude
+            tel.update(GlobalPosition(
+                self._boot_ms, pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m,
+                pos.relative_altitude_m, self._velocity_enu,
+                math.nan if att is None else att.yaw_rad), now)  # fmt: skip
+        if (home := items.get("home")) is not None:
+            tel.update(HomePosition(home.latitude_deg, home.longitude_deg,
+                                    home.absolute_altitude_m,
+                                    frames.ned_to_enu(home.local_north_m, home.local_east_m,
+                                                      home.local_down_m)), now)  # fmt: skip
+        if (landed := items.get("landed_state")) is not None:
+            try:
+                state = LandedState(int(landed))
+            except ValueError:
+                state = LandedState.UNDEFINED
+            tel.update(ExtendedState(state), now)
+        if (bat := items.get("battery")) is not None:
+            self._battery = Battery(int(bat.id), float(bat.voltage_v),
+                                    float(bat.current_battery_a),
+                                    float(bat.remaining_percent) / 100.0)  # fmt: skip
+            tel.update(self._battery, now)
+        if "health" in items or (bat is not None and self._health is not None):
+            self._health = items.get("health", self._health)
+            tel.update(self._system_health(), now)
+        if "armed" in items or "flight_mode" in items:
+            self._armed = bool(items.get("armed", self._armed))
+            self._flight_mode = int(items.get("flight_mode", self._flight_mode))
+            tel.update(self._heartbeat(), now)
+        if self._waiters:
+            self._check_waiters()
+
+    def _heartbeat(self) -> Heartbeat:
+        """The HEARTBEAT the vehicle sent, as far as MAVSDK lets us know it."""
+        system = self._system
+        autopilot = _MAV_AUTOPILOT_OF.get(system.autopilot_type(), 0)
+        mav_type = _MAV_TYPE_OF_VEHICLE.get(system.vehicle_type(), 0)
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if self._armed
+                                                    else 0)  # fmt: skip
+        custom = self._custom_mode(autopilot, mav_type)
+        status = _MAV_STATE_ACTIVE if self._armed else _MAV_STATE_STANDBY
+        return Heartbeat(autopilot, mav_type, base, custom, status)
+
+    def _custom_mode(self, autopilot: int, mav_type: int) -> int:
+        if autopilot == MAV_AUTOPILOT_PX4:
+            return px4_custom_mode_of(self._flight_mode)
+        intent = _INTENT_OF_FLIGHT_MODE.get(self._flight_mode)
+        if intent is None:
+            return _UNKNOWN_CUSTOM_MODE
+        try:  # ArduPilot: the mode number of the intent MAVSDK's flight mode stands for
+            return mode_request(flavour_from_heartbeat(autopilot, mav_type), intent).custom_mode
+        except (UnsupportedVehicle, ModeNotAvailable):
+            return _UNKNOWN_CUSTOM_MODE
+
+    def _system_health(self) -> SystemHealth:
+        h = self._health
+        checks = ((SENSOR_GYRO, h.is_gyrometer_calibration_ok),
+                  (SENSOR_ACCEL, h.is_accelerometer_calibration_ok),
+                  (SENSOR_MAG, h.is_magnetometer_calibration_ok),
+                  (SENSOR_GPS, h.is_global_position_ok),
+                  (SENSOR_PREARM_CHECK, h.is_armable))  # fmt: skip
+        present = 0
+        healthy = 0
+        for bit, ok in checks:
+            present |= bit
+            if ok:
+                healthy |= bit
+        bat = self._battery
+        voltage = math.nan if bat is None else bat.voltage_v
+        remaining = math.nan if bat is None else bat.remaining_frac
+        return SystemHealth(present, present, healthy, voltage, remaining, math.nan)
+
+    def _check_waiters(self) -> None:
+        remaining = []
+        for predicate, fut in self._waiters:
+            if fut.done():
+                continue
+            try:
+                ok = predicate(self.telemetry)
+            except Exception as exc:  # a broken predicate fails its own waiter only
+                fut.set_exception(exc)
+                continue
+            if ok:
+                fut.set_result(None)
+            else:
+                remaining.append((predicate, fut))
+        self._waiters = remaining
+
+    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
+        """Wait until predicate(telemetry) holds (checked at once and on every update).
+
+        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
+        """
+        if predicate(self.telemetry):
+            return
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        entry = (predicate, fut)
+        self._waiters.append(entry)
+        try:
+            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+                await fut
+        except TimeoutError:
+            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
+                               f"within {timeout_s:g} s") from None  # fmt: skip
+        finally:
+            with contextlib.suppress(ValueError):
+                self._waiters.remove(entry)
+
+    async def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
+        """Wait for a heartbeat younger than 1.5 s (clock); returns it."""
+        def fresh(t: VehicleTelemetry) -> bool:
+            return t.age_s("heartbeat", self.clock.now()) < 1.5
+
+        await self.wait_until(fresh, timeout_s, "heartbeat")
+        hb = self.telemetry.heartbeat
+        assert hb is not None  # guaranteed by the predicate
+        return hb
+
+    async def wait_mode(self, intent: ModeIntent, timeout_s: float) -> None:
+        """Wait until the (synthesised) heartbeat reports the mode of `intent`."""
+        def in_mode(t: VehicleTelemetry) -> bool:
+            hb, flavour = t.heartbeat, t.flavour
+            return (hb is not None and flavour is not None
+                    and intent_of_mode(flavour, hb.custom_mode) is intent)  # fmt: skip
+
+        await self.wait_until(in_mode, timeout_s, f"mode {intent.value}")
+
+    # --- commands (serialised per vehicle, like CommandChannel) -----------------------------
+
+    def _require_bound(self, what: str) -> None:
+        if self._system is None:
+            raise VehicleStateError(f"vehicle {self.sysid}: cannot {what}: not discovered by "
+                                    "MAVSDK yet (no heartbeat)")  # fmt: skip
+
+    async def _call(self, spec: CommandSpec, fn: Callable[..., Any], *args: Any) -> CommandAck:
+        """Run a blocking MAVSDK request on the fleet's executor; typed error on failure."""
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(self.call_timeout_wall_s):
+                await loop.run_in_executor(self._executor, fn, *args)
+        except MavsdkError as exc:
+            raise command_error(exc, spec, self.sysid, self.gcs_sysid) from None
+        except TimeoutError:
+            raise CommandTimeout(
+                f"{spec.description} (MAV_CMD {spec.command}) to sysid {self.sysid}: MAVSDK "
+                f"did not return within {self.call_timeout_wall_s:g} s (wall)",
+                spec, self.sysid, _MAVSDK_ATTEMPTS) from None  # fmt: skip
+        return _accepted(spec, self.gcs_sysid)
+
+    async def _command(self, what: str, spec: CommandSpec, fn_name: str,
+                       *args: Any) -> CommandAck:  # fmt: skip
+        self._require_bound(what)
+        async with self._command_lock:
+            return await self._call(spec, self._plugin_call(fn_name), *args)
+
+    def _plugin_call(self, name: str) -> Callable[..., Any]:
+        plugin_name, _, method = name.partition(".")
+        fn: Callable[..., Any] = getattr(getattr(self, f"_{plugin_name}"), method)
+        return fn
+
+    def _end_offboard_session(self) -> None:
+        """A command that leaves OFFBOARD: the stream watchdog must not turn it into HOLD."""
+        self._offboard_session = False
+        self._yaw_target_enu = None
+
+    async def arm(self) -> CommandAck:
+        return await self._command("arm", messages.arm_disarm(arm=True), "action.arm")
+
+    async def disarm(self, force: bool = False) -> CommandAck:
+        """Disarm; force=True kills the motors even in the air (Action.kill)."""
+        self._end_offboard_session()
+        return await self._command("disarm", messages.arm_disarm(arm=False, force=force),
+                                   "action.kill" if force else "action.disarm")  # fmt: skip
+
+    async def takeoff(self, altitude_m: float | None = None) -> CommandAck:
+        """Take off to altitude_m above home [m] (MIS_TAKEOFF_ALT via set_takeoff_altitude),
+        or to the vehicle's default altitude when None."""
+        if altitude_m is not None and not (math.isfinite(altitude_m)
+                                           and 0.0 < altitude_m <= 1000.0):  # fmt: skip
+            raise ValueError(f"takeoff altitude_m must be in (0, 1000] m, got {altitude_m}")
+        self._require_bound("takeoff")
+        self._end_offboard_session()
+        async with self._command_lock:
+            if altitude_m is not None:
+                spec = CommandSpec.of(messages.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0,
+                                      altitude_m, description="set takeoff altitude")
+                await self._call(spec, self._action.set_takeoff_altitude, float(altitude_m))
+            return await self._call(messages.nav_takeoff(None), self._action.takeoff)
+
+    async def land(self) -> CommandAck:
+        self._end_offboard_session()
+        return await self._command("land", messages.nav_land(), "action.land")
+
+    async def set_mode(self, intent: ModeIntent) -> CommandAck:
+        """Switch to the mode of `intent` with the plugin that owns it.
+
+        OFFBOARD: Offboard.start after priming it with the latest setpoint, which must be
+        younger than `setpoint_timeout_s` (else CommandTemporarilyRejected, as PX4 answers
+        without setpoints). HOLD: Offboard.stop while offboard (it also ends MAVSDK's setpoint
+        re-sending), else Action.hold. LAND / TAKEOFF / RTL: Action. POSITION:
+        ManualControl.start_position_control. MANUAL: BackendLimitation.
+        """
+        self._require_bound(f"set_mode({intent.value})")
+        flavour = self.telemetry.flavour
+        if flavour is None:
+            raise VehicleStateError(f"vehicle {self.sysid}: cannot set_mode({intent.value}): "
+                                    "unknown autopilot or vehicle type")  # fmt: skip
+        spec = messages.do_set_mode(mode_request(flavour, intent))  # ModeNotAvailable if none
+        if intent is ModeIntent.OFFBOARD:
+            return await self._start_offboard(spec)
+        if intent is ModeIntent.MANUAL:
+            raise BackendLimitation(
+                f"vehicle {self.sysid}: MAVSDK cannot switch to MANUAL (ManualControl starts "
+                "only POSCTL or ALTCTL); use the pymavlink backend for manual setpoints")
+        was_offboard = self._offboard_session or bool(self._offboard.is_active())
+        self._end_offboard_session()
+        if intent is ModeIntent.HOLD:
+            return await self._command("hold", spec,
+                                       "offboard.stop" if was_offboard else "action.hold")
+        method = {ModeIntent.LAND: "action.land", ModeIntent.TAKEOFF: "action.takeoff",
+                  ModeIntent.RTL: "action.return_to_launch",
+                  ModeIntent.POSITION: "manual.start_position_control"}[intent]  # fmt: skip
+        return await self._command(f"set_mode({intent.value})", spec, method)
+
+    async def _start_offboard(self, spec: CommandSpec) -> CommandAck:
+        async with self._command_lock:
+            for attempt in range(2):
+                async with self._push_lock:
+                    primer = self._freshest_offboard_setpoint()
+                    if primer is None:
+                        raise CommandTemporarilyRejected(
+                            f"{spec.description} to sysid {self.sysid}: no setpoint queued "
+                            f"within the last {self.setpoint_timeout_s:g} s; stream setpoints "
+                            "before entering OFFBOARD", spec, self.sysid,
+                            CommandAck(spec.command, CommandResult.TEMPORARILY_REJECTED, 0, 0,
+                                       self.gcs_sysid, 0))  # fmt: skip
+                    if primer is self._pending:
+                        self._pending = None
+                    await self._push(primer)
+                try:
+                    ack = await self._call(spec, self._offboard.start)
+                except CommandTemporarilyRejected:
+                    # NO_SETPOINT_SET: a non-OFFBOARD heartbeat between priming and start made
+                    # MAVSDK drop the setpoint; prime once more.
+                    if attempt == 0:
+                        continue
+                    raise
+                self._offboard_session = True
+                self._session_started_at = self.clock.now()
+                return ack
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _freshest_offboard_setpoint(self) -> _Setpoint | None:
+        now = self.clock.now()
+        for sp in (self._pending, self._pushed):
+            if (sp is not None and sp.kind is not _Kind.MANUAL
+                    and now - sp.queued_at <= self.setpoint_timeout_s):  # fmt: skip
+                return sp
+        return None
+
+    # --- setpoints: non-blocking; the pump pushes the latest one ----------------------------
+
+    def _yaw_ned_deg(self, yaw: float | None, yaw_rate: float | None, now: float) -> float:
+        """MAVSDK NED setpoints always carry a yaw: give it the requested / held / integrated
+        one (ENU rad in, NED deg out)."""
+        yaw = _optional_finite("yaw", yaw)
+        yaw_rate = _optional_finite("yaw_rate", yaw_rate)
+        if yaw is not None:
+            target = yaw
+        else:
+            base = self._yaw_target_enu
+            if base is None:
+                att = self.telemetry.attitude
+                if att is None:
+                    raise VehicleStateError(f"vehicle {self.sysid}: no attitude yet to hold "
+                                            "the yaw; pass yaw explicitly")  # fmt: skip
+                base = att.yaw_rad
+            target = base
+            if yaw_rate is not None:
+                last = self._pending or self._pushed
+                dt = 0.0 if last is None else min(max(now - last.queued_at, 0.0), 0.2)
+                target = base + yaw_rate * dt
+        self._yaw_target_enu = frames.wrap_pi(target)
+        return math.degrees(frames.yaw_enu_to_ned(self._yaw_target_enu))
+
+    def _queue(self, setpoint: _Setpoint) -> None:
+        self._pending = setpoint  # latest value wins
+        self._new_setpoint.set()
+
+    def send_velocity_setpoint(
+        self, v_enu: Sequence[float], yaw: float | None = None, yaw_rate: float | None = None
+    ) -> None:
+        """Velocity [m/s, world ENU]; optional yaw [rad, ENU] or yaw rate [rad/s, CCW]."""
+        self.send_setpoint(velocity_enu=v_enu, yaw=yaw, yaw_rate=yaw_rate)
+
+    def send_position_velocity_setpoint(
+        self, p_enu: Sequence[float], v_enu: Sequence[float], yaw: float | None = None,
+        yaw_rate: float | None = None,
+    ) -> None:  # fmt: skip
+        """Position [m] + feed-forward velocity [m/s], world ENU; optional yaw / yaw rate."""
+        self.send_setpoint(position_enu=p_enu, velocity_enu=v_enu, yaw=yaw, yaw_rate=yaw_rate)
+
+    def send_setpoint(
+        self, *, position_enu: Sequence[float] | None = None,
+        velocity_enu: Sequence[float] | None = None,
+        acceleration_enu: Sequence[float] | None = None, yaw: float | None = None,
+        yaw_rate: float | None = None,
+    ) -> None:  # fmt: skip
+        """Any combination of position [m], velocity [m/s] and acceleration feed-forward
+        [m/s^2], world ENU (None = not commanded); optional yaw [rad ENU] or yaw rate.
+
+        MAVSDK has no velocity+acceleration or position+acceleration setpoint: there the
+        acceleration feed-forward is left out (counted in `feedforward_dropped`).
+        """
+        ned = [None if vec is None else frames.enu_to_ned(*_finite3(name, vec))
+               for name, vec in (("position_enu", position_enu), ("velocity_enu", velocity_enu),
+                                 ("acceleration_enu", acceleration_enu))]  # fmt: skip
+        p, v, a = ned
+        if p is None and v is None and a is None:
+            raise SetpointError("a setpoint needs at least one of position_enu, velocity_enu "
+                                "or acceleration_enu")  # fmt: skip
+        if a is not None and (p is None) != (v is None):
+            self.feedforward_dropped += 1
+            a = None
+        now = self.clock.now()
+        self._queue(_Setpoint(_Kind.OFFBOARD, now, p, v, a,
+                              self._yaw_ned_deg(yaw, yaw_rate, now)))  # fmt: skip
+
+    def send_manual_control(self, forward: float, right: float, climb: float,
+                            yaw_cw: float) -> None:  # fmt: skip
+        """Normalized [-1, 1] sticks, sent with ManualControl (MAVSDK z = 0.5 + 0.5 climb)."""
+        for name, value in (("forward", forward), ("right", right), ("climb", climb),
+                            ("yaw_cw", yaw_cw)):  # fmt: skip
+            if not (math.isfinite(value) and -1.0 <= value <= 1.0):
+                raise SetpointError(f"{name} must be in [-1, 1], got {value!r}")
+        self._queue(_Setpoint(_Kind.MANUAL, self.clock.now(),
+                              sticks=(forward, right, 0.5 + 0.5 * climb, yaw_cw)))  # fmt: skip
+
+    async def _push(self, sp: _Setpoint) -> None:
+        """Hand one setpoint to MAVSDK (caller holds the push lock). Never raises."""
+        now = self.clock.now()
+        if self._system is None or now - sp.queued_at > self.setpoint_timeout_s:
+            self.setpoints_dropped_stale += 1  # never send a stale setpoint
+            return
+        fn = self._push_call(sp)
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(_PUSH_WALL_S):
+                await loop.run_in_executor(self._executor, fn)
+        except (MavsdkError, TimeoutError) as exc:
+            self.setpoint_errors += 1
+            self.last_setpoint_error = f"{sp.kind.value} setpoint: {exc or 'timed out'}"
+            return
+        self._pushed = sp
+        self.setpoints_pushed += 1
+        self.last_setpoint_sent_at = self.clock.now()
+
+    def _push_call(self, sp: _Setpoint) -> Callable[[], Any]:
+        """The MAVSDK call that sends `sp` (Offboard picks the type mask from the method)."""
+        if sp.kind is _Kind.MANUAL:
+            return lambda: self._manual.set_manual_control_input(*sp.sticks)
+        yaw, off = sp.yaw_ned_deg, self._offboard
+        p = None if sp.p_ned is None else PositionNedYaw(*sp.p_ned, yaw)
+        v = None if sp.v_ned is None else VelocityNedYaw(*sp.v_ned, yaw)
+        a = None if sp.a_ned is None else AccelerationNed(*sp.a_ned)
+        if p is not None and v is not None:
+            if a is not None:
+                return lambda: off.set_position_velocity_acceleration_ned(p, v, a)
+            return lambda: off.set_position_velocity_ned(p, v)
+        if p is not None:
+            return lambda: off.set_position_ned(p)
+        if v is not None:
+            return lambda: off.set_velocity_ned(v)
+        return lambda: off.set_acceleration_ned(a)
+
+    async def run_pump(self) -> None:
+        """Push each new setpoint once, and stop MAVSDK's re-sending when the stream goes
+        stale in OFFBOARD. Runs until cancelled (a fleet task)."""
+        poll_s = self.clock.real_duration(self.setpoint_timeout_s / 4.0)
+        while True:
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(poll_s):
+                    await self._new_setpoint.wait()
+            if self._new_setpoint.is_set():
+                self._new_setpoint.clear()
+                async with self._push_lock:
+                    sp, self._pending = self._pending, None
+                    if sp is not None:
+                        await self._push(sp)
+            await self._watch_stream()
+
+    def _stream_stale(self) -> bool:
+        last = self._pending or self._pushed
+        return last is None or last.kind is _Kind.MANUAL or \
+            self.clock.now() - last.queued_at > self.setpoint_timeout_s  # fmt: skip
+
+    async def _watch_stream(self) -> None:
+        if not self._offboard_session:
+            return
+        tel = self.telemetry
+        hb, flavour = tel.heartbeat, tel.flavour
+        stamp = tel.received_at("heartbeat")
+        if (hb is not None and flavour is not None and stamp is not None
+                and stamp > self._session_started_at + 1.5
+                and intent_of_mode(flavour, hb.custom_mode) is not ModeIntent.OFFBOARD):
+            # The vehicle left OFFBOARD by itself (failsafe, RC): leave its mode alone.
+            self._offboard_session = False
+            return
+        if not self._stream_stale():
+            return
+        async with self._command_lock:
+            if not (self._offboard_session and self._stream_stale()):
+                return  # a command or a fresh setpoint came first
+            self._end_offboard_session()
+            self.stale_stream_stops += 1
+            spec = messages.do_set_mode(mode_request(flavour, ModeIntent.HOLD)) \
+                if flavour is not None else messages.nav_land()  # fmt: skip
+            try:
+                await self._call(spec, self._offboard.stop)
+            except (CommandDenied, CommandTimeout) as exc:
+                # Re-sending has stopped anyway; the vehicle's offboard-loss failsafe follows.
+                self.last_setpoint_error = f"stopping a stale offboard stream: {exc}"
+
+
+# --- the fleet ------------------------------------------------------------------------------
+
+
+def mavsdk_url(url: str) -> str:
+    """MAVSDK's connection URL for one of ours (LinkUrlError naming the URL if it is bad)."""
+    parsed = parse_link_url(url)
+    host = f"[{parsed.host}]" if ":" in parsed.host else parsed.host
+    scheme = {Transport.UDP_IN: "udpin", Transport.UDP_OUT: "udpout",
+              Transport.TCP_OUT: "tcpout", Transport.TCP_IN: "tcpin"}[parsed.transport]
+    return f"{scheme}://{host}:{parsed.port}"
+
+
+async def _discover(mavsdk: Mavsdk, vehicles: dict[int, MavsdkVehicle],
+                    executor: concurrent.futures.Executor, poll_wall_s: float) -> None:
+    """Bind each vehicle to its System as MAVSDK discovers it; other systems are released."""
+    loop = asyncio.get_running_loop()
+    while not all(v.bound for v in vehicles.values()):
+        async with asyncio.timeout(_MAVSDK_CALL_WALL_S):
+            systems = await loop.run_in_executor(executor, mavsdk.get_systems)
+        for system in systems:
+            vehicle = vehicles.get(system.get_system_id())
+            if vehicle is not None and not vehicle.bound and system.has_autopilot():
+                vehicle.bind(system, loop)
+            else:
+                system.destroy()  # a duplicate handle of a bound system, or not ours
+        await asyncio.sleep(poll_wall_s)
+
+
+@contextlib.asynccontextmanager
+async def open_mavsdk_vehicles(
+    endpoints: Sequence[VehicleEndpoint],
+    *,
+    gcs_sysid: int = 255,
+    gcs_compid: int = 190,
+    clock: Clock | None = None,
+    setpoint_timeout_s: float = 0.5,
+    call_timeout_wall_s: float = _MAVSDK_CALL_WALL_S,
+    discovery_poll_wall_s: float = 0.1,
+) -> AsyncIterator[dict[int, MavsdkVehicle]]:
+    """One MAVSDK instance with a connection per distinct URL; yields {sysid: MavsdkVehicle}.
+
+    Like `open_vehicles` it does not wait for the vehicles (use `wait_heartbeat`): each binds
+    when MAVSDK discovers its sysid. setpoint_timeout_s [clock s]: a queued setpoint older than
+    this is dropped, and an OFFBOARD stream silent this long is stopped (vehicle -> HOLD).
+    call_timeout_wall_s bounds each blocking MAVSDK call (MAVSDK's timers are wall-clock).
+    Everything (tasks, subscriptions, threads, MAVSDK) is released on exit.
+    """
+    sysids = [e.sysid for e in endpoints]
+    duplicates = sorted({s for s in sysids if sysids.count(s) > 1})
+    if duplicates:
+        raise ValueError(f"vehicle sysids must be unique, duplicated: {duplicates}")
+    for e in endpoints:
+        if e.compid != 1:
+            raise ValueError(f"vehicle {e.sysid}: compid {e.compid} unsupported; MAVSDK "
+                             "commands the autopilot component (compid 1)")  # fmt: skip
+    if not 1 <= gcs_sysid <= 255 or gcs_sysid in sysids:
+        raise ValueError(f"gcs_sysid must be in 1..255 and not a vehicle's, got {gcs_sysid}")
+    urls = list(dict.fromkeys(mavsdk_url(e.url) for e in endpoints))
+    clock = clock if clock is not None else ScaledClock()
+    loop = asyncio.get_running_loop()
+    executor = concurrent.futures.ThreadPoolExecutor(
+        max_workers=2 * len(endpoints) + 2, thread_name_prefix="mavsdk")
+    conf = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    conf.system_id = gcs_sysid
+    conf.component_id = gcs_compid
+    mavsdk = Mavsdk(conf)
+    vehicles = {e.sysid: MavsdkVehicle(
+        e.sysid, clock=clock, executor=executor, gcs_sysid=gcs_sysid,
+        setpoint_timeout_s=setpoint_timeout_s, call_timeout_wall_s=call_timeout_wall_s)
+        for e in endpoints}  # fmt: skip
+    tasks = contextlib.AsyncExitStack()
+    try:
+        for url in urls:
+            async with asyncio.timeout(call_timeout_wall_s):
+                try:
+                    await loop.run_in_executor(executor, mavsdk.add_any_connection_with_handle,
+                                               url)  # fmt: skip
+                except MavsdkError as exc:
+                    raise ConnectionError(f"MAVSDK cannot open connection {url!r}: {exc}") \
+                        from None  # fmt: skip
+        group = await tasks.enter_async_context(asyncio.TaskGroup())
+        for task in [group.create_task(_discover(mavsdk, vehicles, executor,
+                                                 discovery_poll_wall_s), name="mavsdk discovery")]\
+                + [group.create_task(v.run_pump(), name=f"mavsdk pump {v.sysid}")
+                   for v in vehicles.values()]:  # fmt: skip
+            tasks.callback(task.cancel)  # runs before the TaskGroup waits for them
+        yield vehicles
+    finally:
+        try:
+            # The body's exception is not handed to the TaskGroup: it stays unwrapped.
+            await tasks.aclose()
+        finally:
+            for v in vehicles.values():
+                v.close()
+            executor.shutdown(wait=False, cancel_futures=True)
+            # Blocking MAVSDK calls still running must return before MAVSDK is destroyed;
+            # each is bounded by MAVSDK's own command timeout.
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(call_timeout_wall_s):
+                    await asyncio.to_thread(executor.shutdown, wait=True)
+            mavsdk.destroy()
