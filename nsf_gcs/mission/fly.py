@@ -119,9 +119,13 @@ async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[i
                 runner = MissionRunner(missions, plans, vehicles, clock, out_dir, say=say,
                                        progress=progress, plots=plots)  # fmt: skip
                 with _signals(runner, handle_signals):
-                    return await runner.fly()
+                    outcome = await runner.fly()
         except OSError as exc:
             return FlightOutcome(ExitCode.VEHICLE_FAILURE, f"cannot open the links: {exc}")
+        # Closed transports release their sockets on the next loop iteration: let them, so
+        # the ports are free when this returns.
+        await asyncio.sleep(0)
+        return outcome
 
 
 def _make_dir(path: Path) -> None:
