@@ -170,7 +170,7 @@ async def main(quick: bool) -> None:
           f"window {WINDOW_S:g} s after {WARMUP_S:g} s warm-up; pass = >= {RATE_OK:.0%} of rate")
     print("(a) 3 quads, telemetry 50 Hz sim, client streaming setpoints at 30 Hz sim:")
     best_k = 0.0
-    ladder_k = [10, 30, 50] if quick else [10, 20, 30, 40, 50, 60, 80]
+    ladder_k = [10, 30, 50] if quick else [10, 20, 30, 35, 40, 45, 50, 60]
     for k in ladder_k:
         r = await measure(3, 0, float(k), 30.0)
         print(fmt(f"K = {k:3d}", r), flush=True)
