@@ -11,27 +11,30 @@ How MAVSDK is used, and why:
 - Telemetry: the plugins' callback subscriptions (not the asyncio generators, whose queues are
   unbounded). Callbacks arrive on MAVSDK's thread and only post into a latest-value inbox; the
   event loop drains it (one wake-up per burst, latest value wins) and fills `VehicleTelemetry`.
-- MAVSDK gives no HEARTBEAT record: one is synthesised per heartbeat MAVSDK processed (its
-  armed / flight-mode callbacks fire once per heartbeat) from autopilot and vehicle type, armed
-  state and flight mode (encoded as the PX4 custom_mode the vehicle reports), so `flavour`,
-  `mode_name` and `wait_mode` behave as with the proxy. SYS_STATUS is likewise rebuilt from
-  MAVSDK's Health (sensor bits) and Battery. LOCAL_POSITION_NED's own time_boot_ms is not exposed
-  by MAVSDK: position records carry the boot time of the latest ATTITUDE.
+- MAVSDK gives no HEARTBEAT or SYS_STATUS record: `mavsdk_records` rebuilds them (one
+  heartbeat per heartbeat MAVSDK processed: its armed / flight-mode callbacks fire once per
+  heartbeat), so `flavour`, `mode_name` and `wait_mode` behave as with the proxy.
+  LOCAL_POSITION_NED's own time_boot_ms is not exposed by MAVSDK: position records carry the
+  boot time of the latest ATTITUDE.
 - Setpoints: `send_*` only store the latest setpoint (never block); one pump task per vehicle
-  hands it to Offboard.set_velocity_ned / set_position_velocity_ned. MAVSDK then RE-SENDS THE
-  LAST SETPOINT BY ITSELF at 20 Hz (wall clock) for as long as the vehicle reports OFFBOARD
-  (it stops only on a non-OFFBOARD heartbeat a few seconds after Offboard.start, or on
-  Offboard.stop). We therefore push a setpoint only when a new one arrived, drop a queued one
-  older than `setpoint_timeout_s`, and when the stream stops for `setpoint_timeout_s` while the
-  vehicle is in OFFBOARD we call Offboard.stop(): it ends MAVSDK's re-sending at once and
-  switches the vehicle to HOLD, the fallback its own offboard-loss failsafe would choose. So a
-  vehicle never follows a stale setpoint for more than `setpoint_timeout_s` (clock seconds).
-- Limitations of MAVSDK's API, raised as `BackendLimitation` naming them: no MANUAL mode switch
-  (ManualControl only starts POSCTL / ALTCTL); offboard NED setpoints always carry a yaw, so
-  yaw=None holds the yaw latched at the start of the streak and a yaw rate is integrated into a
-  moving yaw target; MAVSDK folds TEMPORARILY_REJECTED into COMMAND_DENIED (it is raised as
-  CommandDenied, except Offboard's NO_SETPOINT_SET / ManualControl's INPUT_NOT_SET / BUSY, which
-  become CommandTemporarilyRejected).
+  hands it to the Offboard call for its fields (set_velocity_ned, set_position_velocity_ned,
+  ...). MAVSDK then RE-SENDS THE LAST SETPOINT BY ITSELF at 20 Hz (wall clock), from the first
+  set_* call on and for as long as the vehicle reports OFFBOARD (measured with MAVSDK 4.1 on
+  the emulator; its sources stop it only on a non-OFFBOARD heartbeat some seconds after
+  Offboard.start, or on Offboard.stop). We therefore push a setpoint only when a new one
+  arrived, drop a queued one older than `setpoint_timeout_s`, and when the stream stops for
+  `setpoint_timeout_s` while the vehicle is in OFFBOARD we call Offboard.stop(): it ends the
+  re-sending at once and switches the vehicle to HOLD, the fallback its own offboard-loss
+  failsafe would choose. So a vehicle never follows a stale setpoint for more than about
+  `setpoint_timeout_s` (clock seconds). Outside OFFBOARD MAVSDK may keep re-sending the last
+  setpoint for a while; autopilots ignore setpoints there, and entering OFFBOARD through
+  `set_mode` always primes a fresh one first.
+- Limitations of MAVSDK's API: no MANUAL mode switch (ManualControl only starts POSCTL /
+  ALTCTL; `BackendLimitation`); NED setpoints always carry a yaw, so yaw=None holds the yaw
+  latched at the start of the streak and a yaw rate is integrated into a moving yaw target;
+  no velocity+acceleration or position+acceleration setpoint (the feed-forward is left out and
+  counted); TEMPORARILY_REJECTED is folded into COMMAND_DENIED by MAVSDK (see
+  `mavsdk_records.command_error` for the mapping to the GCS's typed errors).
 """
 
 from __future__ import annotations
@@ -44,11 +47,9 @@ import math
 import threading
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
-from mavsdk import Autopilot as MavsdkAutopilot
 from mavsdk import ComponentType, Configuration, Mavsdk
-from mavsdk import Vehicle as MavsdkVehicleType
 from mavsdk.exceptions import MavsdkError
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.manual_control import ManualControl
@@ -56,152 +57,28 @@ from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, V
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from nsf_gcs.mavlink import frames, messages
-from nsf_gcs.mavlink.decoders import (
-    SENSOR_ACCEL,
-    SENSOR_GPS,
-    SENSOR_GYRO,
-    SENSOR_MAG,
-    SENSOR_PREARM_CHECK,
-    Attitude,
-    Battery,
-    CommandAck,
-    CommandResult,
-    ExtendedState,
-    GlobalPosition,
-    Heartbeat,
-    HomePosition,
-    LandedState,
-    LocalPosition,
-    SystemHealth,
-)
+from nsf_gcs.mavlink.decoders import Battery, CommandAck, Heartbeat
 from nsf_gcs.mavlink.messages import CommandSpec, SetpointError
-from nsf_gcs.mavlink.modes import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    MAV_AUTOPILOT_PX4,
-    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-    MAV_MODE_FLAG_SAFETY_ARMED,
-    ModeIntent,
-    ModeNotAvailable,
-    Px4MainMode,
-    Px4SubMode,
-    UnsupportedVehicle,
-    flavour_from_heartbeat,
-    intent_of_mode,
-    mode_request,
-    px4_custom_mode,
-)
+from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_request
+from nsf_gcs.runtime import mavsdk_records as rec
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.commands import (
     CommandDenied,
     CommandTemporarilyRejected,
     CommandTimeout,
-    CommandUnsupported,
 )
+from nsf_gcs.runtime.mavsdk_records import BackendLimitation, mavsdk_url
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
-from nsf_gcs.runtime.urls import Transport, parse_link_url
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
 
-__all__ = ["BackendLimitation", "MavsdkVehicle", "open_mavsdk_vehicles"]
+__all__ = ["BackendLimitation", "MavsdkVehicle", "mavsdk_url", "open_mavsdk_vehicles"]
 
 Predicate = Callable[[VehicleTelemetry], bool]
-T = TypeVar("T")
 
 # MAVSDK's command sender waits 0.5 s per attempt and makes 3 attempts (wall clock); a blocking
 # call that has not returned after this long is treated as lost.
 _MAVSDK_CALL_WALL_S = 6.0
 _PUSH_WALL_S = 1.0  # a setpoint push is a non-blocking send inside MAVSDK
-_MAVSDK_ATTEMPTS = 3
-_MAV_TYPE_OF_VEHICLE = {
-    MavsdkVehicleType.MULTICOPTER: 2,  # MAVSDK folds every multirotor into one kind
-    MavsdkVehicleType.FIXED_WING: 1,
-    MavsdkVehicleType.ROVER: 10,
-    MavsdkVehicleType.SUBMARINE: 12,
-}
-_MAV_AUTOPILOT_OF = {MavsdkAutopilot.PX4: MAV_AUTOPILOT_PX4,
-                     MavsdkAutopilot.ARDUPILOT: MAV_AUTOPILOT_ARDUPILOTMEGA}  # fmt: skip
-_A, _S = Px4MainMode.AUTO, Px4SubMode
-_PX4_MODE_OF_FLIGHT_MODE: dict[int, tuple[int, int]] = {
-    FlightMode.READY: (_A, _S.READY), FlightMode.TAKEOFF: (_A, _S.TAKEOFF),
-    FlightMode.HOLD: (_A, _S.LOITER), FlightMode.MISSION: (_A, _S.MISSION),
-    FlightMode.RETURN_TO_LAUNCH: (_A, _S.RTL), FlightMode.LAND: (_A, _S.LAND),
-    FlightMode.FOLLOW_ME: (_A, 8), FlightMode.OFFBOARD: (Px4MainMode.OFFBOARD, 0),
-    FlightMode.MANUAL: (Px4MainMode.MANUAL, 0), FlightMode.ALTCTL: (Px4MainMode.ALTCTL, 0),
-    FlightMode.POSCTL: (Px4MainMode.POSCTL, 0), FlightMode.ACRO: (Px4MainMode.ACRO, 0),
-    FlightMode.STABILIZED: (Px4MainMode.STABILIZED, 0),
-    FlightMode.RATTITUDE: (Px4MainMode.RATTITUDE, 0),
-}  # fmt: skip
-_INTENT_OF_FLIGHT_MODE: dict[int, ModeIntent] = {
-    FlightMode.OFFBOARD: ModeIntent.OFFBOARD, FlightMode.HOLD: ModeIntent.HOLD,
-    FlightMode.LAND: ModeIntent.LAND, FlightMode.TAKEOFF: ModeIntent.TAKEOFF,
-    FlightMode.RETURN_TO_LAUNCH: ModeIntent.RTL, FlightMode.POSCTL: ModeIntent.POSITION,
-    FlightMode.MANUAL: ModeIntent.MANUAL,
-}  # fmt: skip
-_UNKNOWN_CUSTOM_MODE = 0  # PX4 main mode 0: mode_name shows it as PX4(0,0)
-_MAV_STATE_STANDBY, _MAV_STATE_ACTIVE = 3, 4
-
-
-class BackendLimitation(NotImplementedError):
-    """The request is valid but MAVSDK's public API cannot express it; the message says what."""
-
-
-# --- MAVSDK result -> the GCS's typed command errors ----------------------------------------
-
-_DENIED_RESULTS = {"COMMAND_DENIED", "COMMAND_DENIED_LANDED_STATE_UNKNOWN",
-                   "COMMAND_DENIED_NOT_LANDED", "INVALID_ARGUMENT", "INPUT_OUT_OF_RANGE"}
-_LATER_RESULTS = {"BUSY", "NO_SETPOINT_SET", "INPUT_NOT_SET"}
-_UNREACHED_RESULTS = {"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"}  # fmt: skip
-
-
-def command_error(exc: MavsdkError, spec: CommandSpec, sysid: int, gcs_sysid: int) -> Exception:
-    """The GCS's CommandError for a failed MAVSDK request (ActionError, OffboardError, ...).
-
-    MAVSDK keeps only its own result enum, so the ACK is rebuilt from it: DENIED, FAILED,
-    UNSUPPORTED or TEMPORARILY_REJECTED; timeouts and lost links become CommandTimeout.
-    """
-    result = getattr(exc, "result", None)
-    name = getattr(result, "name", str(result))
-    message = f"{spec.description} (MAV_CMD {spec.command}) to sysid {sysid}: MAVSDK {name}"
-    if name in _UNREACHED_RESULTS:
-        return CommandTimeout(message, spec, sysid, _MAVSDK_ATTEMPTS)
-    error: type[CommandDenied]
-    if name == "UNSUPPORTED":
-        mav_result, error = CommandResult.UNSUPPORTED, CommandUnsupported
-    elif name in _LATER_RESULTS:
-        mav_result, error = CommandResult.TEMPORARILY_REJECTED, CommandTemporarilyRejected
-    elif name in _DENIED_RESULTS:
-        mav_result, error = CommandResult.DENIED, CommandDenied
-    else:  # FAILED, PARAMETER_ERROR, UNKNOWN, VTOL_*: the vehicle or MAVSDK could not do it
-        mav_result, error = CommandResult.FAILED, CommandDenied
-    ack = CommandAck(spec.command, mav_result, 0, 0, gcs_sysid, 0)
-    return error(message, spec, sysid, ack)
-
-
-def _accepted(spec: CommandSpec, gcs_sysid: int) -> CommandAck:
-    return CommandAck(spec.command, CommandResult.ACCEPTED, 0, 0, gcs_sysid, 0)
-
-
-# --- MAVSDK telemetry -> records ------------------------------------------------------------
-
-
-def px4_custom_mode_of(flight_mode: int) -> int:
-    """HEARTBEAT.custom_mode a PX4 vehicle reports in MAVSDK's `FlightMode` (0 if unknown)."""
-    main_sub = _PX4_MODE_OF_FLIGHT_MODE.get(flight_mode)
-    return _UNKNOWN_CUSTOM_MODE if main_sub is None else px4_custom_mode(*main_sub)
-
-
-def _finite3(name: str, value: Sequence[float]) -> frames.Vec3:
-    if len(value) != 3:
-        raise SetpointError(f"{name} must have 3 components (east, north, up), got {len(value)}")
-    x, y, z = (float(c) for c in value)
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-        raise SetpointError(f"{name} must be finite, got {tuple(value)!r}")
-    return (x, y, z)
-
-
-def _optional_finite(name: str, value: float | None) -> float | None:
-    if value is not None and not math.isfinite(value):
-        raise SetpointError(f"{name} must be finite or None, got {value!r}")
-    return value
 
 
 class _Kind(enum.Enum):
@@ -369,90 +246,36 @@ class MavsdkVehicle:
         tel = self.telemetry
         tel.link.received += len(items)  # MAVSDK callbacks, not frames: MAVSDK hides those
         if (rates := items.get("attitude_angular_velocity_body")) is not None:
-            self._rates = frames.body_rates_ned_to_enu(rates.roll_rad_s, rates.pitch_rad_s,
-                                                       rates.yaw_rad_s)  # fmt: skip
+            self._rates = rec.body_rates_enu(rates)
         if (euler := items.get("attitude_euler")) is not None:
-            self._boot_ms = int(euler.timestamp_us // 1000) & 0xFFFFFFFF
-            roll, pitch, yaw = frames.attitude_ned_to_enu(
-                math.radians(euler.roll_deg), math.radians(euler.pitch_deg),
-                math.radians(euler.yaw_deg))  # fmt: skip
-            tel.update(Attitude(self._boot_ms, roll, pitch, yaw, self._rates), now)
+            self._boot_ms = rec.boot_ms(euler)
+            tel.update(rec.attitude_record(euler, self._rates), now)
         if (pv := items.get("position_velocity_ned")) is not None:
-            p, v = pv.position, pv.velocity
-            self._velocity_enu = frames.ned_to_enu(v.north_m_s, v.east_m_s, v.down_m_s)
-            tel.update(LocalPosition(self._boot_ms, frames.ned_to_enu(p.north_m, p.east_m,
-                                     p.down_m), self._velocity_enu), now)  # fmt: skip
+            local = rec.local_position_record(pv, self._boot_ms)
+            self._velocity_enu = local.velocity_enu
+            tel.update(local, now)
         if (pos := items.get("position")) is not None:
             att = tel.attitude
-            tel.update(GlobalPosition(
-                self._boot_ms, pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m,
-                pos.relative_altitude_m, self._velocity_enu,
-                math.nan if att is None else att.yaw_rad), now)  # fmt: skip
+            tel.update(rec.global_position_record(pos, self._boot_ms, self._velocity_enu,
+                       math.nan if att is None else att.yaw_rad), now)  # fmt: skip
         if (home := items.get("home")) is not None:
-            tel.update(HomePosition(home.latitude_deg, home.longitude_deg,
-                                    home.absolute_altitude_m,
-                                    frames.ned_to_enu(home.local_north_m, home.local_east_m,
-                                                      home.local_down_m)), now)  # fmt: skip
+            tel.update(rec.home_record(home), now)
         if (landed := items.get("landed_state")) is not None:
-            try:
-                state = LandedState(int(landed))
-            except ValueError:
-                state = LandedState.UNDEFINED
-            tel.update(ExtendedState(state), now)
+            tel.update(rec.landed_record(landed), now)
         if (bat := items.get("battery")) is not None:
-            self._battery = Battery(int(bat.id), float(bat.voltage_v),
-                                    float(bat.current_battery_a),
-                                    float(bat.remaining_percent) / 100.0)  # fmt: skip
+            self._battery = rec.battery_record(bat)
             tel.update(self._battery, now)
         if "health" in items or (bat is not None and self._health is not None):
             self._health = items.get("health", self._health)
-            tel.update(self._system_health(), now)
+            tel.update(rec.system_health_record(self._health, self._battery), now)
         if "armed" in items or "flight_mode" in items:
             self._armed = bool(items.get("armed", self._armed))
             self._flight_mode = int(items.get("flight_mode", self._flight_mode))
-            tel.update(self._heartbeat(), now)
+            system = self._system
+            tel.update(rec.heartbeat_record(system.autopilot_type(), system.vehicle_type(),
+                                            self._armed, self._flight_mode), now)  # fmt: skip
         if self._waiters:
             self._check_waiters()
-
-    def _heartbeat(self) -> Heartbeat:
-        """The HEARTBEAT the vehicle sent, as far as MAVSDK lets us know it."""
-        system = self._system
-        autopilot = _MAV_AUTOPILOT_OF.get(system.autopilot_type(), 0)
-        mav_type = _MAV_TYPE_OF_VEHICLE.get(system.vehicle_type(), 0)
-        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if self._armed
-                                                    else 0)  # fmt: skip
-        custom = self._custom_mode(autopilot, mav_type)
-        status = _MAV_STATE_ACTIVE if self._armed else _MAV_STATE_STANDBY
-        return Heartbeat(autopilot, mav_type, base, custom, status)
-
-    def _custom_mode(self, autopilot: int, mav_type: int) -> int:
-        if autopilot == MAV_AUTOPILOT_PX4:
-            return px4_custom_mode_of(self._flight_mode)
-        intent = _INTENT_OF_FLIGHT_MODE.get(self._flight_mode)
-        if intent is None:
-            return _UNKNOWN_CUSTOM_MODE
-        try:  # ArduPilot: the mode number of the intent MAVSDK's flight mode stands for
-            return mode_request(flavour_from_heartbeat(autopilot, mav_type), intent).custom_mode
-        except (UnsupportedVehicle, ModeNotAvailable):
-            return _UNKNOWN_CUSTOM_MODE
-
-    def _system_health(self) -> SystemHealth:
-        h = self._health
-        checks = ((SENSOR_GYRO, h.is_gyrometer_calibration_ok),
-                  (SENSOR_ACCEL, h.is_accelerometer_calibration_ok),
-                  (SENSOR_MAG, h.is_magnetometer_calibration_ok),
-                  (SENSOR_GPS, h.is_global_position_ok),
-                  (SENSOR_PREARM_CHECK, h.is_armable))  # fmt: skip
-        present = 0
-        healthy = 0
-        for bit, ok in checks:
-            present |= bit
-            if ok:
-                healthy |= bit
-        bat = self._battery
-        voltage = math.nan if bat is None else bat.voltage_v
-        remaining = math.nan if bat is None else bat.remaining_frac
-        return SystemHealth(present, present, healthy, voltage, remaining, math.nan)
 
     def _check_waiters(self) -> None:
         remaining = []
@@ -523,13 +346,13 @@ class MavsdkVehicle:
             async with asyncio.timeout(self.call_timeout_wall_s):
                 await loop.run_in_executor(self._executor, fn, *args)
         except MavsdkError as exc:
-            raise command_error(exc, spec, self.sysid, self.gcs_sysid) from None
+            raise rec.command_error(exc, spec, self.sysid, self.gcs_sysid) from None
         except TimeoutError:
             raise CommandTimeout(
                 f"{spec.description} (MAV_CMD {spec.command}) to sysid {self.sysid}: MAVSDK "
                 f"did not return within {self.call_timeout_wall_s:g} s (wall)",
-                spec, self.sysid, _MAVSDK_ATTEMPTS) from None  # fmt: skip
-        return _accepted(spec, self.gcs_sysid)
+                spec, self.sysid, rec.MAVSDK_ATTEMPTS) from None  # fmt: skip
+        return rec.accepted_ack(spec, self.gcs_sysid)
 
     async def _command(self, what: str, spec: CommandSpec, fn_name: str,
                        *args: Any) -> CommandAck:  # fmt: skip
@@ -616,8 +439,7 @@ class MavsdkVehicle:
                             f"{spec.description} to sysid {self.sysid}: no setpoint queued "
                             f"within the last {self.setpoint_timeout_s:g} s; stream setpoints "
                             "before entering OFFBOARD", spec, self.sysid,
-                            CommandAck(spec.command, CommandResult.TEMPORARILY_REJECTED, 0, 0,
-                                       self.gcs_sysid, 0))  # fmt: skip
+                            rec.rejected_ack(spec, self.gcs_sysid))  # fmt: skip
                     if primer is self._pending:
                         self._pending = None
                     await self._push(primer)
@@ -647,8 +469,8 @@ class MavsdkVehicle:
     def _yaw_ned_deg(self, yaw: float | None, yaw_rate: float | None, now: float) -> float:
         """MAVSDK NED setpoints always carry a yaw: give it the requested / held / integrated
         one (ENU rad in, NED deg out)."""
-        yaw = _optional_finite("yaw", yaw)
-        yaw_rate = _optional_finite("yaw_rate", yaw_rate)
+        yaw = rec.optional_finite("yaw", yaw)
+        yaw_rate = rec.optional_finite("yaw_rate", yaw_rate)
         if yaw is not None:
             target = yaw
         else:
@@ -696,7 +518,7 @@ class MavsdkVehicle:
         MAVSDK has no velocity+acceleration or position+acceleration setpoint: there the
         acceleration feed-forward is left out (counted in `feedforward_dropped`).
         """
-        ned = [None if vec is None else frames.enu_to_ned(*_finite3(name, vec))
+        ned = [None if vec is None else frames.enu_to_ned(*rec.finite_vec3(name, vec))
                for name, vec in (("position_enu", position_enu), ("velocity_enu", velocity_enu),
                                  ("acceleration_enu", acceleration_enu))]  # fmt: skip
         p, v, a = ned
@@ -807,15 +629,6 @@ class MavsdkVehicle:
 
 
 # --- the fleet ------------------------------------------------------------------------------
-
-
-def mavsdk_url(url: str) -> str:
-    """MAVSDK's connection URL for one of ours (LinkUrlError naming the URL if it is bad)."""
-    parsed = parse_link_url(url)
-    host = f"[{parsed.host}]" if ":" in parsed.host else parsed.host
-    scheme = {Transport.UDP_IN: "udpin", Transport.UDP_OUT: "udpout",
-              Transport.TCP_OUT: "tcpout", Transport.TCP_IN: "tcpin"}[parsed.transport]
-    return f"{scheme}://{host}:{parsed.port}"
 
 
 async def _discover(mavsdk: Mavsdk, vehicles: dict[int, MavsdkVehicle],
