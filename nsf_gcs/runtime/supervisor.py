@@ -188,6 +188,8 @@ class SafetySupervisor:
     def _per_vehicle(findings: list[Finding], sysids: tuple[int, ...], mask: BoolArray,
                      episode: set[int], kind: FindingKind,
                      describe: Callable[[int], str]) -> None:  # fmt: skip
+        if not episode and not mask.any():
+            return  # the common case, kept cheap: this runs every tick
         now_bad = {sysids[i] for i in np.flatnonzero(mask)}
         for i in np.flatnonzero(mask):
             s = sysids[i]
