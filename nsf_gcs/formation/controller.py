@@ -56,6 +56,9 @@ Mode = Literal["nullspace", "joint_fallback"]
 #: Contribution components below this are rounding noise (the J^-1 path leaves ~1e-17 m/s where
 #: the long path has exact zeros); at a saturated limit they must not block a whole task.
 _NOISE_M_S: Final = 1e-12
+_ZEROS9: Final = (0.0,) * 9
+#: Column groups of J^-1 in q order: the centroid rows 0..2, then shape and orientation 3..8.
+_TASK_SPLIT: Final = np.array([0, 3])
 # The wrapped rows are contiguous, so a slice (a view, cheaper than fancy indexing) covers them.
 _ANGLES: Final = slice(WRAPPED_ROWS[0], WRAPPED_ROWS[-1] + 1)
 if tuple(range(9)[_ANGLES]) != WRAPPED_ROWS:  # pragma: no cover - guards a layout change
@@ -301,16 +304,17 @@ class FormationController:
         trace = float(np.einsum("ij,ij->", shape_cols, shape_cols))  # trace((J1 J1^T)^-1)
         if not 0.0 < trace <= self._trace_limit:
             return None  # damping may be needed: take the general path
-        # Both tasks' rates r = qdot_d + L tanh(k L^-1 e) at once, in q order.
+        # Both tasks' rates r = qdot_d + L tanh(k L^-1 e) at once, in q order; then each task's
+        # contribution J^-1[:, rows] r[rows] as the two column sums of J^-1 * r (one call).
         rate = qrd + self._saturation_q * np.tanh(self._gain_q * error)
-        centroid = jac_inv[:, :3] @ rate[:3]
-        shape = shape_cols @ rate[3:]
-        contributions = (centroid, shape) if self._centroid_first else (shape, centroid)
-        first_scale = self._max_feasible_scale(None, contributions[0])
-        v = first_scale * contributions[0]
-        second_scale = self._max_feasible_scale(v, contributions[1])
-        v = v + second_scale * contributions[1]
-        return v.reshape(3, 3), (first_scale, second_scale), math.sqrt(1.0 / trace)
+        by_task: list[list[float]] = np.add.reduceat(jac_inv * rate, _TASK_SPLIT, axis=1).T.tolist()
+        first, second = by_task if self._centroid_first else by_task[::-1]
+        first_scale = self._feasible_scale(_ZEROS9, first)
+        v = [first_scale * c for c in first]
+        second_scale = self._feasible_scale(v, second)
+        v = [a + second_scale * c for a, c in zip(v, second, strict=True)]
+        velocity = np.array(v).reshape(3, 3)
+        return velocity, (first_scale, second_scale), math.sqrt(1.0 / trace)
 
     def _pinv(
         self, index: int, task: PriorityTask, jac_i: NDArray[np.float64]
@@ -344,8 +348,11 @@ class FormationController:
 
         ``v`` (None = zero) and ``c`` are over the active columns.
         """
-        fc = self._to_full_list(c)
-        fv = self._to_full_list(v) if v is not None else [0.0] * 9
+        fv = self._to_full_list(v) if v is not None else _ZEROS9
+        return self._feasible_scale(fv, self._to_full_list(c))
+
+    def _feasible_scale(self, fv: Sequence[float], fc: Sequence[float]) -> float:
+        """``_max_feasible_scale`` over 9-lists on vec(x) (plain floats: the hot path)."""
         scale = 1.0
         for r in range(3):
             vmax = self.max_speed[r]
