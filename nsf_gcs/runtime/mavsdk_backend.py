@@ -29,12 +29,13 @@ How MAVSDK is used, and why:
   `setpoint_timeout_s` (clock seconds). Outside OFFBOARD MAVSDK may keep re-sending the last
   setpoint for a while; autopilots ignore setpoints there, and entering OFFBOARD through
   `set_mode` always primes a fresh one first.
-- Limitations of MAVSDK's API: no MANUAL mode switch (ManualControl only starts POSCTL /
-  ALTCTL; `BackendLimitation`); NED setpoints always carry a yaw, so yaw=None holds the yaw
-  latched at the start of the streak and a yaw rate is integrated into a moving yaw target;
-  no velocity+acceleration or position+acceleration setpoint (the feed-forward is left out and
-  counted); TEMPORARILY_REJECTED is folded into COMMAND_DENIED by MAVSDK (see
-  `mavsdk_records.command_error` for the mapping to the GCS's typed errors).
+- Limitations of MAVSDK's API: no plugin switches to MANUAL (ManualControl only starts POSCTL
+  / ALTCTL), so that one DO_SET_MODE goes through MavlinkDirect.send_command (real ACK); NED
+  setpoints always carry a yaw, so yaw=None holds the yaw latched at the start of the streak
+  and a yaw rate is integrated into a moving yaw target; there is no velocity+acceleration or
+  position+acceleration setpoint (the feed-forward is left out and counted); Action and
+  Offboard fold TEMPORARILY_REJECTED into COMMAND_DENIED (see `mavsdk_records.command_error`
+  for the mapping to the GCS's typed errors).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import asyncio
 import concurrent.futures
 import contextlib
 import enum
+import json
 import math
 import threading
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -53,6 +55,7 @@ from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.exceptions import MavsdkError
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.manual_control import ManualControl
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
@@ -67,11 +70,11 @@ from nsf_gcs.runtime.commands import (
     CommandTemporarilyRejected,
     CommandTimeout,
 )
-from nsf_gcs.runtime.mavsdk_records import BackendLimitation, mavsdk_url
+from nsf_gcs.runtime.mavsdk_records import mavsdk_url
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
 
-__all__ = ["BackendLimitation", "MavsdkVehicle", "mavsdk_url", "open_mavsdk_vehicles"]
+__all__ = ["MavsdkVehicle", "mavsdk_url", "open_mavsdk_vehicles"]
 
 Predicate = Callable[[VehicleTelemetry], bool]
 
@@ -176,6 +179,7 @@ class MavsdkVehicle:
         self._action: Any = None
         self._offboard: Any = None
         self._manual: Any = None
+        self._direct: Any = None  # MavlinkDirect, created on first use
         self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
         self._inbox: _Inbox | None = None
         self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
@@ -354,6 +358,35 @@ class MavsdkVehicle:
                 spec, self.sysid, rec.MAVSDK_ATTEMPTS) from None  # fmt: skip
         return rec.accepted_ack(spec, self.gcs_sysid)
 
+    async def _direct_command(self, spec: CommandSpec) -> CommandAck:
+        """COMMAND_LONG through MavlinkDirect (caller holds the command lock)."""
+        if self._direct is None:
+            self._direct = MavlinkDirect(self._system)
+        message = MavlinkMessage(
+            message_name="COMMAND_LONG", system_id=self.gcs_sysid, component_id=0,
+            target_system_id=self.sysid, target_component_id=1,
+            fields_json=json.dumps(rec.command_long_fields(spec, self.sysid)))  # fmt: skip
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(self.call_timeout_wall_s):
+                reply = await loop.run_in_executor(self._executor, self._direct.send_command,
+                                                   message)  # fmt: skip
+        except MavsdkError as exc:
+            raise rec.command_error(exc, spec, self.sysid, self.gcs_sysid) from None
+        except TimeoutError:
+            raise CommandTimeout(f"{spec.description} to sysid {self.sysid}: MavlinkDirect did "
+                                 f"not return within {self.call_timeout_wall_s:g} s (wall)",
+                                 spec, self.sysid, rec.MAVSDK_ATTEMPTS) from None  # fmt: skip
+        try:
+            ack = rec.ack_from_fields(json.loads(reply.fields_json))
+        except (ValueError, AttributeError):
+            raise CommandTimeout(f"{spec.description} to sysid {self.sysid}: unreadable "
+                                 f"ACK {reply!r}", spec, self.sysid, 1) from None  # fmt: skip
+        error = rec.ack_error(ack, spec, self.sysid)
+        if error is not None:
+            raise error
+        return ack
+
     async def _command(self, what: str, spec: CommandSpec, fn_name: str,
                        *args: Any) -> CommandAck:  # fmt: skip
         self._require_bound(what)
@@ -405,7 +438,8 @@ class MavsdkVehicle:
         younger than `setpoint_timeout_s` (else CommandTemporarilyRejected, as PX4 answers
         without setpoints). HOLD: Offboard.stop while offboard (it also ends MAVSDK's setpoint
         re-sending), else Action.hold. LAND / TAKEOFF / RTL: Action. POSITION:
-        ManualControl.start_position_control. MANUAL: BackendLimitation.
+        ManualControl.start_position_control. MANUAL: DO_SET_MODE through MavlinkDirect (PX4
+        wants fresh MANUAL_CONTROL input first, as with the proxy).
         """
         self._require_bound(f"set_mode({intent.value})")
         flavour = self.telemetry.flavour
@@ -416,9 +450,11 @@ class MavsdkVehicle:
         if intent is ModeIntent.OFFBOARD:
             return await self._start_offboard(spec)
         if intent is ModeIntent.MANUAL:
-            raise BackendLimitation(
-                f"vehicle {self.sysid}: MAVSDK cannot switch to MANUAL (ManualControl starts "
-                "only POSCTL or ALTCTL); use the pymavlink backend for manual setpoints")
+            # No plugin switches to MANUAL (ManualControl starts only POSCTL / ALTCTL): send
+            # DO_SET_MODE through MavlinkDirect, whose send_command returns the real ACK.
+            self._end_offboard_session()
+            async with self._command_lock:
+                return await self._direct_command(spec)
         was_offboard = self._offboard_session or bool(self._offboard.is_active())
         self._end_offboard_session()
         if intent is ModeIntent.HOLD:

@@ -67,11 +67,13 @@ from nsf_gcs.runtime.urls import Transport, parse_link_url
 
 __all__ = [
     "MAVSDK_ATTEMPTS",
-    "BackendLimitation",
     "accepted_ack",
+    "ack_error",
+    "ack_from_fields",
     "attitude_record",
     "battery_record",
     "command_error",
+    "command_long_fields",
     "custom_mode_of",
     "finite_vec3",
     "global_position_record",
@@ -114,10 +116,6 @@ _MAV_STATE_STANDBY, _MAV_STATE_ACTIVE = 3, 4
 _UINT32 = 0xFFFFFFFF
 
 
-class BackendLimitation(NotImplementedError):
-    """The request is valid but MAVSDK's public API cannot express it; the message says what."""
-
-
 # --- MAVSDK results -> the GCS's typed command errors -----------------------------------------
 
 _DENIED_RESULTS = {"COMMAND_DENIED", "COMMAND_DENIED_LANDED_STATE_UNKNOWN",
@@ -151,6 +149,45 @@ def command_error(exc: MavsdkError, spec: CommandSpec, sysid: int, gcs_sysid: in
         mav_result, error = CommandResult.FAILED, CommandDenied
     ack = CommandAck(spec.command, mav_result, 0, 0, gcs_sysid, 0)
     return error(message, spec, sysid, ack)
+
+
+def ack_from_fields(fields: dict[str, Any]) -> CommandAck:
+    """A COMMAND_ACK from MavlinkDirect's JSON fields (missing extensions read as 0)."""
+    def field(name: str) -> int:
+        value = fields.get(name, 0)
+        return int(value) if isinstance(value, int | float) else 0
+
+    return CommandAck(field("command"), field("result"), field("progress"),
+                      field("result_param2"), field("target_system"),
+                      field("target_component"))  # fmt: skip
+
+
+def ack_error(ack: CommandAck, spec: CommandSpec, sysid: int) -> Exception | None:
+    """The typed error of a real (MavlinkDirect) final ACK; None when ACCEPTED.
+
+    Same mapping as `runtime.commands.CommandChannel`."""
+    if ack.result == CommandResult.ACCEPTED:
+        return None
+    error: type[CommandDenied] = CommandDenied
+    if ack.result == CommandResult.TEMPORARILY_REJECTED:
+        error = CommandTemporarilyRejected
+    elif ack.result in (CommandResult.UNSUPPORTED, CommandResult.COMMAND_INT_ONLY,
+                        CommandResult.COMMAND_LONG_ONLY):  # fmt: skip
+        error = CommandUnsupported
+    return error(f"{spec.description} (MAV_CMD {spec.command}) to sysid {sysid}: "
+                 f"{ack.result_name}", spec, sysid, ack)  # fmt: skip
+
+
+def command_long_fields(spec: CommandSpec, sysid: int, compid: int = 1) -> dict[str, Any]:
+    """COMMAND_LONG fields for MavlinkDirect.send_command (JSON: finite params only)."""
+    for i, p in enumerate(spec.params, start=1):
+        if not math.isfinite(p):
+            raise ValueError(f"{spec.description}: param{i} is {p}; MavlinkDirect's JSON "
+                             "carries finite params only")  # fmt: skip
+    fields: dict[str, Any] = {"target_system": sysid, "target_component": compid,
+                              "command": spec.command, "confirmation": 0}  # fmt: skip
+    fields.update({f"param{i}": p for i, p in enumerate(spec.params, start=1)})
+    return fields
 
 
 def accepted_ack(spec: CommandSpec, gcs_sysid: int) -> CommandAck:

@@ -31,7 +31,6 @@ from nsf_gcs.runtime.commands import (
     CommandUnsupported,
 )
 from nsf_gcs.runtime.mavsdk_backend import (
-    BackendLimitation,
     MavsdkVehicle,
     mavsdk_url,
     open_mavsdk_vehicles,
@@ -160,7 +159,7 @@ async def test_telemetry_is_world_enu_at_the_emulators_start_poses(fleet: Any) -
 
 
 async def fly_quad(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle,
-                   altitude_m: float | None) -> None:  # fmt: skip
+                   altitude_m: float | None, feedforward: bool) -> None:  # fmt: skip
     await v.wait_until(ready, 10.0, "ready")
     start = v.telemetry.position.position_enu  # type: ignore[union-attr]
     await v.arm()
@@ -186,11 +185,17 @@ async def fly_quad(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle,
     # Position + velocity: back above the start, 0.5 m higher (the loop's hold setpoint shape).
     here = v.telemetry.position.position_enu  # type: ignore[union-attr]
     goal = (start[0], start[1], here[2] + 0.5)
-    async with streaming(v, clock, lambda b: b.send_position_velocity_setpoint(goal, (0, 0, 0))):
+    def hold_goal(b: VehicleBackend) -> None:
+        if feedforward:  # the control loop's shape: position + velocity + acceleration
+            b.send_setpoint(position_enu=goal, velocity_enu=(0, 0, 0), acceleration_enu=(0, 0, 0))
+        else:
+            b.send_position_velocity_setpoint(goal, (0, 0, 0))
+
+    async with streaming(v, clock, hold_goal):
         def at_goal(t: VehicleTelemetry) -> bool:
             p = t.position
             return p is not None and horizontal_distance(p.position_enu, goal) < 0.2 and \
-                abs(p.position_enu[2] - goal[2]) < 0.2
+                abs(p.position_enu[2] - goal[2]) < 0.2 and math.hypot(*p.velocity_enu) < 0.15
 
         await v.wait_until(at_goal, 20.0, "position setpoint")
         assert v.telemetry.mode_name == "OFFBOARD"
@@ -230,8 +235,8 @@ async def drive_rover(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle) -> 
 async def test_two_quads_and_a_rover_fly_through_the_backend(fleet: Any) -> None:
     sim, clock, vehicles = fleet
     await asyncio.gather(
-        fly_quad(sim, clock, vehicles[1], 3.0),  # set_takeoff_altitude, then takeoff
-        fly_quad(sim, clock, vehicles[2], None),  # the vehicle's default altitude
+        fly_quad(sim, clock, vehicles[1], 3.0, False),  # set_takeoff_altitude, then takeoff
+        fly_quad(sim, clock, vehicles[2], None, True),  # the vehicle's default altitude
         drive_rover(sim, clock, vehicles[3]),
     )
     for v in vehicles.values():
@@ -267,6 +272,24 @@ async def test_a_stopped_stream_is_not_resent_and_the_vehicle_holds(fleet: Any) 
     await rover.disarm()
 
 
+async def test_manual_control_drives_the_rover_in_manual_and_position_modes(fleet: Any) -> None:
+    _sim, clock, vehicles = fleet
+    rover = vehicles[3]  # heading north (ENU yaw pi/2): forward = +y
+    await rover.wait_until(ready, 10.0, "ready")
+    await rover.arm()
+    for intent in (ModeIntent.MANUAL, ModeIntent.POSITION):
+        async with streaming(rover, clock, lambda b: b.send_manual_control(0.5, 0.0, 0.0, 0.0)):
+            await rover.set_mode(intent)
+            await rover.wait_mode(intent, 3.0)
+            await clock.sleep(3.0)
+            vel = rover.telemetry.position.velocity_enu
+            assert vel[1] > 0.3 and abs(vel[0]) < 0.15, (intent, vel)
+        await rover.set_mode(ModeIntent.HOLD)
+        await rover.wait_mode(ModeIntent.HOLD, 3.0)
+    assert rover.setpoint_errors == 0, rover.last_setpoint_error
+    await rover.disarm()
+
+
 # --- refusals --------------------------------------------------------------------------------
 
 
@@ -281,8 +304,10 @@ async def test_refused_requests_raise_the_gcs_typed_errors(fleet: Any) -> None:
         await rover.set_mode(ModeIntent.LAND)
     with pytest.raises(CommandTemporarilyRejected, match="no setpoint"):
         await quad.set_mode(ModeIntent.OFFBOARD)  # nothing streamed: refused like PX4 does
-    with pytest.raises(BackendLimitation, match="MANUAL"):
-        await quad.set_mode(ModeIntent.MANUAL)
+    with pytest.raises(CommandTemporarilyRejected, match="TEMPORARILY_REJECTED"):
+        await rover.arm()
+        await rover.set_mode(ModeIntent.MANUAL)  # armed without stick input: PX4 refuses
+    await rover.disarm()
     with pytest.raises(SetpointError, match="velocity_enu must be finite"):
         quad.send_velocity_setpoint((math.nan, 0.0, 0.0))
     with pytest.raises(SetpointError, match="position_enu must have 3"):
