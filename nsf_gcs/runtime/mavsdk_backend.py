@@ -29,6 +29,9 @@ How MAVSDK is used, and why:
   `setpoint_timeout_s` (clock seconds). Outside OFFBOARD MAVSDK may keep re-sending the last
   setpoint for a while; autopilots ignore setpoints there, and entering OFFBOARD through
   `set_mode` always primes a fresh one first.
+- `SetpointPath.MAVLINK_DIRECT` sends SET_POSITION_TARGET_LOCAL_NED through MavlinkDirect
+  instead (every field combination, yaw free when None, nothing re-sent) and enters OFFBOARD
+  with DO_SET_MODE; the paper's missions need it for the loop's acceleration feed-forward.
 - Limitations of MAVSDK's API: no plugin switches to MANUAL (ManualControl only starts POSCTL
   / ALTCTL), so that one DO_SET_MODE goes through MavlinkDirect.send_command (real ACK); NED
   setpoints always carry a yaw, so yaw=None holds the yaw latched at the start of the streak
@@ -74,7 +77,7 @@ from nsf_gcs.runtime.mavsdk_records import mavsdk_url
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
 
-__all__ = ["MavsdkVehicle", "mavsdk_url", "open_mavsdk_vehicles"]
+__all__ = ["MavsdkVehicle", "SetpointPath", "mavsdk_url", "open_mavsdk_vehicles"]
 
 Predicate = Callable[[VehicleTelemetry], bool]
 
@@ -82,6 +85,22 @@ Predicate = Callable[[VehicleTelemetry], bool]
 # call that has not returned after this long is treated as lost.
 _MAVSDK_CALL_WALL_S = 6.0
 _PUSH_WALL_S = 1.0  # a setpoint push is a non-blocking send inside MAVSDK
+
+
+class SetpointPath(enum.Enum):
+    """How position/velocity/acceleration setpoints reach the vehicle.
+
+    OFFBOARD: the Offboard plugin's set_* calls and Offboard.start (MAVSDK re-sends the last
+    setpoint at 20 Hz; the pump stops that on a stale stream). It has no velocity+acceleration
+    or position+acceleration setpoint: the feed-forward is left out there.
+    MAVLINK_DIRECT: SET_POSITION_TARGET_LOCAL_NED with the exact type mask through the
+    MavlinkDirect plugin and OFFBOARD through DO_SET_MODE: every combination (yaw left free
+    when None), nothing re-sent, so a stopped stream meets the vehicle's own offboard-loss
+    failsafe exactly as with our pymavlink stack.
+    """
+
+    OFFBOARD = "offboard"
+    MAVLINK_DIRECT = "mavlink_direct"
 
 
 class _Kind(enum.Enum):
@@ -104,6 +123,7 @@ class _Setpoint:
     a_ned: frames.Vec3 | None = None
     yaw_ned_deg: float = 0.0
     sticks: tuple[float, float, float, float] = (0.0, 0.0, 0.5, 0.0)
+    direct_fields: dict[str, Any] | None = None  # SET_POSITION_TARGET_LOCAL_NED (direct path)
 
 
 class _Inbox:
@@ -156,6 +176,7 @@ class MavsdkVehicle:
         gcs_sysid: int = 255,
         setpoint_timeout_s: float = 0.5,
         call_timeout_wall_s: float = _MAVSDK_CALL_WALL_S,
+        setpoint_path: SetpointPath = SetpointPath.OFFBOARD,
     ) -> None:
         if not 1 <= sysid <= 254:
             raise ValueError(f"vehicle sysid must be in 1..254, got {sysid}")
@@ -170,6 +191,7 @@ class MavsdkVehicle:
         self.gcs_sysid = gcs_sysid
         self.setpoint_timeout_s = setpoint_timeout_s
         self.call_timeout_wall_s = call_timeout_wall_s
+        self.setpoint_path = SetpointPath(setpoint_path)
         self.telemetry = VehicleTelemetry()
         self.last_setpoint_sent_at: float | None = None
         self._executor = executor
@@ -180,6 +202,7 @@ class MavsdkVehicle:
         self._offboard: Any = None
         self._manual: Any = None
         self._direct: Any = None  # MavlinkDirect, created on first use
+        self._boot_time_observer: Callable[[float], None] | None = None
         self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
         self._inbox: _Inbox | None = None
         self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
@@ -210,6 +233,12 @@ class MavsdkVehicle:
     def __repr__(self) -> str:
         return f"MavsdkVehicle(sysid={self.sysid}, bound={self.bound})"
 
+    def observe_boot_time(self, observer: Callable[[float], None] | None) -> None:
+        """Call `observer(t_boot_s)` with the vehicle's boot time [s] of every ATTITUDE, e.g.
+        `FollowedClock.observe_stamp` (the emulator stamps all its streams with sim time;
+        MAVSDK exposes that stamp for ATTITUDE only)."""
+        self._boot_time_observer = observer
+
     @property
     def bound(self) -> bool:
         return self._system is not None
@@ -225,6 +254,8 @@ class MavsdkVehicle:
         self._action = Action(system)
         self._offboard = Offboard(system)
         self._manual = ManualControl(system)
+        if self.setpoint_path is SetpointPath.MAVLINK_DIRECT:
+            self._direct = MavlinkDirect(system)
         inbox = self._inbox = _Inbox(loop, self._on_items)
         for name in _SUBSCRIPTIONS:
             def callback(data: Any, _user_data: Any = None, _name: str = name) -> None:
@@ -254,6 +285,8 @@ class MavsdkVehicle:
         if (euler := items.get("attitude_euler")) is not None:
             self._boot_ms = rec.boot_ms(euler)
             tel.update(rec.attitude_record(euler, self._rates), now)
+            if self._boot_time_observer is not None:
+                self._boot_time_observer(euler.timestamp_us / 1e6)
         if (pv := items.get("position_velocity_ned")) is not None:
             local = rec.local_position_record(pv, self._boot_ms)
             self._velocity_enu = local.velocity_enu
@@ -466,6 +499,11 @@ class MavsdkVehicle:
         return await self._command(f"set_mode({intent.value})", spec, method)
 
     async def _start_offboard(self, spec: CommandSpec) -> CommandAck:
+        if self.setpoint_path is SetpointPath.MAVLINK_DIRECT:
+            # Nothing to prime inside MAVSDK: the vehicle itself judges the stream (PX4 wants
+            # setpoints first and answers TEMPORARILY_REJECTED otherwise).
+            async with self._command_lock:
+                return await self._direct_command(spec)
         async with self._command_lock:
             for attempt in range(2):
                 async with self._push_lock:
@@ -551,9 +589,20 @@ class MavsdkVehicle:
         """Any combination of position [m], velocity [m/s] and acceleration feed-forward
         [m/s^2], world ENU (None = not commanded); optional yaw [rad ENU] or yaw rate.
 
-        MAVSDK has no velocity+acceleration or position+acceleration setpoint: there the
-        acceleration feed-forward is left out (counted in `feedforward_dropped`).
+        On the OFFBOARD path MAVSDK has no velocity+acceleration or position+acceleration
+        setpoint: there the acceleration feed-forward is left out (`feedforward_dropped`).
         """
+        now = self.clock.now()
+        if self.setpoint_path is SetpointPath.MAVLINK_DIRECT:
+            msg = messages.position_target_local_ned(  # validates (SetpointError)
+                self.sysid, 1, time_boot_ms=int((now - self._t_open) * 1000.0) & 0xFFFFFFFF,
+                position_enu=position_enu, velocity_enu=velocity_enu,
+                acceleration_enu=acceleration_enu, yaw_enu_rad=yaw,
+                yaw_rate_enu_rad_s=yaw_rate)  # fmt: skip
+            fields = msg.to_dict()
+            del fields["mavpackettype"]
+            self._queue(_Setpoint(_Kind.OFFBOARD, now, direct_fields=fields))
+            return
         ned = [None if vec is None else frames.enu_to_ned(*rec.finite_vec3(name, vec))
                for name, vec in (("position_enu", position_enu), ("velocity_enu", velocity_enu),
                                  ("acceleration_enu", acceleration_enu))]  # fmt: skip
@@ -564,7 +613,6 @@ class MavsdkVehicle:
         if a is not None and (p is None) != (v is None):
             self.feedforward_dropped += 1
             a = None
-        now = self.clock.now()
         self._queue(_Setpoint(_Kind.OFFBOARD, now, p, v, a,
                               self._yaw_ned_deg(yaw, yaw_rate, now)))  # fmt: skip
 
@@ -601,6 +649,13 @@ class MavsdkVehicle:
         """The MAVSDK call that sends `sp` (Offboard picks the type mask from the method)."""
         if sp.kind is _Kind.MANUAL:
             return lambda: self._manual.set_manual_control_input(*sp.sticks)
+        if sp.direct_fields is not None:
+            message = MavlinkMessage(
+                message_name="SET_POSITION_TARGET_LOCAL_NED", system_id=self.gcs_sysid,
+                component_id=0, target_system_id=self.sysid, target_component_id=1,
+                fields_json=json.dumps(sp.direct_fields))  # fmt: skip
+            direct = self._direct
+            return lambda: direct.send_message(message)
         yaw, off = sp.yaw_ned_deg, self._offboard
         p = None if sp.p_ned is None else PositionNedYaw(*sp.p_ned, yaw)
         v = None if sp.v_ned is None else VelocityNedYaw(*sp.v_ned, yaw)
@@ -692,6 +747,7 @@ async def open_mavsdk_vehicles(
     clock: Clock | None = None,
     setpoint_timeout_s: float = 0.5,
     call_timeout_wall_s: float = _MAVSDK_CALL_WALL_S,
+    setpoint_path: SetpointPath | str = SetpointPath.OFFBOARD,
     discovery_poll_wall_s: float = 0.1,
 ) -> AsyncIterator[dict[int, MavsdkVehicle]]:
     """One MAVSDK instance with a connection per distinct URL; yields {sysid: MavsdkVehicle}.
@@ -700,7 +756,9 @@ async def open_mavsdk_vehicles(
     when MAVSDK discovers its sysid. setpoint_timeout_s [clock s]: a queued setpoint older than
     this is dropped, and an OFFBOARD stream silent this long is stopped (vehicle -> HOLD).
     call_timeout_wall_s bounds each blocking MAVSDK call (MAVSDK's timers are wall-clock).
-    Everything (tasks, subscriptions, threads, MAVSDK) is released on exit.
+    setpoint_path: "offboard" (Offboard plugin) or "mavlink_direct" (exact type masks, no
+    re-sending; needed for the control loop's velocity + acceleration feed-forward), see
+    `SetpointPath`. Everything (tasks, subscriptions, threads, MAVSDK) is released on exit.
     """
     sysids = [e.sysid for e in endpoints]
     duplicates = sorted({s for s in sysids if sysids.count(s) > 1})
@@ -712,6 +770,11 @@ async def open_mavsdk_vehicles(
                              "commands the autopilot component (compid 1)")  # fmt: skip
     if not 1 <= gcs_sysid <= 255 or gcs_sysid in sysids:
         raise ValueError(f"gcs_sysid must be in 1..255 and not a vehicle's, got {gcs_sysid}")
+    try:
+        path = SetpointPath(setpoint_path)
+    except ValueError:
+        raise ValueError(f"setpoint_path {setpoint_path!r} unknown; allowed: "
+                         + ", ".join(p.value for p in SetpointPath)) from None
     urls = list(dict.fromkeys(mavsdk_url(e.url) for e in endpoints))
     clock = clock if clock is not None else ScaledClock()
     loop = asyncio.get_running_loop()
@@ -723,7 +786,8 @@ async def open_mavsdk_vehicles(
     mavsdk = Mavsdk(conf)
     vehicles = {e.sysid: MavsdkVehicle(
         e.sysid, clock=clock, executor=executor, gcs_sysid=gcs_sysid,
-        setpoint_timeout_s=setpoint_timeout_s, call_timeout_wall_s=call_timeout_wall_s)
+        setpoint_timeout_s=setpoint_timeout_s, call_timeout_wall_s=call_timeout_wall_s,
+        setpoint_path=path)
         for e in endpoints}  # fmt: skip
     tasks = contextlib.AsyncExitStack()
     try:

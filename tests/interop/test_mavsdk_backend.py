@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 import random
 import socket
 from collections.abc import AsyncIterator, Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -23,6 +25,9 @@ import pytest
 from nsf_gcs.mavlink.decoders import LandedState
 from nsf_gcs.mavlink.messages import SetpointError
 from nsf_gcs.mavlink.modes import ModeIntent, ModeNotAvailable, VehicleClass
+from nsf_gcs.mission.emulator import run_emulator
+from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.runner import ExitCode, MissionRunner, plan_vehicles
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.commands import (
@@ -32,9 +37,11 @@ from nsf_gcs.runtime.commands import (
 )
 from nsf_gcs.runtime.mavsdk_backend import (
     MavsdkVehicle,
+    SetpointPath,
     mavsdk_url,
     open_mavsdk_vehicles,
 )
+from nsf_gcs.runtime.sim_clock import FollowedClock
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError, open_vehicles
 from sitl.config import validate_vehicle_set
@@ -47,6 +54,7 @@ HOST = "127.0.0.1"
 STARTS = [(0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (0.0, -4.0, 0.0)]  # ENU [m]
 YAWS = [0.0, 0.5, math.pi / 2]  # ENU [rad]
 SETPOINT_HZ = 30.0
+MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
 Backends = Mapping[int, VehicleBackend]
 
 
@@ -88,13 +96,29 @@ def endpoints(sim: Simulation) -> list[VehicleEndpoint]:
     return [VehicleEndpoint(f"udpin://{HOST}:{v.remote_port}", v.sysid) for v in sim.vehicles]
 
 
-@pytest.fixture
-async def fleet() -> AsyncIterator[tuple[Simulation, ScaledClock, dict[int, MavsdkVehicle]]]:
+Fleet = tuple[Simulation, ScaledClock, dict[int, MavsdkVehicle]]
+
+
+@contextlib.asynccontextmanager
+async def mavsdk_fleet(path: SetpointPath) -> AsyncIterator[Fleet]:
     async with emulator() as sim:
         clock = ScaledClock(SPEEDUP)
-        async with open_mavsdk_vehicles(endpoints(sim), clock=clock) as vehicles:
+        async with open_mavsdk_vehicles(endpoints(sim), clock=clock,
+                                        setpoint_path=path) as vehicles:
             await asyncio.gather(*(v.wait_heartbeat(10.0 * SPEEDUP) for v in vehicles.values()))
             yield sim, clock, vehicles
+
+
+@pytest.fixture
+async def fleet() -> AsyncIterator[Fleet]:
+    async with mavsdk_fleet(SetpointPath.OFFBOARD) as f:
+        yield f
+
+
+@pytest.fixture
+async def direct_fleet() -> AsyncIterator[Fleet]:
+    async with mavsdk_fleet(SetpointPath.MAVLINK_DIRECT) as f:
+        yield f
 
 
 @contextlib.asynccontextmanager
@@ -290,6 +314,43 @@ async def test_manual_control_drives_the_rover_in_manual_and_position_modes(flee
     await rover.disarm()
 
 
+async def test_the_mavlink_direct_path_sends_exact_setpoints_and_never_resends(
+    direct_fleet: Any,
+) -> None:
+    """Velocity + acceleration feed-forward (which Offboard cannot express) reaches the
+    vehicle as one SET_POSITION_TARGET_LOCAL_NED each; when the stream stops nothing more is
+    sent and the vehicle's own offboard-loss failsafe switches it to HOLD."""
+    sim, clock, vehicles = direct_fleet
+    quad, counters = vehicles[1], sim.endpoints[0].counters
+    await quad.wait_until(ready, 10.0, "ready")
+    await quad.arm()
+    await quad.takeoff(2.0)
+    await quad.wait_until(lambda t: t.position is not None and t.landed_state is
+                          LandedState.IN_AIR and t.position.position_enu[2] > 1.85, 20.0)
+    await quad.wait_mode(ModeIntent.HOLD, 10.0)
+    with pytest.raises(CommandTemporarilyRejected, match="TEMPORARILY_REJECTED"):
+        await quad.set_mode(ModeIntent.OFFBOARD)  # the vehicle's own refusal: no setpoints yet
+    async with streaming(quad, clock, lambda b: b.send_setpoint(
+            velocity_enu=(0.8, 0.0, 0.0), acceleration_enu=(0.0, 0.0, 0.0))):
+        await quad.set_mode(ModeIntent.OFFBOARD)
+        await quad.wait_mode(ModeIntent.OFFBOARD, 3.0)
+        await clock.sleep(4.0)
+        vel = quad.telemetry.position.velocity_enu
+        assert vel == pytest.approx((0.8, 0.0, 0.0), abs=0.2)
+        assert quad.feedforward_dropped == 0
+        # One message per setpoint: what the vehicle received is what the pump pushed.
+        assert abs(counters.setpoints - quad.setpoints_pushed) <= 2
+    pushed = quad.setpoints_pushed
+    await clock.sleep(0.3)
+    received = counters.setpoints
+    assert received <= pushed + 1
+    await quad.wait_mode(ModeIntent.HOLD, 3.0)  # COM_OF_LOSS_T (1 s), the vehicle's failsafe
+    await clock.sleep(1.0)
+    assert counters.setpoints == received and quad.stale_stream_stops == 0
+    await quad.land()
+    await quad.wait_until(lambda t: t.landed_state is LandedState.ON_GROUND, 30.0, "landed")
+
+
 # --- refusals --------------------------------------------------------------------------------
 
 
@@ -427,3 +488,33 @@ async def test_proxy_and_mavsdk_backends_report_the_same_flight() -> None:
     assert mav["quad_goal"] == pytest.approx((1.0, 1.0, 2.5), abs=0.25)
     assert mav["quad_landed"][:2] == pytest.approx(proxy["quad_landed"][:2], abs=0.3)
     assert mav["rover_velocity"] == pytest.approx(proxy["rover_velocity"], abs=0.15)
+
+
+# --- a whole mission through the MAVSDK backend ----------------------------------------------
+
+
+async def test_the_paper_mission_flies_within_criteria_through_mavsdk(tmp_path: Path) -> None:
+    """Table 2 (two quads and a rover) flown by the mission runner on MavsdkVehicle: the same
+    runner, control loop and pass criteria as with the pymavlink proxy (tests/sitl_gcs)."""
+    mission = load_mission(MISSIONS / "table2_2uav_1ugv.toml")
+    notes: list[str] = []
+    async with run_emulator(mission.vehicles, tmp_path, speedup=SPEEDUP, seed=3) as emulated:
+        plans = plan_vehicles([mission], {e.sysid: e.gcs_url for e in emulated})
+        clock = FollowedClock(SPEEDUP)
+        eps = [VehicleEndpoint(p.url, p.sysid) for p in plans]
+        # The loop sends velocity + acceleration feed-forward: the exact-mask path.
+        async with open_mavsdk_vehicles(eps, clock=clock,
+                                        setpoint_path=SetpointPath.MAVLINK_DIRECT) as vehicles:
+            vehicles[plans[0].sysid].observe_boot_time(clock.observe_stamp)
+            backends: dict[int, VehicleBackend] = dict(vehicles)
+            runner = MissionRunner([mission], plans, backends, clock, tmp_path, plots=False,
+                                   say=notes.append)  # fmt: skip
+            outcome = await runner.fly()
+            errors = {s: v.last_setpoint_error for s, v in vehicles.items() if v.setpoint_errors}
+    summary = json.loads((tmp_path / "summary.json").read_text()) if \
+        (tmp_path / "summary.json").exists() else outcome.summary  # fmt: skip
+    assert outcome.code is ExitCode.OK, (outcome.reason, notes)
+    assert summary is not None and summary["passed"] is True, summary
+    assert summary["holds"] == 0
+    assert notes[-1] == "landed and disarmed"
+    assert not errors
