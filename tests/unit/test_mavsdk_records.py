@@ -169,3 +169,17 @@ def test_urls_and_vectors() -> None:
         rec.finite_vec3("v", (1.0, math.inf, 0.0))
     with pytest.raises(messages.SetpointError, match="yaw must be finite"):
         rec.optional_finite("yaw", math.nan)
+
+
+def test_direct_acks_map_like_the_command_channel() -> None:
+    spec = messages.arm_disarm(arm=True)
+    fields = rec.command_long_fields(spec, 2)
+    assert fields["command"] == 400 and fields["param1"] == 1.0 and fields["target_system"] == 2
+    ok = rec.ack_from_fields({"command": 400, "result": 0, "progress": 0})
+    assert rec.ack_error(ok, spec, 2) is None
+    for result, error in ((1, CommandTemporarilyRejected), (3, CommandUnsupported),
+                          (2, CommandDenied), (4, CommandDenied)):  # fmt: skip
+        err = rec.ack_error(rec.ack_from_fields({"command": 400, "result": result}), spec, 2)
+        assert type(err) is error and err.ack.result == result
+    with pytest.raises(ValueError, match="param4 is nan"):
+        rec.command_long_fields(messages.nav_takeoff(None), 1)
