@@ -18,7 +18,7 @@ from sitl.autopilot.live_params import LiveParams
 from sitl.autopilot.modes import FlightMode
 from sitl.control.quad_control import QuadOnboardController
 from sitl.control.setpoint import Setpoint, hold_setpoint, land_setpoint, takeoff_setpoint
-from sitl.plant.quadrotor import HOVER, QuadrotorPlant, QuadState
+from sitl.plant.quadrotor import HOVER, QuadEstimate, QuadrotorPlant
 from sitl.profiles import QuadParams
 
 # A setpoint must ask for at least this height (m above the ground at z = 0) or this climb
@@ -57,7 +57,7 @@ class QuadPilot:
         # Half the tilt-limited acceleration: the carrot never asks for more than the airframe
         # can give, so the vehicle tracks it closely and does not overshoot the speed limit.
         self.limiter = SpeedLimiter(0.5 * params.max_horizontal_accel_m_s2, 1.0)
-        self.state: QuadState = self.plant.measured()
+        self.state: QuadEstimate = self.plant.estimate()
         self._hold = hold_setpoint(self.position_xyz(), self.state.yaw)
         self._takeoff = self._hold
         self.takeoff_target_z = 0.0
@@ -69,9 +69,9 @@ class QuadPilot:
         self._lock_yaw: float | None = None
 
     # --- sensing -------------------------------------------------------------------------
-    def sense(self) -> QuadState:
+    def sense(self) -> QuadEstimate:
         """Read the estimator (measured state, seeded noise) once per step."""
-        self.state = self.plant.measured()
+        self.state = self.plant.estimate()
         return self.state
 
     @property
@@ -79,16 +79,17 @@ class QuadPilot:
         return self.plant.on_ground
 
     def position_xyz(self) -> tuple[float, float, float]:
-        x, y, z = self.state.position.tolist()
-        return x, y, (0.0 if self.plant.on_ground else z)
+        st = self.state
+        return st.x, st.y, (0.0 if self.plant.on_ground else st.z)
 
     # --- mode entry ----------------------------------------------------------------------
     def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:
         """Initialise ``mode`` from the current state (hold point, takeoff target, ...)."""
         x, y, z = self.position_xyz()
-        yaw = self.state.yaw
-        vx, vy, vz = self.state.velocity.tolist()
+        st = self.state
+        yaw = st.yaw
+        vx, vy, vz = st.vx, st.vy, st.vz
         self.limiter.reset(x, y, z, vx, vy, vz)
         self.controller.reset()
         if mode is FlightMode.AUTO_LOITER:
@@ -104,7 +105,7 @@ class QuadPilot:
             self._lock_xy = self._lock_z = self._lock_yaw = None
 
     def takeoff_done(self) -> bool:
-        return self.state.position[2] >= self.takeoff_target_z - TAKEOFF_DONE_MARGIN_M
+        return self.state.z >= self.takeoff_target_z - TAKEOFF_DONE_MARGIN_M
 
     @property
     def takeoff_point(self) -> tuple[float, float, float]:
@@ -144,18 +145,18 @@ class QuadPilot:
             raw = self._posctl(sticks, lp)
         up = lp.takeoff_speed_m_s if mode is FlightMode.AUTO_TAKEOFF else lp.z_vel_max_up_m_s
         st = self.state
-        sp = self.limiter.limit(raw, st.position.tolist(), st.velocity.tolist(), dt,
+        sp = self.limiter.limit(raw, (st.x, st.y, st.z), (st.vx, st.vy, st.vz), dt,
                                 lp.xy_vel_max_m_s, up, lp.z_vel_max_dn_m_s)
         if plant.on_ground and not _wants_liftoff(sp):
             plant.step(dt, HOVER, True)  # idle on the ground: HOVER never lifts off
             return
-        plant.step(dt, self.controller.command(self.state, sp, dt), True)
+        plant.step(dt, self.controller.command_estimate(st, sp, dt), True)
 
     def _posctl(self, sticks: Sticks, lp: LiveParams) -> Setpoint:
         """Sticks as velocity demands; each centred axis brakes, then holds where it stopped."""
         st = self.state
-        x, y, z = st.position.tolist()
-        vx, vy, vz = st.velocity.tolist()
+        x, y, z = st.x, st.y, st.z
+        vx, vy, vz = st.vx, st.vy, st.vz
         ve, vn, vu, rate = quad_stick_velocity(
             sticks.x, sticks.y, sticks.z, sticks.r, st.yaw,
             lp.xy_vel_max_m_s, lp.z_vel_max_up_m_s, lp.z_vel_max_dn_m_s,

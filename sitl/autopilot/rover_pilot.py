@@ -17,7 +17,7 @@ from sitl.autopilot.live_params import LiveParams
 from sitl.autopilot.modes import FlightMode
 from sitl.control.rover_control import RoverOnboardController
 from sitl.control.setpoint import Setpoint
-from sitl.plant.rover import RoverPlant, RoverState
+from sitl.plant.rover import RoverEstimate, RoverPlant
 from sitl.profiles import RoverParams
 
 
@@ -35,11 +35,11 @@ class RoverPilot:
     ) -> None:
         self.plant = RoverPlant(params, position=tuple(position[:2]), heading=yaw, rng=rng)
         self.controller = RoverOnboardController(params)
-        self.state: RoverState = self.plant.measured()
+        self.state: RoverEstimate = self.plant.estimate()
 
-    def sense(self) -> RoverState:
+    def sense(self) -> RoverEstimate:
         """Read the estimator (measured state, seeded noise) once per step."""
-        self.state = self.plant.measured()
+        self.state = self.plant.estimate()
         return self.state
 
     @property
@@ -47,8 +47,7 @@ class RoverPilot:
         return True
 
     def position_xyz(self) -> tuple[float, float, float]:
-        x, y, _ = self.state.position.tolist()
-        return x, y, 0.0
+        return self.state.x, self.state.y, 0.0
 
     def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:
@@ -71,7 +70,7 @@ class RoverPilot:
             return
         u_max, w_max = lp.ground_speed_max_m_s, lp.ground_yaw_rate_max_rad_s
         if mode is FlightMode.OFFBOARD and offboard is not None:
-            u, w = self.controller.command(self.state, offboard, dt)
+            u, w = self.controller.command_estimate(self.state, offboard, dt)
         elif mode is FlightMode.MANUAL or mode is FlightMode.POSCTL:
             u, w = rover_stick_command(sticks.x, sticks.r, u_max, w_max)
         else:  # AUTO.LOITER, or OFFBOARD without a setpoint yet: stop

@@ -66,6 +66,9 @@ from sitl.control.setpoint import Setpoint
 from sitl.profiles import QuadParams, RoverParams
 
 INITIAL_MODE = FlightMode.POSCTL
+# Per-mode telemetry values as plain dicts: enum properties cost ~0.3 us per access.
+_CUSTOM_MODE = {m: m.custom_mode for m in FlightMode}
+_MODE_NAME = {m: m.px4_name for m in FlightMode}
 MAX_QUEUED_EVENTS = 64  # nobody draining must not grow memory; oldest events are dropped
 _R = CommandResult
 
@@ -413,37 +416,41 @@ class Autopilot:
 
     def snapshot(self) -> VehicleSnapshot:
         """The state telemetry reports (the measurement of the last step; no new noise drawn)."""
-        st = self._pilot.state
-        px, py, pz = st.position.tolist()
-        vx, vy, vz = st.velocity.tolist()
-        battery = self._pilot.plant.battery
-        if isinstance(self._pilot, QuadPilot):
-            q = self._pilot.state
+        pilot = self._pilot
+        battery = pilot.plant.battery
+        mode = self._mode
+        armed = self._armed
+        if isinstance(pilot, QuadPilot):
+            q = pilot.state
+            position = (q.x, q.y, q.z)
+            velocity = (q.vx, q.vy, q.vz)
             roll, pitch, yaw = q.roll, q.pitch, q.yaw
             roll_rate, pitch_rate, yaw_rate = q.roll_rate, q.pitch_rate, q.yaw_rate
         else:
-            r = self._pilot.state
+            r = pilot.state
+            position = (r.x, r.y, 0.0)
+            velocity = (r.vx, r.vy, 0.0)
             roll = pitch = roll_rate = pitch_rate = 0.0
             yaw, yaw_rate = r.heading, r.yaw_rate
         return VehicleSnapshot(
-            time_boot_s=self._now,
-            kind=self.kind,
-            armed=self._armed,
-            custom_mode=self._mode.custom_mode,
-            mode_name=self._mode.px4_name,
-            landed_state=self._landed_state(),
-            position=(px, py, pz),
-            velocity=(vx, vy, vz),
-            roll=roll,
-            pitch=pitch,
-            yaw=yaw,
-            roll_rate=roll_rate,
-            pitch_rate=pitch_rate,
-            yaw_rate=yaw_rate,
-            battery_fraction=battery.fraction,
-            battery_voltage_v=battery.voltage_v,
-            battery_current_a=battery.current_a,
-            home_position=self._home,
-            ready_to_arm=not self._armed and self._arming_refusal(self._now) is None,
-            alive=self._alive,
+            self._now,
+            self.kind,
+            armed,
+            _CUSTOM_MODE[mode],
+            _MODE_NAME[mode],
+            self._landed_state(),
+            position,
+            velocity,
+            roll,
+            pitch,
+            yaw,
+            roll_rate,
+            pitch_rate,
+            yaw_rate,
+            battery.fraction,
+            battery.voltage_v,
+            battery.current_a,
+            self._home,
+            not armed and self._arming_refusal(self._now) is None,
+            self._alive,
         )

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 from sitl.control.setpoint import Setpoint
-from sitl.plant.quadrotor import GRAVITY_M_S2, QuadCommand, QuadState, wrap_pi
+from sitl.plant.quadrotor import GRAVITY_M_S2, QuadCommand, QuadEstimate, QuadState, wrap_pi
 from sitl.profiles import QuadParams
 
 MAX_CONTROL_DT_S = 1.0  # a larger gap means the caller lost track of time; refuse it
@@ -74,7 +74,7 @@ class QuadOnboardController:
         """Estimated disturbance acceleration (east, north), m/s^2: drag times the wind."""
         return self._de, self._dn
 
-    def _observe(self, state: QuadState, vx: float, vy: float, dt: float) -> None:
+    def _observe(self, state: QuadEstimate, vx: float, vy: float, dt: float) -> None:
         """Low-pass the acceleration the model does not explain (what the wind adds)."""
         if state.on_ground:
             self._de = self._dn = 0.0
@@ -86,7 +86,7 @@ class QuadOnboardController:
         a_left = -GRAVITY_M_S2 * math.tan(state.roll)
         c, s = math.cos(state.yaw), math.sin(state.yaw)
         drag = self.params.drag_1_s
-        meas_e, meas_n, _ = state.acceleration.tolist()
+        meas_e, meas_n = state.ax, state.ay
         innov_e = meas_e - (c * a_fwd - s * a_left - drag * vx)
         innov_n = meas_n - (s * a_fwd + c * a_left - drag * vy)
         k, d_max = self._k_obs, self._d_max
@@ -95,11 +95,16 @@ class QuadOnboardController:
 
     def command(self, state: QuadState, setpoint: Setpoint, dt: float) -> QuadCommand:
         """The command for this control period of ``dt`` s (0 < dt <= 1)."""
+        return self.command_estimate(QuadEstimate.from_state(state), setpoint, dt)
+
+    def command_estimate(self, state: QuadEstimate, setpoint: Setpoint, dt: float
+                         ) -> QuadCommand:
+        """:meth:`command` from the plain-float estimate (the autopilot's per-step path)."""
         if not 0.0 < dt <= MAX_CONTROL_DT_S:
             raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
         p = self.params
-        x, y, z = state.position.tolist()
-        vx, vy, vz = state.velocity.tolist()
+        x, y, z = state.x, state.y, state.z
+        vx, vy, vz = state.vx, state.vy, state.vz
         pos, vel, acc = setpoint.position, setpoint.velocity, setpoint.acceleration
         self._observe(state, vx, vy, dt)
 

@@ -16,7 +16,7 @@ import math
 
 from sitl.control.setpoint import Setpoint
 from sitl.plant.quadrotor import wrap_pi
-from sitl.plant.rover import RoverState
+from sitl.plant.rover import RoverEstimate, RoverState
 from sitl.profiles import RoverParams
 
 MAX_CONTROL_DT_S = 1.0
@@ -32,11 +32,16 @@ class RoverOnboardController:
         """Nothing to forget (the law is static); present for symmetry with the quad."""
 
     def command(self, state: RoverState, setpoint: Setpoint, dt: float) -> tuple[float, float]:
+        return self.command_estimate(RoverEstimate.from_state(state), setpoint, dt)
+
+    def command_estimate(self, state: RoverEstimate, setpoint: Setpoint, dt: float
+                         ) -> tuple[float, float]:
+        """:meth:`command` from the plain-float estimate (the autopilot's per-step path)."""
         if not 0.0 < dt <= MAX_CONTROL_DT_S:
             raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
         p = self.params
         pos, vel = setpoint.position, setpoint.velocity
-        x, y, _ = state.position.tolist()
+        x, y = state.x, state.y
         psi = state.heading
         refs: list[float | None] = []
         for target, ff, cur in ((pos[0], vel[0], x), (pos[1], vel[1], y)):

@@ -28,6 +28,7 @@ from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
+from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
@@ -36,7 +37,13 @@ from sitl.mavlink.setpoints import (
     decode_position_target,
 )
 from sitl.mavlink.signing import configure_signing, message_is_authorised
-from sitl.mavlink.telemetry import BUILDERS, IntervalScheduler, TelemetryContext
+from sitl.mavlink.telemetry import (
+    BUILDERS,
+    FLAT_CLASSES,
+    FLAT_FIELDS,
+    IntervalScheduler,
+    TelemetryContext,
+)
 from sitl.mavlink.transport import (
     Address,
     PeerTable,
@@ -135,6 +142,9 @@ class VehicleEndpoint:
         self._out = new_codec(sysid, COMPID_AUTOPILOT)
         if signing_key is not None:
             configure_signing(self._out, signing_key, sign_outgoing=True)
+        # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
+        self._flat: FlatCodec | None = (
+            None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
         self._peers = PeerTable(self._new_parser)
         self._transport: UdpTransport | None = None
         self._remote: Address | None = None
@@ -188,17 +198,36 @@ class VehicleEndpoint:
             self.vehicle.kill(now_s)
             self.dead = True
             return
-        due = self.scheduler.due(now_s)
-        if due:
-            snap = self.vehicle.snapshot()
-            if not snap.alive:
-                self.dead = True
-                return
-            ctx = self._ctx
-            self.send_many([BUILDERS[msg_id](snap, ctx) for msg_id in due])
+        scheduler = self.scheduler
+        # Most steps have nothing due: skip the call (due() returns [] below this time).
+        if now_s >= scheduler.earliest_due_s:
+            due = scheduler.due(now_s)
+            if due:
+                snap = self.vehicle.snapshot()
+                if not snap.alive:
+                    self.dead = True
+                    return
+                if self._transport is not None:
+                    self._send_frames(self._telemetry_frames(due, snap))
         events = self.vehicle.drain_events()
         if events:
             self.send_many([self._statustext(int(sev), text) for sev, text in events])
+
+    def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
+        """Pack the due streams in order (one sequence number each). Flat messages skip the
+        pymavlink message object (sitl.mavlink.framing, byte-identical) unless we sign."""
+        ctx, out, flat = self._ctx, self._out, self._flat
+        frames: list[bytes] = []
+        for msg_id in due:
+            fields = FLAT_FIELDS.get(msg_id) if flat is not None else None
+            if fields is not None and flat is not None:
+                frames.append(flat.frame(msg_id, fields(snap, ctx), out.seq, self.sysid,
+                                         COMPID_AUTOPILOT))
+            else:
+                msg: Any = BUILDERS[msg_id](snap, ctx)
+                frames.append(msg.pack(out))
+            out.seq = (out.seq + 1) & 0xFF
+        return frames
 
     @staticmethod
     def _statustext(severity: int, text: str) -> object:
@@ -213,23 +242,37 @@ class VehicleEndpoint:
         self.send_many([msg])
 
     def send_many(self, msgs: list[Any]) -> None:
-        """Pack `msgs` in order and send them bundled in as few datagrams as fit in
+        """Pack `msgs` in order and send them bundled (see `_send_frames`)."""
+        if self.dead or self._transport is None:
+            return
+        out = self._out
+        frames: list[bytes] = []
+        for msg in msgs:
+            frames.append(msg.pack(out))
+            out.seq = (out.seq + 1) & 0xFF
+        self._send_frames(frames)
+
+    def _send_frames(self, frames: list[bytes]) -> None:
+        """Send packed frames in order, bundled in as few datagrams as fit in
         MAX_DATAGRAM_BYTES (several frames per datagram is normal MAVLink-over-UDP practice and
         saves a system call per message)."""
         if self.dead or self._transport is None:
             return
-        out = self._out
-        bundle = bytearray()
-        for msg in msgs:
-            frame = msg.pack(out)
-            out.seq = (out.seq + 1) & 0xFF
-            if bundle and len(bundle) + len(frame) > MAX_DATAGRAM_BYTES:
-                self._send_datagram(bytes(bundle))
-                bundle = bytearray()
-            bundle += frame
-        self.counters.tx_messages += len(msgs)
-        if bundle:
-            self._send_datagram(bytes(bundle))
+        if len(frames) == 1:
+            bundles = frames
+        else:
+            bundles = []
+            bundle = b""
+            for frame in frames:
+                if bundle and len(bundle) + len(frame) > MAX_DATAGRAM_BYTES:
+                    bundles.append(bundle)
+                    bundle = b""
+                bundle += frame
+            if bundle:
+                bundles.append(bundle)
+        self.counters.tx_messages += len(frames)
+        for buf in bundles:
+            self._send_datagram(buf)
 
     def _send_datagram(self, buf: bytes) -> None:
         transport = self._transport

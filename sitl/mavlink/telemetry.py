@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import common
 
 from sitl.autopilot.types import VehicleSnapshot
-from sitl.mavlink.frames import enu_to_geodetic, enu_to_ned, yaw_enu_to_ned
+from sitl.mavlink.frames import EARTH_RADIUS_M, enu_to_ned, yaw_enu_to_ned
 
 MAV_TYPE_QUADROTOR = 2
 MAV_TYPE_GROUND_ROVER = 10
@@ -64,6 +65,12 @@ class TelemetryContext:
     origin_lon_deg: float
     origin_alt_m: float
     unix_usec: Callable[[float], int]  # sim time (s) -> sim-based Unix time (us)
+    # Derived once (frames.enu_to_geodetic's divisor for east, the same float it computes).
+    east_m_per_rad: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "east_m_per_rad",
+                           EARTH_RADIUS_M * math.cos(math.radians(self.origin_lat_deg)))
 
 
 def _ms(t_s: float) -> int:
@@ -71,50 +78,77 @@ def _ms(t_s: float) -> int:
 
 
 def _clamp_int(value: float, lo: int, hi: int) -> int:
+    # Comparisons instead of max(min()): this runs ~10 times per telemetry tick per vehicle.
     if not math.isfinite(value):
         return 0
-    return max(lo, min(hi, round(value)))
+    r = round(value)
+    return lo if r < lo else (hi if r > hi else r)
 
 
-def heartbeat(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
-    base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if s.armed else 0)
-    return common.MAVLink_heartbeat_message(
+# Each *_fields function returns the message's fields in the pymavlink constructor's order,
+# extensions included (what sitl.mavlink.framing frames); the builder of the same name wraps
+# them in the pymavlink message object (for commands, tests and signing endpoints).
+
+def heartbeat_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[int, ...]:
+    armed = s.armed
+    base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+    return (
         MAV_TYPE_QUADROTOR if s.kind == "quad" else MAV_TYPE_GROUND_ROVER,
         MAV_AUTOPILOT_PX4, base_mode, s.custom_mode & 0xFFFFFFFF,
-        MAV_STATE_ACTIVE if s.armed else MAV_STATE_STANDBY, 3,
+        MAV_STATE_ACTIVE if armed else MAV_STATE_STANDBY, 3,
     )
 
 
-def sys_status(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
+def heartbeat(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_heartbeat_message(*heartbeat_fields(s, ctx))
+
+
+def sys_status_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[int, ...]:
     health = SENSORS | (PREARM if s.ready_to_arm else 0)
-    return common.MAVLink_sys_status_message(
+    return (
         SENSORS | PREARM, SENSORS | PREARM, health, 200,
         _clamp_int(s.battery_voltage_v * 1000.0, 0, 65534),
         _clamp_int(s.battery_current_a * 100.0, -1, 32767),
         _clamp_int(s.battery_fraction * 100.0, 0, 100),
         0, 0, 0, 0, 0, 0,
+        0, 0, 0,  # the *_extended sensor bitmasks (extensions)
     )
 
 
-def attitude(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
+def sys_status(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_sys_status_message(*sys_status_fields(s, ctx))
+
+
+def attitude_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[float, ...]:
     # The snapshot's roll and pitch already use the aerospace (FRD body) convention: right wing
     # down = positive roll, nose up = positive pitch. Only yaw changes reference: ENU 0 = east
     # counter-clockwise -> NED 0 = north clockwise (so the yaw rate flips sign).
-    return common.MAVLink_attitude_message(
+    return (
         _ms(s.time_boot_s), s.roll, s.pitch, yaw_enu_to_ned(s.yaw),
         s.roll_rate, s.pitch_rate, -s.yaw_rate,
     )
 
 
-def local_position_ned(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
-    x, y, z = enu_to_ned(s.position)
-    vx, vy, vz = enu_to_ned(s.velocity)
-    return common.MAVLink_local_position_ned_message(_ms(s.time_boot_s), x, y, z, vx, vy, vz)
+def attitude(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_attitude_message(*attitude_fields(s, ctx))
+
+
+def local_position_ned_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[float, ...]:
+    e, n, u = s.position
+    ve, vn, vu = s.velocity
+    return (_ms(s.time_boot_s), n, e, -u, vn, ve, -vu)  # ENU -> NED
+
+
+def local_position_ned(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_local_position_ned_message(*local_position_ned_fields(s, ctx))
 
 
 def _geo(position: tuple[float, float, float], ctx: TelemetryContext) -> tuple[int, int, int]:
-    lat, lon, alt = enu_to_geodetic(position, ctx.origin_lat_deg, ctx.origin_lon_deg,
-                                    ctx.origin_alt_m)
+    # frames.enu_to_geodetic with its divisor precomputed (the same floats, bit for bit).
+    east, north, up = position
+    lat = ctx.origin_lat_deg + math.degrees(north / EARTH_RADIUS_M)
+    lon = ctx.origin_lon_deg + math.degrees(east / ctx.east_m_per_rad)
+    alt = ctx.origin_alt_m + up
     # Clamped: a diverged or NaN state must still produce a valid frame, never an exception.
     return (_clamp_int(lat * 1e7, -900_000_000, 900_000_000),
             _clamp_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
@@ -125,32 +159,44 @@ def _heading_cdeg(yaw_enu: float) -> int:
     return _clamp_int(math.degrees(yaw_enu_to_ned(yaw_enu)) * 100.0, -36000, 36000) % 36000
 
 
-def global_position_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+def global_position_int_fields(s: VehicleSnapshot, ctx: TelemetryContext) -> tuple[int, ...]:
     lat, lon, alt = _geo(s.position, ctx)
-    vn, ve, vd = enu_to_ned(s.velocity)
+    ve, vn, vu = s.velocity
     rel_mm = (s.position[2] - s.home_position[2]) * 1000.0
-    return common.MAVLink_global_position_int_message(
+    return (
         _ms(s.time_boot_s), lat, lon, alt, _clamp_int(rel_mm, -(2**31), 2**31 - 1),
         _clamp_int(vn * 100, -32768, 32767), _clamp_int(ve * 100, -32768, 32767),
-        _clamp_int(vd * 100, -32768, 32767), _heading_cdeg(s.yaw),
+        _clamp_int(-vu * 100, -32768, 32767), _heading_cdeg(s.yaw),
     )
 
 
-def gps_raw_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+def global_position_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_global_position_int_message(*global_position_int_fields(s, ctx))
+
+
+def gps_raw_int_fields(s: VehicleSnapshot, ctx: TelemetryContext) -> tuple[int, ...]:
     lat, lon, alt = _geo(s.position, ctx)
     ground_speed = math.hypot(s.velocity[0], s.velocity[1])
     cog = (_clamp_int(math.degrees(math.atan2(s.velocity[0], s.velocity[1])) * 100.0,
                       -36000, 36000) % 36000
            if ground_speed > 0.2 else 65535)
-    return common.MAVLink_gps_raw_int_message(
+    return (
         ctx.unix_usec(s.time_boot_s), 3, lat, lon, alt, 70, 100,
         _clamp_int(ground_speed * 100.0, 0, 65534), cog, 12,
         alt, 500, 800, 100, 0, 0,
     )
 
 
-def extended_sys_state(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
-    return common.MAVLink_extended_sys_state_message(0, int(s.landed_state))
+def gps_raw_int(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_gps_raw_int_message(*gps_raw_int_fields(s, ctx))
+
+
+def extended_sys_state_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[int, ...]:
+    return (0, int(s.landed_state))
+
+
+def extended_sys_state(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
+    return common.MAVLink_extended_sys_state_message(*extended_sys_state_fields(s, ctx))
 
 
 def battery_status(s: VehicleSnapshot, _ctx: TelemetryContext) -> object:
@@ -172,8 +218,12 @@ def home_position(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
     )
 
 
+def system_time_fields(s: VehicleSnapshot, ctx: TelemetryContext) -> tuple[int, ...]:
+    return (ctx.unix_usec(s.time_boot_s), _ms(s.time_boot_s))
+
+
 def system_time(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
-    return common.MAVLink_system_time_message(ctx.unix_usec(s.time_boot_s), _ms(s.time_boot_s))
+    return common.MAVLink_system_time_message(*system_time_fields(s, ctx))
 
 
 def autopilot_version(_s: VehicleSnapshot, ctx: TelemetryContext) -> object:
@@ -185,6 +235,7 @@ def autopilot_version(_s: VehicleSnapshot, ctx: TelemetryContext) -> object:
 
 
 Builder = Callable[[VehicleSnapshot, TelemetryContext], object]
+FieldsBuilder = Callable[[VehicleSnapshot, TelemetryContext], tuple[Any, ...]]
 
 #: Message id -> builder, for streams and for MAV_CMD_REQUEST_MESSAGE.
 BUILDERS: Mapping[int, Builder] = {
@@ -200,6 +251,21 @@ BUILDERS: Mapping[int, Builder] = {
     common.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     common.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
 }
+
+
+#: Message id -> fields builder, for the flat messages (no arrays, no strings) that
+#: sitl.mavlink.framing frames without building a pymavlink object; paired with their classes.
+FLAT_FIELDS: Mapping[int, FieldsBuilder] = {
+    common.MAVLINK_MSG_ID_HEARTBEAT: heartbeat_fields,
+    common.MAVLINK_MSG_ID_SYS_STATUS: sys_status_fields,
+    common.MAVLINK_MSG_ID_ATTITUDE: attitude_fields,
+    common.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned_fields,
+    common.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int_fields,
+    common.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int_fields,
+    common.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state_fields,
+    common.MAVLINK_MSG_ID_SYSTEM_TIME: system_time_fields,
+}
+FLAT_CLASSES: tuple[Any, ...] = tuple(common.mavlink_map[m] for m in FLAT_FIELDS)
 
 
 class IntervalScheduler:
@@ -218,7 +284,8 @@ class IntervalScheduler:
         self._defaults = {m: (1.0 / r if r > 0 else 0.0) for m, r in default_rates_hz.items()}
         self._interval: dict[int, float] = dict(self._defaults)
         self._next_due: dict[int, float] = dict.fromkeys(self._interval, 0.0)
-        self._earliest = 0.0
+        #: No stream is due before this sim time (s); callers may skip `due` until then.
+        self.earliest_due_s = 0.0
 
     def interval_s(self, msg_id: int) -> float:
         """Current interval in sim seconds (0 = not streamed)."""
@@ -236,13 +303,13 @@ class IntervalScheduler:
         else:
             self._interval[msg_id] = max(interval_us * 1e-6, 1e-3)  # at most 1 kHz
         self._next_due[msg_id] = now_s
-        self._earliest = min(self._earliest, now_s)
+        self.earliest_due_s = min(self.earliest_due_s, now_s)
         return True
 
     def due(self, now_s: float) -> list[int]:
         """Message ids due at `now_s`; each is rescheduled one interval later (without
         accumulating a backlog if the caller fell behind)."""
-        if now_s < self._earliest:
+        if now_s < self.earliest_due_s:
             return []
         out: list[int] = []
         earliest = math.inf
@@ -257,7 +324,7 @@ class IntervalScheduler:
                     due_at = now_s + interval
                 self._next_due[msg_id] = due_at
             earliest = min(earliest, due_at)
-        self._earliest = earliest
+        self.earliest_due_s = earliest
         return out
 
 

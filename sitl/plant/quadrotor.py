@@ -97,6 +97,49 @@ class QuadState:
     time_s: float = 0.0
 
 
+class QuadEstimate:
+    """The estimated (measured) state in plain floats: what the onboard autopilot reads every
+    physics step. Same meaning, units and frame as :class:`QuadState` (world ENU; x, y, z in m,
+    vx, vy, vz in m/s, ax, ay, az in m/s^2; angles in rad, rates in rad/s), without the numpy
+    arrays, whose creation costs more than the rest of a step.
+    """
+
+    __slots__ = ("ax", "ay", "az", "landed_time_s", "on_ground", "pitch", "pitch_rate", "roll",
+                 "roll_rate", "time_s", "vx", "vy", "vz", "x", "y", "yaw", "yaw_rate", "z")
+
+    def __init__(self, x: float, y: float, z: float, vx: float, vy: float, vz: float,
+                 ax: float, ay: float, az: float, roll: float, pitch: float, yaw: float,
+                 roll_rate: float, pitch_rate: float, yaw_rate: float, on_ground: bool,
+                 landed_time_s: float, time_s: float) -> None:
+        self.x, self.y, self.z = x, y, z
+        self.vx, self.vy, self.vz = vx, vy, vz
+        self.ax, self.ay, self.az = ax, ay, az
+        self.roll, self.pitch, self.yaw = roll, pitch, yaw
+        self.roll_rate, self.pitch_rate, self.yaw_rate = roll_rate, pitch_rate, yaw_rate
+        self.on_ground = on_ground
+        self.landed_time_s = landed_time_s
+        self.time_s = time_s
+
+    @classmethod
+    def from_state(cls, s: QuadState) -> QuadEstimate:
+        """The same values as a QuadState (exact: float64 array elements are Python floats)."""
+        x, y, z = s.position.tolist()
+        vx, vy, vz = s.velocity.tolist()
+        ax, ay, az = s.acceleration.tolist()
+        return cls(x, y, z, vx, vy, vz, ax, ay, az, s.roll, s.pitch, s.yaw, s.roll_rate,
+                   s.pitch_rate, s.yaw_rate, s.on_ground, s.landed_time_s, s.time_s)
+
+    def to_state(self) -> QuadState:
+        return QuadState(
+            position=np.array((self.x, self.y, self.z)),
+            velocity=np.array((self.vx, self.vy, self.vz)),
+            roll=self.roll, pitch=self.pitch, yaw=self.yaw, yaw_rate=self.yaw_rate,
+            on_ground=self.on_ground, landed_time_s=self.landed_time_s,
+            roll_rate=self.roll_rate, pitch_rate=self.pitch_rate,
+            acceleration=np.array((self.ax, self.ay, self.az)), time_s=self.time_s,
+        )
+
+
 class QuadrotorPlant:
     """The true dynamics of one AR.Drone-like quadrotor (see module docstring)."""
 
@@ -266,13 +309,22 @@ class QuadrotorPlant:
     def measured(self) -> QuadState:
         """The state as the vehicle's estimator would report it: position and velocity with the
         configured white noise (seeded). Attitude and flags are reported exact."""
-        s = self.state
+        return self.estimate().to_state()
+
+    def estimate(self) -> QuadEstimate:
+        """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
+        x, y, z = self._x, self._y, self._z
+        vx, vy, vz = self._vx, self._vy, self._vz
         n = self.noise
         if n.position_std_m > 0.0:
-            s.position = s.position + np.array(n.sample(n.position_std_m, 3))
+            nx, ny, nz = n.sample(n.position_std_m, 3)
+            x, y, z = x + nx, y + ny, z + nz
         if n.velocity_std_m_s > 0.0:
-            s.velocity = s.velocity + np.array(n.sample(n.velocity_std_m_s, 3))
-        return s
+            nx, ny, nz = n.sample(n.velocity_std_m_s, 3)
+            vx, vy, vz = vx + nx, vy + ny, vz + nz
+        return QuadEstimate(x, y, z, vx, vy, vz, self._ax, self._ay, self._az, self._roll,
+                            self._pitch, self._yaw, self._roll_rate, self._pitch_rate,
+                            self._yaw_rate, self._on_ground, self._landed_time, self._time)
 
     @property
     def on_ground(self) -> bool:

@@ -58,6 +58,45 @@ class RoverState:
         return self.heading
 
 
+class RoverEstimate:
+    """The estimated (measured) rover state in plain floats: what the onboard autopilot reads
+    every physics step. Same meaning, units and frame as :class:`RoverState` (world ENU; x, y
+    of the control point in m, vx, vy in m/s, heading in rad, yaw_rate in rad/s, linear_m_s of
+    the axle, axle_x/axle_y in m; z and vz are 0), without per-step numpy arrays.
+    """
+
+    __slots__ = ("axle_x", "axle_y", "heading", "linear_m_s", "time_s", "vx", "vy", "x", "y",
+                 "yaw_rate")
+
+    def __init__(self, x: float, y: float, vx: float, vy: float, heading: float,
+                 yaw_rate: float, linear_m_s: float, axle_x: float, axle_y: float,
+                 time_s: float) -> None:
+        self.x, self.y, self.vx, self.vy = x, y, vx, vy
+        self.heading, self.yaw_rate, self.linear_m_s = heading, yaw_rate, linear_m_s
+        self.axle_x, self.axle_y, self.time_s = axle_x, axle_y, time_s
+
+    @property
+    def yaw(self) -> float:
+        """Alias of heading, as RoverState.yaw."""
+        return self.heading
+
+    @classmethod
+    def from_state(cls, s: RoverState) -> RoverEstimate:
+        """The same values as a RoverState (exact: float64 array elements are Python floats)."""
+        x, y, _ = s.position.tolist()
+        vx, vy, _ = s.velocity.tolist()
+        ax, ay, _ = s.axle_position.tolist()
+        return cls(x, y, vx, vy, s.heading, s.yaw_rate, s.linear_m_s, ax, ay, s.time_s)
+
+    def to_state(self) -> RoverState:
+        return RoverState(
+            position=np.array((self.x, self.y, 0.0)),
+            velocity=np.array((self.vx, self.vy, 0.0)),
+            heading=self.heading, yaw_rate=self.yaw_rate, linear_m_s=self.linear_m_s,
+            axle_position=np.array((self.axle_x, self.axle_y, 0.0)), time_s=self.time_s,
+        )
+
+
 class RoverPlant:
     """The true dynamics of one Pioneer-like rover (see module docstring)."""
 
@@ -143,27 +182,31 @@ class RoverPlant:
     @property
     def state(self) -> RoverState:
         """The true state (a fresh snapshot)."""
+        return self._floats().to_state()
+
+    def _floats(self) -> RoverEstimate:
         c, s = math.cos(self._psi), math.sin(self._psi)
         a, u, w = self._a, self._u, self._w
-        return RoverState(
-            position=np.array((self._cx + a * c, self._cy + a * s, 0.0)),
-            velocity=np.array((u * c - a * s * w, u * s + a * c * w, 0.0)),
-            heading=self._psi,
-            yaw_rate=w,
-            linear_m_s=u,
-            axle_position=np.array((self._cx, self._cy, 0.0)),
-            time_s=self._time,
-        )
+        return RoverEstimate(self._cx + a * c, self._cy + a * s, u * c - a * s * w,
+                             u * s + a * c * w, self._psi, w, u, self._cx, self._cy, self._time)
 
     def measured(self) -> RoverState:
         """The state with the configured white position/velocity noise on x and y (seeded)."""
-        st = self.state
+        return self.estimate().to_state()
+
+    def estimate(self) -> RoverEstimate:
+        """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
+        est = self._floats()
         n = self.noise
         if n.position_std_m > 0.0:
-            st.position = st.position + np.array([*n.sample(n.position_std_m, 2), 0.0])
+            nx, ny = n.sample(n.position_std_m, 2)
+            est.x += nx
+            est.y += ny
         if n.velocity_std_m_s > 0.0:
-            st.velocity = st.velocity + np.array([*n.sample(n.velocity_std_m_s, 2), 0.0])
-        return st
+            nx, ny = n.sample(n.velocity_std_m_s, 2)
+            est.vx += nx
+            est.vy += ny
+        return est
 
     @property
     def time_s(self) -> float:

@@ -1,0 +1,142 @@
+"""The emulator's hot-path shortcuts give exactly what the general code gives.
+
+- sitl.mavlink.framing frames flat telemetry byte for byte as pymavlink's pack does;
+- the plain-float estimates of the plants carry the same values (and noise draws) as the
+  numpy states, and the controllers command the same from either.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common
+
+from sitl.autopilot.types import LandedState, VehicleSnapshot
+from sitl.control.quad_control import QuadOnboardController
+from sitl.control.rover_control import RoverOnboardController
+from sitl.control.setpoint import Setpoint
+from sitl.mavlink import telemetry as tm
+from sitl.mavlink.framing import FlatCodec, FramingError
+from sitl.plant.quadrotor import QuadCommand, QuadEstimate, QuadrotorPlant
+from sitl.plant.rover import RoverEstimate, RoverPlant
+from sitl.profiles import QuadParams, RoverParams, load_profile
+
+CTX = tm.TelemetryContext(7, 47.397742, 8.545594, 488.0, lambda t: int(1.7e15 + t * 1e6))
+
+
+def random_snapshot(rnd: random.Random, k: int) -> VehicleSnapshot:
+    def r(scale: float) -> float:
+        return rnd.uniform(-scale, scale)
+
+    return VehicleSnapshot(
+        time_boot_s=rnd.uniform(0.0, 5e6), kind=rnd.choice(["quad", "rover"]),
+        armed=rnd.random() < 0.5, custom_mode=rnd.choice([0, 196608, 393216, 0x04040000]),
+        mode_name="X", landed_state=LandedState(rnd.randint(0, 4)),
+        # Zeros make trailing payload bytes zero: the MAVLink 2 truncation must match too.
+        position=(r(500), r(500), r(50)) if k % 4 else (0.0, 0.0, 0.0),
+        velocity=(r(5), r(5), r(2)) if k % 3 else (0.0, 0.0, 0.0),
+        roll=r(1), pitch=r(1), yaw=r(7), roll_rate=r(2), pitch_rate=r(2),
+        yaw_rate=r(2) if k % 2 else 0.0, battery_fraction=rnd.random(),
+        battery_voltage_v=rnd.uniform(9, 13), battery_current_a=rnd.uniform(0, 6),
+        home_position=(r(10), r(10), 0.0), ready_to_arm=rnd.random() < 0.5, alive=True,
+    )
+
+
+def test_flat_frames_are_byte_identical_to_pymavlink() -> None:
+    codec = FlatCodec(tm.FLAT_CLASSES)
+    mav = common.MAVLink(None, CTX.sysid, 1)
+    rnd = random.Random(7)
+    weird = VehicleSnapshot(**{**vars_of(random_snapshot(rnd, 1)),  # type: ignore[arg-type]
+                               "position": (1e12, -1e12, math.nan),
+                               "velocity": (math.inf, 0.0, 0.0), "battery_voltage_v": math.nan,
+                               "battery_fraction": 7.0, "yaw": 1e9})
+    snaps = [random_snapshot(rnd, k) for k in range(400)] + [weird]
+    for snap in snaps:
+        for msg_id, fields in tm.FLAT_FIELDS.items():
+            expected = tm.BUILDERS[msg_id](snap, CTX).pack(mav)  # type: ignore[attr-defined]
+            assert codec.frame(msg_id, fields(snap, CTX), mav.seq, CTX.sysid, 1) == expected
+            mav.seq = (mav.seq + 1) & 0xFF
+
+
+def vars_of(snap: VehicleSnapshot) -> dict[str, object]:
+    return {name: getattr(snap, name) for name in VehicleSnapshot.__slots__}
+
+
+def test_flat_frames_parse_back_with_the_fields_given() -> None:
+    codec = FlatCodec(tm.FLAT_CLASSES)
+    frame = codec.frame(common.MAVLINK_MSG_ID_ATTITUDE, (1234, 0.5, -0.25, 3.0, 0.0, 0.0, 0.0),
+                        9, 7, 1)
+    msgs = common.MAVLink(None, 255, 190).parse_buffer(frame)
+    assert msgs is not None and len(msgs) == 1
+    m = msgs[0]
+    assert (m.get_srcSystem(), m.get_srcComponent(), m.get_seq()) == (7, 1, 9)
+    assert (m.time_boot_ms, m.roll, m.pitch, m.yaw) == (1234, 0.5, -0.25, 3.0)
+
+
+def test_flat_codec_refuses_messages_with_arrays_or_strings() -> None:
+    with pytest.raises(FramingError, match="BATTERY_STATUS"):
+        FlatCodec([common.MAVLink_battery_status_message])
+    with pytest.raises(FramingError, match="STATUSTEXT"):
+        FlatCodec([common.MAVLink_statustext_message])
+    with pytest.raises(KeyError):
+        FlatCodec([common.MAVLink_attitude_message]).frame(
+            common.MAVLINK_MSG_ID_HEARTBEAT, (2, 12, 0, 0, 3, 3), 0, 1, 1)
+
+
+def noisy_quad_params() -> QuadParams:
+    p = load_profile("ardrone2", {"position_noise_std_m": 0.05, "velocity_noise_std_m_s": 0.05,
+                                  "wind_gust_std_m_s": 0.5})
+    assert isinstance(p, QuadParams)
+    return p
+
+
+def test_quad_estimate_equals_measured_state_and_draws_the_same_noise() -> None:
+    params = noisy_quad_params()
+    a = QuadrotorPlant(params, (1.0, 2.0, 0.0), 0.3, np.random.default_rng(4))
+    b = QuadrotorPlant(params, (1.0, 2.0, 0.0), 0.3, np.random.default_rng(4))
+    cmd = QuadCommand(pitch=-0.3, roll=0.2, climb=0.8, yaw_rate=0.1)
+    for _ in range(300):
+        a.step(0.005, cmd, True)
+        b.step(0.005, cmd, True)
+        est, state = a.estimate(), b.measured()
+        assert est.to_state().position.tolist() == state.position.tolist()
+        assert (est.vx, est.vy, est.vz) == tuple(state.velocity.tolist())
+        assert (est.ax, est.ay, est.az) == tuple(state.acceleration.tolist())
+        assert (est.roll, est.pitch, est.yaw, est.yaw_rate, est.on_ground) == (
+            state.roll, state.pitch, state.yaw, state.yaw_rate, state.on_ground)
+    assert not a.on_ground
+
+
+def test_quad_controller_commands_the_same_from_estimate_or_state() -> None:
+    params = noisy_quad_params()
+    plant = QuadrotorPlant(params, (0.0, 0.0, 1.0), 0.0, np.random.default_rng(2))
+    c1, c2 = QuadOnboardController(params), QuadOnboardController(params)
+    sp = Setpoint(position=(2.0, -1.0, 1.5), velocity=(0.1, None, None), yaw=0.5)
+    for _ in range(200):
+        state = plant.measured()
+        cmd = c1.command(state, sp, 0.005)
+        assert c2.command_estimate(QuadEstimate.from_state(state), sp, 0.005) == cmd
+        plant.step(0.005, cmd, True)
+
+
+def test_rover_estimate_and_controller_match_the_state_path() -> None:
+    params = load_profile("pioneer3dx", {"position_noise_std_m": 0.02,
+                                         "velocity_noise_std_m_s": 0.02})
+    assert isinstance(params, RoverParams)
+    a = RoverPlant(params, (0.0, 1.0), 0.4, np.random.default_rng(9))
+    b = RoverPlant(params, (0.0, 1.0), 0.4, np.random.default_rng(9))
+    ctrl = RoverOnboardController(params)
+    sp = Setpoint(position=(3.0, 2.0, None))
+    for _ in range(200):
+        est, state = a.estimate(), b.measured()
+        assert (est.x, est.y, 0.0) == tuple(state.position.tolist())
+        assert (est.vx, est.vy, 0.0) == tuple(state.velocity.tolist())
+        assert (est.axle_x, est.axle_y, 0.0) == tuple(state.axle_position.tolist())
+        u, w = ctrl.command(state, sp, 0.005)
+        assert ctrl.command_estimate(RoverEstimate.from_state(state), sp, 0.005) == (u, w)
+        a.step(0.005, u, w, True)
+        b.step(0.005, u, w, True)
+    assert a.state.position[0] > 0.1
