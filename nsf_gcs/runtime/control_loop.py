@@ -209,6 +209,11 @@ class FormationSlot:
         # Acceleration feed-forward: derivative of the commanded velocities, low-passed.
         self.prev_velocity: FloatArray | None = None
         self.accel: FloatArray = np.zeros((3, 3))
+        # Position reference x_d = integral of the commanded velocities, kept within
+        # max_position_lead_m of the measured positions (anti-windup: a vehicle that cannot
+        # keep up must not be pulled by an ever-growing position error on top of the
+        # formation controller's own feedback).
+        self.position_ref: FloatArray | None = None
         self.controller_steps = 0
 
     @property
@@ -241,6 +246,7 @@ class ControlLoop:
         acceleration_feedforward: bool = True,
         accel_filter_s: float = 0.1,
         max_accel_m_s2: float = 3.0,
+        max_position_lead_m: float = 2.0,
     ) -> None:
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
             raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
@@ -262,6 +268,7 @@ class ControlLoop:
         self.acceleration_feedforward = acceleration_feedforward
         self.accel_filter_s = accel_filter_s
         self.max_accel_m_s2 = max_accel_m_s2
+        self.max_position_lead_m = max_position_lead_m
         self.events = EventQueue()
         self.stats = LoopStats()
         self._vehicles = [v for f in formations for v in f.vehicles]
@@ -282,6 +289,7 @@ class ControlLoop:
         slot.phase = Phase.FORMUP
         slot._formup_ok_since = None
         slot.prev_velocity = None
+        slot.position_ref = None
         slot.controller.reset(self._positions(slot))
 
     def hold(self, slot: FormationSlot, reason: str) -> None:
@@ -306,6 +314,7 @@ class ControlLoop:
             return
         slot.resume_phase = None
         slot.prev_velocity = None
+        slot.position_ref = None
         slot.controller.reset(self._positions(slot))
         slot.phase = phase
         slot._formup_ok_since = None
@@ -425,11 +434,12 @@ class ControlLoop:
             elif slot._formup_ok_since is None:
                 slot._formup_ok_since = now
             elif now - slot._formup_ok_since >= slot.settle_s:
-                self._send(slot, out.velocity, out.position_ref, x, dt)
+                self._send(slot, out.velocity, x, dt)
                 slot.phase = Phase.TRACK
                 slot.k = 0
                 slot.controller.reset(x)
                 slot.prev_velocity = None
+                slot.position_ref = None
                 self.events.put(LoopEvent("track_started", Severity.INFO, slot.name,
                                           tuple(vh.sysid for vh in slot.vehicles), now,
                                           f"formation {slot.name}: formed up, tracking"))
@@ -448,7 +458,7 @@ class ControlLoop:
             out = slot.controller.step(x, q_ref, table.q_ref_dot[kk], dt)
             t_mission = kk * table.dt_s
             slot.k = kk + 1 + missed
-        self._send(slot, out.velocity, out.position_ref, x, dt)
+        self._send(slot, out.velocity, x, dt)
         slot.controller_steps += 1
         return TickSample(slot.name, slot.phase, t_mission, now, x.copy(), out.q, q_ref,
                           out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed)
@@ -468,9 +478,24 @@ class ControlLoop:
             slot.accel[over] *= (self.max_accel_m_s2 / norms[over])[:, None]
         return slot.accel
 
-    def _send(self, slot: FormationSlot, velocity: FloatArray, position_ref: FloatArray,
-              x: FloatArray, dt: float) -> None:  # fmt: skip
+    def _position_ref(self, slot: FormationSlot, velocity: FloatArray, x: FloatArray,
+                      dt: float) -> FloatArray:  # fmt: skip
+        """x_d advanced by velocity * dt, then clipped to within the lead of x (3, 3) [m]."""
+        base = x if slot.position_ref is None else slot.position_ref
+        xd = base + velocity * dt
+        lead = xd - x
+        norms = np.linalg.norm(lead, axis=1)
+        over = norms > self.max_position_lead_m
+        if over.any():
+            xd[over] = x[over] + lead[over] * (self.max_position_lead_m / norms[over])[:, None]
+        slot.position_ref = xd
+        return xd
+
+    def _send(self, slot: FormationSlot, velocity: FloatArray, x: FloatArray,
+              dt: float) -> None:  # fmt: skip
         kind = self.setpoint
+        position_ref = self._position_ref(slot, velocity, x, dt) if kind is not \
+            SetpointKind.VELOCITY else x  # fmt: skip
         accel = self._feedforward(slot, velocity, dt) if self.acceleration_feedforward else None
         for i, vehicle in enumerate(slot.vehicles):
             vel = velocity[i].tolist()
