@@ -49,7 +49,6 @@ import contextlib
 import enum
 import json
 import math
-import threading
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -60,10 +59,9 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.manual_control import ManualControl
 from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
-from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
 from nsf_gcs.mavlink import frames, messages
-from nsf_gcs.mavlink.decoders import Battery, CommandAck, Heartbeat
+from nsf_gcs.mavlink.decoders import CommandAck, Heartbeat
 from nsf_gcs.mavlink.messages import CommandSpec, SetpointError
 from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_request
 from nsf_gcs.runtime import mavsdk_records as rec
@@ -74,12 +72,12 @@ from nsf_gcs.runtime.commands import (
     CommandTimeout,
 )
 from nsf_gcs.runtime.mavsdk_records import mavsdk_url
+from nsf_gcs.runtime.mavsdk_telemetry import MavsdkTelemetryFeed, Predicate
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
 
 __all__ = ["MavsdkVehicle", "SetpointPath", "mavsdk_url", "open_mavsdk_vehicles"]
 
-Predicate = Callable[[VehicleTelemetry], bool]
 
 # MAVSDK's command sender waits 0.5 s per attempt and makes 3 attempts (wall clock); a blocking
 # call that has not returned after this long is treated as lost.
@@ -126,39 +124,6 @@ class _Setpoint:
     direct_fields: dict[str, Any] | None = None  # SET_POSITION_TARGET_LOCAL_NED (direct path)
 
 
-class _Inbox:
-    """Latest value per key from MAVSDK's callback thread, drained on the event loop in bursts."""
-
-    def __init__(self, loop: asyncio.AbstractEventLoop,
-                 drain: Callable[[dict[str, Any]], None]) -> None:  # fmt: skip
-        self._loop = loop
-        self._drain_cb = drain
-        self._lock = threading.Lock()
-        self._pending: dict[str, Any] = {}
-        self._scheduled = False
-        self.posted = 0
-
-    def post(self, key: str, value: Any) -> None:
-        with self._lock:
-            self._pending[key] = value
-            self.posted += 1
-            if self._scheduled:
-                return
-            self._scheduled = True
-        with contextlib.suppress(RuntimeError):  # the loop is closing: nobody reads any more
-            self._loop.call_soon_threadsafe(self._drain)
-
-    def _drain(self) -> None:
-        with self._lock:
-            items, self._pending, self._scheduled = self._pending, {}, False
-        self._drain_cb(items)
-
-
-_SUBSCRIPTIONS = ("position_velocity_ned", "attitude_euler", "attitude_angular_velocity_body",
-                  "armed", "flight_mode", "landed_state", "battery", "health", "home",
-                  "position")  # fmt: skip
-
-
 class MavsdkVehicle:
     """Telemetry, commands and setpoints of vehicle `sysid` through one MAVSDK System.
 
@@ -192,28 +157,16 @@ class MavsdkVehicle:
         self.setpoint_timeout_s = setpoint_timeout_s
         self.call_timeout_wall_s = call_timeout_wall_s
         self.setpoint_path = SetpointPath(setpoint_path)
-        self.telemetry = VehicleTelemetry()
+        self._feed = MavsdkTelemetryFeed(sysid, clock)
+        self.telemetry: VehicleTelemetry = self._feed.telemetry
         self.last_setpoint_sent_at: float | None = None
         self._executor = executor
         self._t_open = clock.now()
         self._system: Any = None
-        self._telemetry_plugin: Any = None
         self._action: Any = None
         self._offboard: Any = None
         self._manual: Any = None
         self._direct: Any = None  # MavlinkDirect, created on first use
-        self._boot_time_observer: Callable[[float], None] | None = None
-        self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
-        self._inbox: _Inbox | None = None
-        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
-        # Latest raw MAVSDK values the synthesised records are built from.
-        self._armed = False
-        self._flight_mode: int = FlightMode.UNKNOWN
-        self._rates: frames.Vec3 = (0.0, 0.0, 0.0)
-        self._boot_ms = 0
-        self._velocity_enu: frames.Vec3 = (0.0, 0.0, 0.0)
-        self._health: Any = None
-        self._battery: Battery | None = None
         # Setpoint state: the queued one, the last pushed one, yaw latched for yaw=None.
         self._pending: _Setpoint | None = None
         self._pushed: _Setpoint | None = None
@@ -237,7 +190,7 @@ class MavsdkVehicle:
         """Call `observer(t_boot_s)` with the vehicle's boot time [s] of every ATTITUDE, e.g.
         `FollowedClock.observe_stamp` (the emulator stamps all its streams with sim time;
         MAVSDK exposes that stamp for ATTITUDE only)."""
-        self._boot_time_observer = observer
+        self._feed.observe_boot_time(observer)
 
     @property
     def bound(self) -> bool:
@@ -250,105 +203,23 @@ class MavsdkVehicle:
         if self._system is not None:
             raise VehicleStateError(f"vehicle {self.sysid} is already bound")
         self._system = system
-        self._telemetry_plugin = Telemetry(system)
         self._action = Action(system)
         self._offboard = Offboard(system)
         self._manual = ManualControl(system)
         if self.setpoint_path is SetpointPath.MAVLINK_DIRECT:
             self._direct = MavlinkDirect(system)
-        inbox = self._inbox = _Inbox(loop, self._on_items)
-        for name in _SUBSCRIPTIONS:
-            def callback(data: Any, _user_data: Any = None, _name: str = name) -> None:
-                inbox.post(_name, data)
-
-            handle = getattr(self._telemetry_plugin, f"subscribe_{name}")(callback)
-            unsubscribe = getattr(self._telemetry_plugin, f"unsubscribe_{name}")
-            self._subscriptions.append((unsubscribe, handle))
+        self._feed.bind(system, loop)
 
     def close(self) -> None:
         """Stop listening; pending waits fail with VehicleStateError."""
-        for unsubscribe, handle in self._subscriptions:
-            with contextlib.suppress(Exception):
-                unsubscribe(handle)
-        self._subscriptions.clear()
-        for _, fut in self._waiters:
-            if not fut.done():
-                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} backend closed"))
-        self._waiters.clear()
-
-    def _on_items(self, items: dict[str, Any]) -> None:
-        now = self.clock.now()
-        tel = self.telemetry
-        tel.link.received += len(items)  # MAVSDK callbacks, not frames: MAVSDK hides those
-        if (rates := items.get("attitude_angular_velocity_body")) is not None:
-            self._rates = rec.body_rates_enu(rates)
-        if (euler := items.get("attitude_euler")) is not None:
-            self._boot_ms = rec.boot_ms(euler)
-            tel.update(rec.attitude_record(euler, self._rates), now)
-            if self._boot_time_observer is not None:
-                self._boot_time_observer(euler.timestamp_us / 1e6)
-        if (pv := items.get("position_velocity_ned")) is not None:
-            local = rec.local_position_record(pv, self._boot_ms)
-            self._velocity_enu = local.velocity_enu
-            tel.update(local, now)
-        if (pos := items.get("position")) is not None:
-            att = tel.attitude
-            tel.update(rec.global_position_record(pos, self._boot_ms, self._velocity_enu,
-                       math.nan if att is None else att.yaw_rad), now)  # fmt: skip
-        if (home := items.get("home")) is not None:
-            tel.update(rec.home_record(home), now)
-        if (landed := items.get("landed_state")) is not None:
-            tel.update(rec.landed_record(landed), now)
-        if (bat := items.get("battery")) is not None:
-            self._battery = rec.battery_record(bat)
-            tel.update(self._battery, now)
-        if "health" in items or (bat is not None and self._health is not None):
-            self._health = items.get("health", self._health)
-            tel.update(rec.system_health_record(self._health, self._battery), now)
-        if "armed" in items or "flight_mode" in items:
-            self._armed = bool(items.get("armed", self._armed))
-            self._flight_mode = int(items.get("flight_mode", self._flight_mode))
-            system = self._system
-            tel.update(rec.heartbeat_record(system.autopilot_type(), system.vehicle_type(),
-                                            self._armed, self._flight_mode), now)  # fmt: skip
-        if self._waiters:
-            self._check_waiters()
-
-    def _check_waiters(self) -> None:
-        remaining = []
-        for predicate, fut in self._waiters:
-            if fut.done():
-                continue
-            try:
-                ok = predicate(self.telemetry)
-            except Exception as exc:  # a broken predicate fails its own waiter only
-                fut.set_exception(exc)
-                continue
-            if ok:
-                fut.set_result(None)
-            else:
-                remaining.append((predicate, fut))
-        self._waiters = remaining
+        self._feed.close()
 
     async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
         """Wait until predicate(telemetry) holds (checked at once and on every update).
 
         timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
         """
-        if predicate(self.telemetry):
-            return
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        entry = (predicate, fut)
-        self._waiters.append(entry)
-        try:
-            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
-                await fut
-        except TimeoutError:
-            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
-                               f"within {timeout_s:g} s") from None  # fmt: skip
-        finally:
-            with contextlib.suppress(ValueError):
-                self._waiters.remove(entry)
+        await self._feed.wait_until(predicate, timeout_s, what)
 
     async def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
         """Wait for a heartbeat younger than 1.5 s (clock); returns it."""

@@ -76,7 +76,7 @@ __all__ = [
     "command_long_fields",
     "custom_mode_of",
     "finite_vec3",
-    "global_position_record",
+    "global_position_from_local",
     "heartbeat_record",
     "home_record",
     "landed_record",
@@ -111,6 +111,8 @@ _INTENT_OF_FLIGHT_MODE: dict[int, ModeIntent] = {
     FlightMode.RETURN_TO_LAUNCH: ModeIntent.RTL, FlightMode.POSCTL: ModeIntent.POSITION,
     FlightMode.MANUAL: ModeIntent.MANUAL,
 }  # fmt: skip
+_WGS84_A = 6378137.0  # semi-major axis [m]
+_WGS84_E2 = 6.69437999014e-3  # first eccentricity squared
 UNKNOWN_CUSTOM_MODE = 0  # PX4 main mode 0: mode_name shows it as PX4(0,0)
 _MAV_STATE_STANDBY, _MAV_STATE_ACTIVE = 3, 4
 _UINT32 = 0xFFFFFFFF
@@ -237,8 +239,8 @@ def heartbeat_record(autopilot_type: int, vehicle_type: int, armed: bool,
 
 
 def attitude_record(euler: Any, rates_enu: frames.Vec3) -> Attitude:
-    """telemetry.EulerAngle (FRD body in NED, deg; timestamp_us = vehicle boot time) plus the
-    latest body rates (FLU, rad/s, see `body_rates_enu`) -> Attitude in ENU [rad]."""
+    """telemetry.EulerAngle (FRD body in NED, deg; timestamp_us = vehicle boot time) plus body
+    rates (FLU, rad/s; NaN when not subscribed) -> Attitude in ENU [rad]."""
     roll, pitch, yaw = frames.attitude_ned_to_enu(
         math.radians(euler.roll_deg), math.radians(euler.pitch_deg), math.radians(euler.yaw_deg))
     return Attitude(boot_ms(euler), roll, pitch, yaw, rates_enu)
@@ -247,11 +249,6 @@ def attitude_record(euler: Any, rates_enu: frames.Vec3) -> Attitude:
 def boot_ms(euler: Any) -> int:
     """Vehicle boot time [ms] of a telemetry.EulerAngle (ATTITUDE.time_boot_ms)."""
     return int(euler.timestamp_us // 1000) & _UINT32
-
-
-def body_rates_enu(rates: Any) -> frames.Vec3:
-    """telemetry.AngularVelocityBody (FRD, rad/s) -> FLU body rates [rad/s]."""
-    return frames.body_rates_ned_to_enu(rates.roll_rad_s, rates.pitch_rad_s, rates.yaw_rad_s)
 
 
 def local_position_record(pv: Any, time_boot_ms: int) -> LocalPosition:
@@ -264,13 +261,24 @@ def local_position_record(pv: Any, time_boot_ms: int) -> LocalPosition:
                          frames.ned_to_enu(v.north_m_s, v.east_m_s, v.down_m_s))  # fmt: skip
 
 
-def global_position_record(pos: Any, time_boot_ms: int, velocity_enu: frames.Vec3,
-                           heading_enu_rad: float) -> GlobalPosition:  # fmt: skip
-    """telemetry.Position [deg, m] -> GlobalPosition; velocity and heading (ENU) come from
-    the local position and attitude streams (MAVSDK's Position carries neither)."""
-    return GlobalPosition(time_boot_ms, pos.latitude_deg, pos.longitude_deg,
-                          pos.absolute_altitude_m, pos.relative_altitude_m, velocity_enu,
-                          heading_enu_rad)  # fmt: skip
+def global_position_from_local(local: LocalPosition, home: HomePosition,
+                               heading_enu_rad: float) -> GlobalPosition:  # fmt: skip
+    """GlobalPosition derived from the local position and home (both local ENU [m]): a flat
+    earth around home (WGS-84 radii), good to centimetres over a formation's few hundred
+    metres. Used instead of MAVSDK's 50 Hz Position stream, which would cost one more
+    callback per sample."""
+    east = local.position_enu[0] - home.position_enu[0]
+    north = local.position_enu[1] - home.position_enu[1]
+    up = local.position_enu[2] - home.position_enu[2]
+    lat0 = math.radians(home.lat_deg)
+    # Meridional and normal radii of curvature of the WGS-84 ellipsoid at the home latitude.
+    s2 = _WGS84_E2 * math.sin(lat0) ** 2
+    r_n = _WGS84_A * (1.0 - _WGS84_E2) / (1.0 - s2) ** 1.5
+    r_e = _WGS84_A / math.sqrt(1.0 - s2)
+    lat = home.lat_deg + math.degrees(north / r_n)
+    lon = home.lon_deg + math.degrees(east / (r_e * math.cos(lat0)))
+    return GlobalPosition(local.time_boot_ms, lat, lon, home.alt_amsl_m + up, up,
+                          local.velocity_enu, heading_enu_rad)  # fmt: skip
 
 
 def home_record(home: Any) -> HomePosition:

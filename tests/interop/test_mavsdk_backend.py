@@ -429,6 +429,7 @@ async def scenario(vehicles: Backends, clock: ScaledClock) -> dict[str, Any]:
     record["yaw"] = {s: v.telemetry.attitude.yaw_rad  # type: ignore[union-attr]
                      for s, v in vehicles.items()}  # fmt: skip
     record["flavour"] = {s: v.telemetry.flavour for s, v in vehicles.items()}
+    record["global"] = {s: v.telemetry.global_position for s, v in vehicles.items()}
     record["modes"] = {s: [v.telemetry.mode_name] for s, v in vehicles.items()}
 
     async def quad_part() -> None:
@@ -484,6 +485,11 @@ async def test_proxy_and_mavsdk_backends_report_the_same_flight() -> None:
     for sysid in (1, 2, 3):
         assert mav["rest"][sysid] == pytest.approx(proxy["rest"][sysid], abs=0.05)
         assert mav["yaw"][sysid] == pytest.approx(proxy["yaw"][sysid], abs=0.02)
+        g_mav, g_proxy = mav["global"][sysid], proxy["global"][sysid]
+        assert g_mav.lat_deg == pytest.approx(g_proxy.lat_deg, abs=1e-6)  # ~0.1 m
+        assert g_mav.lon_deg == pytest.approx(g_proxy.lon_deg, abs=1e-6)
+        assert g_mav.alt_amsl_m == pytest.approx(g_proxy.alt_amsl_m, abs=0.05)
+        assert g_mav.relative_alt_m == pytest.approx(g_proxy.relative_alt_m, abs=0.05)
     assert mav["quad_goal"] == pytest.approx(proxy["quad_goal"], abs=0.25)
     assert mav["quad_goal"] == pytest.approx((1.0, 1.0, 2.5), abs=0.25)
     assert mav["quad_landed"][:2] == pytest.approx(proxy["quad_landed"][:2], abs=0.3)

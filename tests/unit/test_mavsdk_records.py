@@ -183,3 +183,14 @@ def test_direct_acks_map_like_the_command_channel() -> None:
         assert type(err) is error and err.ack.result == result
     with pytest.raises(ValueError, match="param4 is nan"):
         rec.command_long_fields(messages.nav_takeoff(None), 1)
+
+
+def test_global_position_is_derived_from_home_and_local_position() -> None:
+    home = rec.home_record(HomePosition(0, 47.0, 8.0, 488.0, 0.0, 2.0, 1.0, 0.0))  # ENU (1, 2, 0)
+    pv = PositionVelocityNed(PositionNed(2.0 + 1000.0, 1.0 + 500.0, -10.0), VelocityNed(1, 2, 3))
+    g = rec.global_position_from_local(rec.local_position_record(pv, 5), home, 0.25)
+    # ~111.2 km per degree of latitude, ~75.9 km per degree of longitude at 47 deg.
+    assert g.lat_deg - 47.0 == pytest.approx(1000.0 / 111_200.0, rel=3e-3)
+    assert g.lon_deg - 8.0 == pytest.approx(500.0 / 75_900.0, rel=3e-3)
+    assert g.alt_amsl_m == pytest.approx(498.0) and g.relative_alt_m == pytest.approx(10.0)
+    assert g.velocity_enu == (2.0, 1.0, -3.0) and g.heading_enu_rad == 0.25

@@ -1,0 +1,185 @@
+"""`MavsdkTelemetryFeed`: MAVSDK's Telemetry plugin filling a `VehicleTelemetry`.
+
+MAVSDK calls the subscription callbacks on its own thread. They only post the value into a
+latest-value inbox (a lock and a dict store); the event loop drains the inbox, one wake-up per
+burst, and converts the values (`mavsdk_records`) into the records the control loop reads,
+stamped with the injected clock at that moment, as `VehicleProxy` stamps on dispatch. The
+asyncio generators of `mavsdk.asyncio` are not used: their queues are unbounded.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+from nsf_gcs.mavlink import frames
+from nsf_gcs.mavlink.decoders import Battery
+from nsf_gcs.runtime import mavsdk_records as rec
+from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.runtime.vehicle import VehicleStateError
+
+__all__ = ["MavsdkTelemetryFeed", "Predicate"]
+
+Predicate = Callable[[VehicleTelemetry], bool]
+
+# Telemetry plugin streams subscribed, each subscribe_<name> / unsubscribe_<name>. Every
+# callback costs a GIL hand-over on MAVSDK's thread: with the emulator sped up, a 50 Hz stream
+# is 200 callbacks/s per vehicle, and MAVSDK drops callbacks when they queue up. So only two
+# high-rate streams: body rates (unused by the GCS) are not subscribed (NaN), and the global
+# position is derived from home + local position instead of a third 50 Hz stream.
+_SUBSCRIPTIONS = ("position_velocity_ned", "attitude_euler", "armed", "flight_mode",
+                  "landed_state", "battery", "health", "home")  # fmt: skip
+_NO_RATES: frames.Vec3 = (math.nan, math.nan, math.nan)
+
+
+class _Inbox:
+    """Latest value per key from MAVSDK's callback thread, drained on the event loop in bursts."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop,
+                 drain: Callable[[dict[str, Any]], None]) -> None:  # fmt: skip
+        self._loop = loop
+        self._drain_cb = drain
+        self._lock = threading.Lock()
+        self._pending: dict[str, Any] = {}
+        self._scheduled = False
+        self.posted = 0
+
+    def post(self, key: str, value: Any) -> None:
+        with self._lock:
+            self._pending[key] = value
+            self.posted += 1
+            if self._scheduled:
+                return
+            self._scheduled = True
+        with contextlib.suppress(RuntimeError):  # the loop is closing: nobody reads any more
+            self._loop.call_soon_threadsafe(self._drain)
+
+    def _drain(self) -> None:
+        with self._lock:
+            items, self._pending, self._scheduled = self._pending, {}, False
+        self._drain_cb(items)
+
+
+class MavsdkTelemetryFeed:
+    """Subscriptions of one vehicle, the `VehicleTelemetry` they fill and waits on it."""
+
+    def __init__(self, sysid: int, clock: Clock) -> None:
+        self.sysid = sysid
+        self.clock = clock
+        self.telemetry = VehicleTelemetry()
+        self._system: Any = None
+        self._plugin: Any = None
+        self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
+        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
+        self._boot_time_observer: Callable[[float], None] | None = None
+        # Latest raw MAVSDK values the synthesised records are built from.
+        self._armed = False
+        self._flight_mode: int = FlightMode.UNKNOWN
+        self._boot_ms = 0
+        self._health: Any = None
+        self._battery: Battery | None = None
+
+    def observe_boot_time(self, observer: Callable[[float], None] | None) -> None:
+        """Call `observer(t_boot_s)` with the vehicle's boot time [s] of every ATTITUDE."""
+        self._boot_time_observer = observer
+
+    def bind(self, system: Any, loop: asyncio.AbstractEventLoop) -> None:
+        """Subscribe to the System's telemetry (callbacks from now on)."""
+        self._system = system
+        self._plugin = Telemetry(system)
+        inbox = _Inbox(loop, self._on_items)
+        for name in _SUBSCRIPTIONS:
+            def callback(data: Any, _user_data: Any = None, _name: str = name) -> None:
+                inbox.post(_name, data)
+
+            handle = getattr(self._plugin, f"subscribe_{name}")(callback)
+            self._subscriptions.append((getattr(self._plugin, f"unsubscribe_{name}"), handle))
+
+    def close(self) -> None:
+        """Unsubscribe; pending waits fail with VehicleStateError."""
+        for unsubscribe, handle in self._subscriptions:
+            with contextlib.suppress(Exception):
+                unsubscribe(handle)
+        self._subscriptions.clear()
+        for _, fut in self._waiters:
+            if not fut.done():
+                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} backend closed"))
+        self._waiters.clear()
+
+    def _on_items(self, items: dict[str, Any]) -> None:
+        now = self.clock.now()
+        tel = self.telemetry
+        tel.link.received += len(items)  # MAVSDK callbacks, not frames: MAVSDK hides those
+        if (euler := items.get("attitude_euler")) is not None:
+            self._boot_ms = rec.boot_ms(euler)
+            tel.update(rec.attitude_record(euler, _NO_RATES), now)
+            if self._boot_time_observer is not None:
+                self._boot_time_observer(euler.timestamp_us / 1e6)
+        if (home := items.get("home")) is not None:
+            tel.update(rec.home_record(home), now)
+        if (pv := items.get("position_velocity_ned")) is not None:
+            local = rec.local_position_record(pv, self._boot_ms)
+            tel.update(local, now)
+            if tel.home is not None:
+                att = tel.attitude
+                tel.update(rec.global_position_from_local(
+                    local, tel.home, math.nan if att is None else att.yaw_rad), now)
+        if (landed := items.get("landed_state")) is not None:
+            tel.update(rec.landed_record(landed), now)
+        if (bat := items.get("battery")) is not None:
+            self._battery = rec.battery_record(bat)
+            tel.update(self._battery, now)
+        if "health" in items or (bat is not None and self._health is not None):
+            self._health = items.get("health", self._health)
+            tel.update(rec.system_health_record(self._health, self._battery), now)
+        if "armed" in items or "flight_mode" in items:
+            self._armed = bool(items.get("armed", self._armed))
+            self._flight_mode = int(items.get("flight_mode", self._flight_mode))
+            system = self._system
+            tel.update(rec.heartbeat_record(system.autopilot_type(), system.vehicle_type(),
+                                            self._armed, self._flight_mode), now)  # fmt: skip
+        if self._waiters:
+            self._check_waiters()
+
+    def _check_waiters(self) -> None:
+        remaining = []
+        for predicate, fut in self._waiters:
+            if fut.done():
+                continue
+            try:
+                ok = predicate(self.telemetry)
+            except Exception as exc:  # a broken predicate fails its own waiter only
+                fut.set_exception(exc)
+                continue
+            if ok:
+                fut.set_result(None)
+            else:
+                remaining.append((predicate, fut))
+        self._waiters = remaining
+
+    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
+        """Wait until predicate(telemetry) holds (checked at once and on every update).
+
+        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
+        """
+        if predicate(self.telemetry):
+            return
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        entry = (predicate, fut)
+        self._waiters.append(entry)
+        try:
+            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+                await fut
+        except TimeoutError:
+            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
+                               f"within {timeout_s:g} s") from None  # fmt: skip
+        finally:
+            with contextlib.suppress(ValueError):
+                self._waiters.remove(entry)
