@@ -8,14 +8,14 @@ tell them apart. `open_mavsdk_vehicles` has the shape of `open_vehicles`.
 How MAVSDK is used, and why:
 - The native binding's blocking calls run on a ThreadPoolExecutor owned by the fleet (never the
   event loop's default one, which other code shares), each bounded by an asyncio timeout.
-- Telemetry: the plugins' callback subscriptions (not the asyncio generators, whose queues are
-  unbounded). Callbacks arrive on MAVSDK's thread and only post into a latest-value inbox; the
-  event loop drains it (one wake-up per burst, latest value wins) and fills `VehicleTelemetry`.
-- MAVSDK gives no HEARTBEAT or SYS_STATUS record: `mavsdk_records` rebuilds them (one
-  heartbeat per heartbeat MAVSDK processed: its armed / flight-mode callbacks fire once per
-  heartbeat), so `flavour`, `mode_name` and `wait_mode` behave as with the proxy.
-  LOCAL_POSITION_NED's own time_boot_ms is not exposed by MAVSDK: position records carry the
-  boot time of the latest ATTITUDE.
+- Telemetry (`mavsdk_telemetry.MavsdkTelemetryFeed`): the Telemetry plugin's callback
+  subscriptions feed a latest-value inbox drained on the event loop. MAVSDK gives no
+  HEARTBEAT or SYS_STATUS record: `mavsdk_records` rebuilds them (one heartbeat per heartbeat
+  MAVSDK processed), so `flavour`, `mode_name` and `wait_mode` behave as with the proxy.
+  Differences: LOCAL_POSITION_NED's time_boot_ms is that of the latest ATTITUDE (MAVSDK drops
+  it); the global position is derived from home + local position; body rates are NaN (not
+  subscribed: each 50 Hz stream costs MAVSDK's callback thread a GIL hand-over per sample, and
+  MAVSDK drops callbacks that queue up); `link.received` counts callbacks, `lost` stays 0.
 - Setpoints: `send_*` only store the latest setpoint (never block); one pump task per vehicle
   hands it to the Offboard call for its fields (set_velocity_ned, set_position_velocity_ned,
   ...). MAVSDK then RE-SENDS THE LAST SETPOINT BY ITSELF at 20 Hz (wall clock), from the first
