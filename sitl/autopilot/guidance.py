@@ -15,35 +15,11 @@ from __future__ import annotations
 
 import math
 
-from sitl.control.setpoint import Setpoint
+from sitl.control.setpoint import Setpoint, trusted_setpoint
 from sitl.plant.quadrotor import QuadCommand
 
 STICK_DEADBAND = 0.05  # |stick| below this counts as centred
 
-_new = object.__new__
-_set = object.__setattr__
-
-
-def trusted_setpoint(
-    position: tuple[float | None, float | None, float | None],
-    velocity: tuple[float | None, float | None, float | None],
-    acceleration: tuple[float | None, float | None, float | None],
-    yaw: float | None,
-    yaw_rate: float | None,
-) -> Setpoint:
-    """A Setpoint built without re-validation, for the per-step hot path.
-
-    Only for values derived from an already validated Setpoint and the (finite) vehicle
-    state: validation costs ~5 us a call, more than the rest of the shaping. A test checks
-    that the result equals the validated constructor's, field for field.
-    """
-    sp = _new(Setpoint)
-    _set(sp, "position", position)
-    _set(sp, "velocity", velocity)
-    _set(sp, "acceleration", acceleration)
-    _set(sp, "yaw", yaw)
-    _set(sp, "yaw_rate", yaw_rate)
-    return sp
 
 
 def _clip(v: float, lo: float, hi: float) -> float:

@@ -59,6 +59,20 @@ class QuadOnboardController:
         self._a_max = params.max_horizontal_accel_m_s2
         self._v_max = params.max_horizontal_speed_m_s
         self._d_max = 0.8 * self._a_max  # observer authority: cancels up to ~5 m/s of wind
+        # The profile is frozen: read its (partly derived) values once, not at every step.
+        self._k_xy = params.xy_position_gain_1_s
+        self._lim_xy = params.xy_position_speed_limit_m_s
+        self._ksd = params.xy_velocity_gain_1_s
+        self._drag = params.drag_1_s
+        self._up = params.max_climb_m_s
+        self._down = params.max_descent_m_s
+        self._k_z = params.z_position_gain_1_s
+        self._tau_z = params.climb_time_constant_s
+        self._ksd_z = params.z_velocity_gain_1_s
+        self._r_max = params.max_yaw_rate_rad_s
+        self._k_yaw = params.yaw_gain_1_s
+        self._yaw_rate_loop = params.yaw_rate_time_constant_s * params.yaw_rate_gain_1_s
+        self._tau_obs = params.wind_observer_time_constant_s
         self._de = 0.0
         self._dn = 0.0
         self._obs_dt = -1.0
@@ -80,18 +94,19 @@ class QuadOnboardController:
             self._de = self._dn = 0.0
             return
         if dt != self._obs_dt:
-            self._k_obs = 1.0 - math.exp(-dt / self.params.wind_observer_time_constant_s)
+            self._k_obs = 1.0 - math.exp(-dt / self._tau_obs)
             self._obs_dt = dt
         a_fwd = -GRAVITY_M_S2 * math.tan(state.pitch)
         a_left = -GRAVITY_M_S2 * math.tan(state.roll)
         c, s = math.cos(state.yaw), math.sin(state.yaw)
-        drag = self.params.drag_1_s
-        meas_e, meas_n = state.ax, state.ay
-        innov_e = meas_e - (c * a_fwd - s * a_left - drag * vx)
-        innov_n = meas_n - (s * a_fwd + c * a_left - drag * vy)
+        drag = self._drag
+        innov_e = state.ax - (c * a_fwd - s * a_left - drag * vx)
+        innov_n = state.ay - (s * a_fwd + c * a_left - drag * vy)
         k, d_max = self._k_obs, self._d_max
-        self._de = _clip(self._de + (innov_e - self._de) * k, -d_max, d_max)
-        self._dn = _clip(self._dn + (innov_n - self._dn) * k, -d_max, d_max)
+        de = self._de + (innov_e - self._de) * k
+        dn = self._dn + (innov_n - self._dn) * k
+        self._de = -d_max if de < -d_max else (d_max if de > d_max else de)
+        self._dn = -d_max if dn < -d_max else (d_max if dn > d_max else dn)
 
     def command(self, state: QuadState, setpoint: Setpoint, dt: float) -> QuadCommand:
         """The command for this control period of ``dt`` s (0 < dt <= 1)."""
@@ -99,67 +114,72 @@ class QuadOnboardController:
 
     def command_estimate(self, state: QuadEstimate, setpoint: Setpoint, dt: float
                          ) -> QuadCommand:
-        """:meth:`command` from the plain-float estimate (the autopilot's per-step path)."""
+        """:meth:`command` from the plain-float estimate (the autopilot's per-step path).
+
+        Written with locals and inline clips (it runs every physics step of every quad); the
+        arithmetic is operation for operation the law of the module docstring.
+        """
         if not 0.0 < dt <= MAX_CONTROL_DT_S:
             raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
-        p = self.params
         x, y, z = state.x, state.y, state.z
         vx, vy, vz = state.vx, state.vy, state.vz
+        yaw = state.yaw
         pos, vel, acc = setpoint.position, setpoint.velocity, setpoint.acceleration
         self._observe(state, vx, vy, dt)
 
         # --- horizontal ---------------------------------------------------------------
-        k, lim = p.xy_position_gain_1_s, p.xy_position_speed_limit_m_s
+        k, lim = self._k_xy, self._lim_xy
         vrx = _position_ref(pos[0], vel[0], x, k, lim)
         vry = _position_ref(pos[1], vel[1], y, k, lim)
         speed = math.hypot(vrx, vry)
-        if speed > self._v_max:
-            scale = self._v_max / speed
+        v_max = self._v_max
+        if speed > v_max:
+            scale = v_max / speed
             vrx *= scale
             vry *= scale
-        ksd = p.xy_velocity_gain_1_s
-        drag = p.drag_1_s
+        ksd = self._ksd
+        drag = self._drag
         a_e = (acc[0] or 0.0) + ksd * (vrx - vx) + drag * vx - self._de
         a_n = (acc[1] or 0.0) + ksd * (vry - vy) + drag * vy - self._dn
-        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        c, s = math.cos(yaw), math.sin(yaw)
         a_fwd = c * a_e + s * a_n
         a_left = -s * a_e + c * a_n
         biggest = max(abs(a_fwd), abs(a_left))
-        if biggest > self._a_max:  # keep the direction of the demand, shorten it to the tilt
-            a_fwd *= self._a_max / biggest
-            a_left *= self._a_max / biggest
-        pitch_u = -math.atan(a_fwd / GRAVITY_M_S2) / self._tilt_max
-        roll_u = -math.atan(a_left / GRAVITY_M_S2) / self._tilt_max
+        a_max = self._a_max
+        if biggest > a_max:  # keep the direction of the demand, shorten it to the tilt
+            a_fwd *= a_max / biggest
+            a_left *= a_max / biggest
+        tilt_max = self._tilt_max
+        pitch_u = -math.atan(a_fwd / GRAVITY_M_S2) / tilt_max
+        roll_u = -math.atan(a_left / GRAVITY_M_S2) / tilt_max
 
         # --- vertical -------------------------------------------------------------------
-        up, down = p.max_climb_m_s, p.max_descent_m_s
+        up, down = self._up, self._down
         z_target = pos[2]
         z_limit = up if (z_target is not None and z_target >= z) else down
-        vrz = _clip(_position_ref(z_target, vel[2], z, p.z_position_gain_1_s, z_limit), -down, up)
-        vz_cmd = vz + p.climb_time_constant_s * (
-            (acc[2] or 0.0) + p.z_velocity_gain_1_s * (vrz - vz)
-        )
+        vrz = _position_ref(z_target, vel[2], z, self._k_z, z_limit)
+        vrz = -down if vrz < -down else (up if vrz > up else vrz)
+        vz_cmd = vz + self._tau_z * ((acc[2] or 0.0) + self._ksd_z * (vrz - vz))
         climb_u = vz_cmd / (up if vz_cmd > 0.0 else down)
 
         # --- yaw ------------------------------------------------------------------------
-        r_max = p.max_yaw_rate_rad_s
+        r_max = self._r_max
         r_ff = setpoint.yaw_rate or 0.0
         if setpoint.yaw is not None:
-            err = wrap_pi(setpoint.yaw - state.yaw)
-            r_ref = r_ff + r_max * math.tanh(p.yaw_gain_1_s * err / r_max)
+            err = wrap_pi(setpoint.yaw - yaw)
+            r_ref = r_ff + r_max * math.tanh(self._k_yaw * err / r_max)
         else:
             r_ref = r_ff
-        r_ref = _clip(r_ref, -r_max, r_max)
-        r_cmd = state.yaw_rate + p.yaw_rate_time_constant_s * p.yaw_rate_gain_1_s * (
-            r_ref - state.yaw_rate
-        )
+        r_ref = -r_max if r_ref < -r_max else (r_max if r_ref > r_max else r_ref)
+        yaw_rate = state.yaw_rate
+        r_cmd = yaw_rate + self._yaw_rate_loop * (r_ref - yaw_rate)
         yaw_u = r_cmd / r_max
 
         return QuadCommand(
-            pitch=_clip(pitch_u, -1.0, 1.0),
-            roll=_clip(roll_u, -1.0, 1.0),
-            climb=_clip(climb_u, -1.0, 1.0),
-            yaw_rate=_clip(yaw_u, -1.0, 1.0),
+            pitch=-1.0 if pitch_u < -1.0 else (1.0 if pitch_u > 1.0 else pitch_u),
+            roll=-1.0 if roll_u < -1.0 else (1.0 if roll_u > 1.0 else roll_u),
+            climb=-1.0 if climb_u < -1.0 else (1.0 if climb_u > 1.0 else climb_u),
+            yaw_rate=-1.0 if yaw_u < -1.0 else (1.0 if yaw_u > 1.0 else yaw_u),
         )
 
 

@@ -50,6 +50,33 @@ class Setpoint:
             raise ValueError(f"Setpoint.yaw_rate must be finite or None, got {self.yaw_rate!r}")
 
 
+_new = object.__new__
+_set = object.__setattr__
+
+
+def trusted_setpoint(
+    position: Vec3Opt,
+    velocity: Vec3Opt,
+    acceleration: Vec3Opt,
+    yaw: float | None,
+    yaw_rate: float | None,
+) -> Setpoint:
+    """A Setpoint built without re-validation, for the per-step and per-message hot paths.
+
+    Only for values already known to be valid (3 components, finite or None): derived from a
+    validated Setpoint and the (finite) vehicle state, or checked field by field by a decoder.
+    Validation costs a few us a call. A test checks that the result equals the validated
+    constructor's, field for field.
+    """
+    sp = _new(Setpoint)
+    _set(sp, "position", position)
+    _set(sp, "velocity", velocity)
+    _set(sp, "acceleration", acceleration)
+    _set(sp, "yaw", yaw)
+    _set(sp, "yaw_rate", yaw_rate)
+    return sp
+
+
 HOLD_VELOCITY = Setpoint()
 """Nothing commanded: every axis holds zero velocity, yaw rate zero."""
 

@@ -32,7 +32,6 @@ from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
-    PositionTarget,
     SetpointError,
     decode_position_target,
 )
@@ -478,12 +477,9 @@ class VehicleEndpoint:
             here, yaw = snap.position, snap.yaw
         else:
             here, yaw = (0.0, 0.0, 0.0), 0.0
-        target = PositionTarget(
-            frame, int(msg.type_mask), msg.x, msg.y, msg.z, msg.vx, msg.vy,
-            msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate,
-        )
         try:
-            setpoint = decode_position_target(target, position_enu_now=here, yaw_enu_now=yaw)
+            # The message has the decoder's field names: no PositionTarget copy per setpoint.
+            setpoint = decode_position_target(msg, position_enu_now=here, yaw_enu_now=yaw)
         except SetpointError:
             self.counters.bad_setpoints += 1
             return

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
-from sitl.control.setpoint import Setpoint
+from sitl.control.setpoint import Setpoint, trusted_setpoint
 from sitl.mavlink.frames import Vec3, ned_offset_from_body, ned_to_enu, wrap_pi, yaw_ned_to_enu
 
 FRAME_LOCAL_NED = 1
@@ -61,6 +62,38 @@ class PositionTarget:
     afz: float
     yaw: float
     yaw_rate: float
+
+
+class PositionTargetFields(Protocol):
+    """What the decoder reads: a PositionTarget, or the pymavlink message itself (same names),
+    which spares building a PositionTarget per received setpoint."""
+
+    @property
+    def coordinate_frame(self) -> int: ...
+    @property
+    def type_mask(self) -> int: ...
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def z(self) -> float: ...
+    @property
+    def vx(self) -> float: ...
+    @property
+    def vy(self) -> float: ...
+    @property
+    def vz(self) -> float: ...
+    @property
+    def afx(self) -> float: ...
+    @property
+    def afy(self) -> float: ...
+    @property
+    def afz(self) -> float: ...
+    @property
+    def yaw(self) -> float: ...
+    @property
+    def yaw_rate(self) -> float: ...
 
 
 def _axes(
@@ -109,7 +142,7 @@ def _ned_to_enu_partial(
 
 
 def decode_position_target(
-    t: PositionTarget, *, position_enu_now: Vec3, yaw_enu_now: float
+    t: PositionTargetFields, *, position_enu_now: Vec3, yaw_enu_now: float
 ) -> Setpoint:
     """Decode a position target into a world-ENU Setpoint.
 
@@ -164,13 +197,29 @@ def decode_position_target(
                 None if e is None else here_e + e,
                 None if d is None else here_d + d,
             )
-    return Setpoint(
-        position=_ned_to_enu_partial(pos),
-        velocity=_ned_to_enu_partial(vel),
-        acceleration=_ned_to_enu_partial(acc),
-        yaw=yaw,
-        yaw_rate=yaw_rate,
+            # Offsets from the vehicle's own (possibly diverged) position: validate the sums.
+            return Setpoint(
+                position=_ned_to_enu_partial(pos),
+                velocity=_ned_to_enu_partial(vel),
+                acceleration=_ned_to_enu_partial(acc),
+                yaw=yaw,
+                yaw_rate=yaw_rate,
+            )
+    # Every value was checked finite above and rotations of finite values bounded by the
+    # limits stay finite, so the validating constructor (a few us) is not needed.
+    return trusted_setpoint(
+        _ned_to_enu_partial(pos),
+        _ned_to_enu_partial(vel),
+        _ned_to_enu_partial(acc),
+        yaw,
+        yaw_rate,
     )
 
 
-__all__ = ["PositionTarget", "SetpointError", "decode_position_target", "ned_to_enu"]
+__all__ = [
+    "PositionTarget",
+    "PositionTargetFields",
+    "SetpointError",
+    "decode_position_target",
+    "ned_to_enu",
+]

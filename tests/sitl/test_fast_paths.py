@@ -20,6 +20,7 @@ from sitl.control.rover_control import RoverOnboardController
 from sitl.control.setpoint import Setpoint
 from sitl.mavlink import telemetry as tm
 from sitl.mavlink.framing import FlatCodec, FramingError
+from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
 from sitl.plant.quadrotor import QuadCommand, QuadEstimate, QuadrotorPlant
 from sitl.plant.rover import RoverEstimate, RoverPlant
 from sitl.profiles import QuadParams, RoverParams, load_profile
@@ -140,3 +141,33 @@ def test_rover_estimate_and_controller_match_the_state_path() -> None:
         a.step(0.005, u, w, True)
         b.step(0.005, u, w, True)
     assert a.state.position[0] > 0.1
+
+
+def test_decoded_setpoints_are_valid_and_the_same_from_message_or_position_target() -> None:
+    rnd = random.Random(3)
+    mav = common.MAVLink(None, 255, 190)
+    decoded = 0
+    for _ in range(2000):
+        mask = rnd.randrange(0, 4096) & ~512
+        frame = rnd.choice([1, 8])
+        vals = [rnd.uniform(-20.0, 20.0) for _ in range(11)]
+        raw = common.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, frame, mask, *vals)
+        msg = common.MAVLink(None, 1, 1).parse_buffer(raw.pack(mav))[0]
+        target = PositionTarget(frame, mask, *(getattr(msg, n) for n in (
+            "x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate")))
+        here, yaw = (rnd.uniform(-5, 5), rnd.uniform(-5, 5), rnd.uniform(0, 5)), rnd.uniform(-3, 3)
+        try:
+            from_target = decode_position_target(target, position_enu_now=here, yaw_enu_now=yaw)
+        except SetpointError:
+            with pytest.raises(SetpointError):
+                decode_position_target(msg, position_enu_now=here, yaw_enu_now=yaw)
+            continue
+        from_msg = decode_position_target(msg, position_enu_now=here, yaw_enu_now=yaw)
+        assert from_msg == from_target
+        # The decoder's trusted construction holds what the validating constructor accepts.
+        assert Setpoint(position=from_msg.position, velocity=from_msg.velocity,
+                        acceleration=from_msg.acceleration, yaw=from_msg.yaw,
+                        yaw_rate=from_msg.yaw_rate) == from_msg
+        decoded += 1
+    assert decoded > 1000
