@@ -29,7 +29,8 @@ from typing import Any
 from nsf_gcs.mission.loader import ConfigError
 from nsf_gcs.mission.model import VehicleConfig
 
-__all__ = ["EmulatedVehicle", "EmulatorError", "run_emulator", "vehicle_set_toml"]
+__all__ = ["EmulatedVehicle", "EmulatorError", "EmulatorRun", "run_emulator",
+           "vehicle_set_toml"]
 
 HOST = "127.0.0.1"
 PROFILES_DIR = Path(__file__).resolve().parent.parent.parent / "configs" / "vehicles"
@@ -47,6 +48,21 @@ class EmulatedVehicle:
     sysid: int
     gcs_url: str  # where the GCS listens for this vehicle
     bind_port: int  # where the vehicle listens
+
+
+class EmulatorRun(list[EmulatedVehicle]):
+    """The running emulator's vehicles (a list, in file order) and whether it still runs."""
+
+    def __init__(self, vehicles: list[EmulatedVehicle], process: asyncio.subprocess.Process,
+                 log_path: Path) -> None:  # fmt: skip
+        super().__init__(vehicles)
+        self.process = process
+        self.log_path = log_path
+
+    def exit_reason(self) -> str | None:
+        """None while it runs; otherwise how it ended (for the operator)."""
+        code = self.process.returncode
+        return None if code is None else f"the emulator exited (code {code}; see {self.log_path})"
 
 
 def free_port_block(n: int, tries: int = 50) -> int:
@@ -149,7 +165,7 @@ async def run_emulator(
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
     start_timeout_s: float = 20.0,
-) -> AsyncIterator[list[EmulatedVehicle]]:
+) -> AsyncIterator[EmulatorRun]:
     """Run `nsf-sitl` with `vehicles` until the block exits; yields where each vehicle is.
 
     Raises ConfigError for a vehicle the emulator does not know (before starting anything) and
@@ -168,8 +184,8 @@ async def run_emulator(
         )
     try:
         ready = await _wait_ready(proc, log_path, n, start_timeout_s)
-        yield [EmulatedVehicle(j, sysid, f"udpin://{HOST}:{base + n + j}", base + j)
-               for j, sysid in enumerate(ready)]  # fmt: skip
+        yield EmulatorRun([EmulatedVehicle(j, sysid, f"udpin://{HOST}:{base + n + j}", base + j)
+                           for j, sysid in enumerate(ready)], proc, log_path)  # fmt: skip
     finally:
         await _stop(proc)
 

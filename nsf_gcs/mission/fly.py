@@ -31,14 +31,16 @@ from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
 __all__ = ["fly"]
 
+SourceCheck = Callable[[], str | None]  # why the vehicles' source (emulator) is gone, or None
+
 
 @contextlib.asynccontextmanager
 async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool,
                           speedup: float, seed: int,
                           faults: Mapping[int, Mapping[str, Any]] | None,
-                          ) -> AsyncIterator[dict[int, str] | None]:  # fmt: skip
+                          ) -> AsyncIterator[tuple[dict[int, str] | None, SourceCheck | None]]:
     if not sitl:
-        yield None
+        yield None, None
         return
     vehicles = [v for m in missions for v in m.vehicles]
     if len(missions) > 1:
@@ -51,7 +53,7 @@ async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool
                         f"{3 * m_index + j + 1}")  # fmt: skip
     async with run_emulator(vehicles, out_dir, speedup=speedup, seed=seed,
                             faults=faults) as emulated:  # fmt: skip
-        yield {e.sysid: e.gcs_url for e in emulated}
+        yield {e.sysid: e.gcs_url for e in emulated}, emulated.exit_reason
 
 
 async def fly(
@@ -86,9 +88,11 @@ async def fly(
         return FlightOutcome(ExitCode.BAD_CONFIG, f"reference cannot be flown: {exc}")
     _make_dir(out_dir)
     try:
-        async with _maybe_emulator(missions, out_dir, sitl, speedup, seed, faults) as urls:
+        async with _maybe_emulator(missions, out_dir, sitl, speedup, seed,
+                                   faults) as (urls, source_check):  # fmt: skip
             outcome = await _fly_on_links(missions, out_dir, urls, speedup, follow=sitl or
-                                          speedup != 1.0, say=say, progress=progress,
+                                          speedup != 1.0, own_emulator=sitl, say=say,
+                                          source_check=source_check, progress=progress,
                                           plots=plots, handle_signals=handle_signals)  # fmt: skip
     except ConfigError as exc:
         outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
@@ -100,7 +104,8 @@ async def fly(
 
 
 async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[int, str] | None,
-                        speedup: float, *, follow: bool, say: Callable[[str], None] | None,
+                        speedup: float, *, follow: bool, own_emulator: bool,
+                        say: Callable[[str], None] | None, source_check: SourceCheck | None,
                         progress: ProgressFn | None, plots: bool,
                         handle_signals: bool) -> FlightOutcome:  # fmt: skip
     plans = plan_vehicles(missions, urls)
@@ -113,11 +118,16 @@ async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[i
                                      command_timeout_s=rt.command_timeout_s,
                                      command_retries=rt.command_retries) as proxies:  # fmt: skip
                 if isinstance(clock, FollowedClock):
-                    first = plans[0].sysid
-                    proxies[first].link.subscribe(first, clock.follow(first))
+                    # The built-in emulator: all its vehicles share its sim time. An external
+                    # one may be several processes: follow the first vehicle only.
+                    followed = [p.sysid for p in plans] if own_emulator else [plans[0].sysid]
+                    handler = clock.follow(*followed)
+                    for sysid in followed:
+                        proxies[sysid].link.subscribe(sysid, handler)
                 vehicles: dict[int, VehicleBackend] = dict(proxies)
                 runner = MissionRunner(missions, plans, vehicles, clock, out_dir, say=say,
-                                       progress=progress, plots=plots)  # fmt: skip
+                                       progress=progress, plots=plots,
+                                       source_check=source_check)  # fmt: skip
                 with _signals(runner, handle_signals):
                     outcome = await runner.fly()
         except OSError as exc:

@@ -128,8 +128,11 @@ class MissionRunner:
         say: Callable[[str], None] | None = None,
         progress: ProgressFn | None = None,
         plots: bool = True,
+        source_check: Callable[[], str | None] | None = None,
     ) -> None:
         self.missions = list(missions)
+        # Says why the vehicles' source (the built-in emulator) is gone; None while it runs.
+        self.source_check = source_check or (lambda: None)
         self.plans = list(plans)
         self.vehicles = vehicles
         self.clock = clock
@@ -200,6 +203,11 @@ class MissionRunner:
             raise eg.exceptions[0] from None
         except* TimeoutError as eg:
             raise MissionAborted(str(eg.exceptions[0]), ExitCode.VEHICLE_FAILURE) from None
+
+    def _check_source(self) -> None:
+        gone = self.source_check()
+        if gone is not None:
+            raise MissionAborted(gone, ExitCode.VEHICLE_FAILURE)
 
     def _plan(self, sysid: int) -> VehiclePlan:
         return next(p for p in self.plans if p.sysid == sysid)
@@ -453,6 +461,7 @@ class MissionRunner:
         while seen < count:
             if self.stop_requested.is_set():
                 raise _Interrupted()
+            self._check_source()
             remaining = deadline - self.clock.now()
             if remaining <= 0.0:
                 raise MissionAborted(f"{kind.replace('_', ' ')} not reached within "
@@ -490,6 +499,7 @@ class MissionRunner:
         while loop.supervisor.lost_sysids:
             if self.stop_requested.is_set():
                 raise _Interrupted()
+            self._check_source()
             if self.clock.now() > deadline:
                 raise MissionAborted(f"link not back within {rt.link_loss_abort_s:g} s "
                                      f"({event.message})", ExitCode.VEHICLE_FAILURE)
@@ -529,9 +539,12 @@ class MissionRunner:
 
         A vehicle that does not acknowledge (e.g. its link is down) is asked again every
         0.5 s until `land_timeout_s`; meanwhile the loop keeps the others holding."""
-        if not self._armed:
+        gone = self.source_check()
+        if not self._armed or gone is not None:
             for slot in slots:
                 loop.stop(slot)
+            if gone is not None:
+                self._note(f"nothing to land: {gone}")
             return
         self.phase = "land"
         rt = self.runtime

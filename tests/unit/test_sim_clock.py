@@ -30,7 +30,7 @@ class FakeMonotonic:
 
 def test_follows_stamps_at_the_speedup() -> None:
     mono = FakeMonotonic()
-    clock = FollowedClock(4.0, monotonic=mono)
+    clock = FollowedClock(4.0, max_lead_s=10.0, monotonic=mono)
     clock.observe_stamp(10.0)
     assert clock.now() == pytest.approx(10.0)
     mono.t += 0.25
@@ -40,7 +40,7 @@ def test_follows_stamps_at_the_speedup() -> None:
 
 def test_stands_still_while_behind_and_never_goes_back() -> None:
     mono = FakeMonotonic()
-    clock = FollowedClock(4.0, monotonic=mono)
+    clock = FollowedClock(4.0, max_lead_s=10.0, monotonic=mono)
     clock.observe_stamp(10.0)
     mono.t += 0.5
     assert clock.now() == pytest.approx(12.0)
@@ -54,9 +54,24 @@ def test_stands_still_while_behind_and_never_goes_back() -> None:
     assert clock.now() == pytest.approx(20.0)
 
 
+def test_silent_sources_slow_the_clock_down_but_not_to_a_stop() -> None:
+    mono = FakeMonotonic()
+    clock = FollowedClock(4.0, max_lead_s=0.15, slow_fraction=0.1, monotonic=mono)
+    clock.observe_stamp(10.0)
+    mono.t += 0.025  # 0.1 sim s: within the lead, full pace
+    assert clock.now() == pytest.approx(10.1)
+    mono.t += 0.975  # 1 real s after the stamp: 0.15 s at full pace, the rest at a tenth
+    assert clock.now() == pytest.approx(10.15 + 0.1 * (4.0 - 0.15))
+    clock.observe_stamp(10.0 + 4.0)  # the emulator caught up: jump to it
+    assert clock.now() == pytest.approx(14.0)
+    clock.observe_stamp(13.9)  # an older stamp of another vehicle changes nothing
+    mono.t += 0.01
+    assert clock.now() == pytest.approx(14.04)
+
+
 def test_restarted_source_reanchors_and_follow_filters_sysid() -> None:
     mono = FakeMonotonic()
-    clock = FollowedClock(1.0, monotonic=mono)
+    clock = FollowedClock(1.0, max_lead_s=10.0, monotonic=mono)
     clock.observe_stamp(100.0)
     clock.observe_stamp(1.0)  # 99 s back: a new boot
     assert clock.now() == pytest.approx(1.0) and clock.reanchors == 1
@@ -72,3 +87,5 @@ def test_restarted_source_reanchors_and_follow_filters_sysid() -> None:
 def test_speedup_is_validated() -> None:
     with pytest.raises(ValueError, match="speedup"):
         FollowedClock(0.0)
+    with pytest.raises(ValueError, match="max_lead_s"):
+        FollowedClock(2.0, max_lead_s=0.0)
