@@ -20,7 +20,6 @@ import asyncio
 import math
 import os
 import random
-import selectors
 import socket
 import sys
 import time
@@ -34,6 +33,7 @@ HOST = "127.0.0.1"
 WARMUP_S = 1.0
 WINDOW_S = 3.0
 RATE_OK = 0.98
+MAX_CLIENT_SLEEP_S = 0.005  # the client drains its sockets at least this often (wall)
 
 
 def free_port_block(n: int) -> int:
@@ -59,15 +59,18 @@ def free_port_block(n: int) -> int:
 def run_client(base_bind: int, base_remote: int, n: int, speedup: float, rate_hz: float,
                duration_s: float) -> None:
     """GCS-like load: bind each vehicle's remote port, drain telemetry, and (if rate_hz > 0)
-    send a velocity setpoint to every vehicle at rate_hz of sim time, plus GCS heartbeats."""
-    sel = selectors.DefaultSelector()
+    send a velocity setpoint to every vehicle at rate_hz of sim time, plus GCS heartbeats.
+
+    The client sleeps until its next send (at most MAX_CLIENT_SLEEP_S) and then drains every
+    socket without blocking: it does not wait on the sockets, so the emulator's sendto does not
+    have to wake a reader per datagram (a kernel cost of the load generator, not emulator work).
+    """
     socks = []
     for i in range(n):
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         s.bind((HOST, base_remote + i))
         s.setblocking(False)
-        sel.register(s, selectors.EVENT_READ)
         socks.append(s)
     mav = common.MAVLink(None, 255, 190)
     frames = []
@@ -93,16 +96,16 @@ def run_client(base_bind: int, base_remote: int, n: int, speedup: float, rate_hz
             for i, s in enumerate(socks):
                 s.sendto(frames[i], (HOST, base_bind + i))
             next_sp += period
-        timeout = max(0.0, min(next_sp, next_hb) - time.perf_counter())
-        for key, _ in sel.select(timeout=min(timeout, 0.01)):
-            sock = key.fileobj
-            assert isinstance(sock, socket.socket)
+        for sock in socks:
             while True:
                 try:
                     sock.recv(65536)
                     received += 1
                 except BlockingIOError:
                     break
+        pause = min(next_sp, next_hb) - time.perf_counter()
+        if pause > 0.0:
+            time.sleep(min(pause, MAX_CLIENT_SLEEP_S))
     print(received, flush=True)
 
 

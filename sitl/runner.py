@@ -132,27 +132,58 @@ class Simulation:
         self.stats.steps += 1
 
     async def run(self, stop: asyncio.Event) -> None:
-        """Step physics until `stop` is set."""
+        """Step physics until `stop` is set.
+
+        The ticks are plain loop callbacks (call_later) rather than a coroutine around
+        asyncio.sleep: a sleeping coroutine costs two loop iterations per tick (the timer, then
+        the task's wake-up), a callback one, and on a virtual machine every iteration counts.
+        """
+        loop = asyncio.get_running_loop()
+        if self.stats.steps == 0:
+            self.clock.restart()
+        finished: asyncio.Future[None] = loop.create_future()
+        handle: asyncio.TimerHandle | None = None
+
+        def tick() -> None:
+            nonlocal handle
+            handle = None
+            if finished.done():
+                return
+            if stop.is_set():
+                finished.set_result(None)
+                return
+            try:
+                sleep_s = self._tick()
+            except Exception as exc:  # the physics failed: run() raises it
+                finished.set_exception(exc)
+                return
+            # `stop` is seen within one physics step of wall time (or MIN_SLEEP_WALL_S).
+            handle = loop.call_later(sleep_s, tick)
+
+        tick()
+        try:
+            await finished
+        finally:
+            if handle is not None:
+                handle.cancel()
+
+    def _tick(self) -> float:
+        """Catch the physics up with the clock (bounded by MAX_CATCHUP_WALL_S of wall time);
+        returns the wall seconds to wait before the next tick."""
         clock, dt, stats = self.clock, self._dt, self.stats
-        if stats.steps == 0:
-            clock.restart()
-        while not stop.is_set():
-            tick_start = time.monotonic()
-            deadline = tick_start + MAX_CATCHUP_WALL_S
-            while self._t + dt <= clock.now():
-                self.step_once()
-                if time.monotonic() > deadline:
-                    stats.behind_ticks += 1
-                    break
-            stats.ticks += 1
-            stats.busy_wall_s += time.monotonic() - tick_start
-            lag = clock.now() - self._t
-            if lag > stats.max_lag_s:
-                stats.max_lag_s = lag
-            sleep_s = max(MIN_SLEEP_WALL_S, clock.wall_until(self._t + dt))
-            # A plain sleep (not wait_for on the event): it is cheap at thousands of ticks per
-            # second, and `stop` is seen within one physics step of wall time.
-            await asyncio.sleep(sleep_s)
+        tick_start = time.monotonic()
+        deadline = tick_start + MAX_CATCHUP_WALL_S
+        while self._t + dt <= clock.now():
+            self.step_once()
+            if time.monotonic() > deadline:
+                stats.behind_ticks += 1
+                break
+        stats.ticks += 1
+        stats.busy_wall_s += time.monotonic() - tick_start
+        lag = clock.now() - self._t
+        if lag > stats.max_lag_s:
+            stats.max_lag_s = lag
+        return max(MIN_SLEEP_WALL_S, clock.wall_until(self._t + dt))
 
 
 @contextlib.asynccontextmanager
