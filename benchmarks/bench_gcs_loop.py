@@ -189,7 +189,8 @@ def main() -> None:
         return
     seconds = 4.0 if args.quick else 10.0
     asyncio.run(latency(seconds))
-    asyncio.run(scale(seconds / 2, [10, 20, 30, 40, 50, 60]))
+    # MAVLink sysids 1..254 (255 is the GCS): at most 84 formations of three on one network.
+    asyncio.run(scale(seconds / 2, [10, 20, 30, 45, 60, 84]))
 
 
 
