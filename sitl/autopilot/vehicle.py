@@ -327,6 +327,8 @@ class Autopilot:
 
     def drain_events(self) -> list[tuple[int, str]]:
         """Queued (MAV_SEVERITY, text) STATUSTEXT events, oldest first; the queue is emptied."""
+        if not self._events:
+            return []  # the endpoint asks after every step; usually there is nothing
         events = list(self._events)
         self._events.clear()
         return events

@@ -96,25 +96,29 @@ class PositionTargetFields(Protocol):
     def yaw_rate(self) -> float: ...
 
 
+def _checked(value: float, name: str, axis: str, limit: float) -> float:
+    if not math.isfinite(value):
+        raise SetpointError(f"{name} {axis} is {value!r}; must be finite when not ignored")
+    if abs(value) > limit:
+        raise SetpointError(f"{name} {axis} = {value:g} exceeds the limit of {limit:g}")
+    return float(value)
+
+
 def _axes(
     values: tuple[float, float, float], bits: tuple[int, int, int], mask: int, name: str,
     limit: float,
 ) -> tuple[float | None, float | None, float | None] | None:
-    if mask & bits[0] and mask & bits[1] and mask & bits[2]:
+    """The axes of one group that the mask does not ignore, checked in x, y, z order (None if
+    it ignores all three). Unrolled: this runs three times per received setpoint."""
+    bx, by, bz = bits
+    if mask & bx and mask & by and mask & bz:
         return None  # the common case for two of the three groups: nothing to check
-    out: list[float | None] = []
-    for value, bit, axis in zip(values, bits, "xyz", strict=True):
-        if mask & bit:
-            out.append(None)
-            continue
-        if not math.isfinite(value):
-            raise SetpointError(f"{name} {axis} is {value!r}; must be finite when not ignored")
-        if abs(value) > limit:
-            raise SetpointError(f"{name} {axis} = {value:g} exceeds the limit of {limit:g}")
-        out.append(float(value))
-    if all(v is None for v in out):
-        return None
-    return (out[0], out[1], out[2])
+    x, y, z = values
+    return (
+        None if mask & bx else _checked(x, name, "x", limit),
+        None if mask & by else _checked(y, name, "y", limit),
+        None if mask & bz else _checked(z, name, "z", limit),
+    )
 
 
 def _rotate_body(
