@@ -7,8 +7,9 @@
 - :func:`quad_stick_setpoint` / :func:`rover_stick_command` map MANUAL_CONTROL sticks.
 
 Frames: world ENU (x east, y north, z up); yaw 0 = east, counter-clockwise positive.
-Stick conventions (MANUAL_CONTROL, each divided by 1000 to [-1, 1]): x + = forward,
-y + = right, z + = climb, r + = yaw right (clockwise seen from above), as on a PX4 stick.
+Stick conventions (MANUAL_CONTROL normalised to [-1, 1] by the autopilot: x, y, r divided by
+1000, PX4's throttle z in [0, 1000] mapped by z / 500 - 1): x + = forward, y + = right,
+z + = climb, r + = yaw right (clockwise seen from above), as on a PX4 stick.
 """
 
 from __future__ import annotations

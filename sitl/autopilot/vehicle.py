@@ -302,12 +302,15 @@ class Autopilot:
         self._offboard_time = now_s
 
     def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None:
-        """MANUAL_CONTROL sticks in [-1000, 1000] (clipped): x + forward, y + right,
-        z + climb (centred 0 = hold altitude, AR.Drone style), r + yaw right."""
-        def norm(v: int) -> float:
-            f = float(v) / 1000.0
+        """MANUAL_CONTROL sticks: x + forward, y + right, r + yaw right, each in [-1000, 1000];
+        z is PX4's throttle in [0, 1000] with 500 centred (hold altitude), as QGroundControl
+        and MAVSDK send it (PX4 maps it to z / 500 - 1). All clipped to [-1, 1] here."""
+        def clipped(f: float) -> float:
             return 0.0 if not math.isfinite(f) else (1.0 if f > 1.0 else (-1.0 if f < -1.0 else f))
-        self._sticks.update(now_s, norm(x), norm(y), norm(z), norm(r))
+        self._sticks.update(
+            now_s, clipped(x / 1000.0), clipped(y / 1000.0), clipped(z / 500.0 - 1.0),
+            clipped(r / 1000.0),
+        )
 
     def on_gcs_heartbeat(self, now_s: float) -> None:
         self._link.heartbeat(now_s)

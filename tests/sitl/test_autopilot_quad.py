@@ -177,6 +177,10 @@ def test_mpc_xy_vel_max_limits_position_moves() -> None:
     assert _max_speed_to_far_target(0.5) == pytest.approx(0.5, abs=0.1)
 
 
+#: MANUAL_CONTROL z is PX4's throttle: 500 is centred (hold altitude), 1000 full climb.
+CENTRE = 500
+
+
 def test_posctl_holds_without_sticks_and_flies_with_them() -> None:
     ap = make_quad()
     t = airborne(ap)
@@ -184,12 +188,12 @@ def test_posctl_holds_without_sticks_and_flies_with_them() -> None:
     start = ap.snapshot().position
     t = run(ap, t, 3.0)
     assert ap.snapshot().position == pytest.approx(start, abs=0.1)
-    t = run(ap, t, 3.0, lambda now: ap.on_manual_control(now, 600, 0, 0, 0))
+    t = run(ap, t, 3.0, lambda now: ap.on_manual_control(now, 600, 0, CENTRE, 0))
     moved = ap.snapshot().position
     assert moved[0] - start[0] > 1.0  # forward = east at yaw 0
-    t = run(ap, t, 4.0, lambda now: ap.on_manual_control(now, 0, 0, 0, 0))
+    t = run(ap, t, 4.0, lambda now: ap.on_manual_control(now, 0, 0, CENTRE, 0))
     stopped = ap.snapshot().position
-    run(ap, t, 3.0, lambda now: ap.on_manual_control(now, 0, 0, 0, 0))
+    run(ap, t, 3.0, lambda now: ap.on_manual_control(now, 0, 0, CENTRE, 0))
     assert ap.snapshot().position == pytest.approx(stopped, abs=0.1)
     assert ap.snapshot().mode_name == "POSCTL"
 
@@ -198,22 +202,22 @@ def test_manual_control_drives_the_quad_with_px4_stick_signs() -> None:
     ap = make_quad()
     assert ap.set_mode(0.0, FlightMode.MANUAL.custom_mode) is CommandResult.ACCEPTED
     assert ap.arm(0.0) is CommandResult.TEMPORARILY_REJECTED  # no stick input yet
-    ap.on_manual_control(0.0, 0, 0, 0, 0)
+    ap.on_manual_control(0.0, 0, 0, CENTRE, 0)
     assert ap.arm(0.0) is CommandResult.ACCEPTED
     t = run(ap, 0.0, 3.0, lambda now: ap.on_manual_control(now, 0, 0, 1000, 0))
     climbed = ap.snapshot()
     assert climbed.position[2] > 1.0 and climbed.landed_state is LandedState.IN_AIR
     # Forward stick: nose down (negative pitch, AR.Drone), moving along body x = east at yaw 0.
-    t = run(ap, t, 2.0, lambda now: ap.on_manual_control(now, 500, 0, 0, 0))
+    t = run(ap, t, 2.0, lambda now: ap.on_manual_control(now, 500, 0, CENTRE, 0))
     fwd = ap.snapshot()
     assert fwd.pitch < -0.05 and fwd.velocity[0] > 0.5 and abs(fwd.velocity[1]) < 0.2
     # Right stick: roll right, moving to body right = south (-y) at yaw 0.
-    t = run(ap, t, 2.0, lambda now: ap.on_manual_control(now, 0, 500, 0, 0))
+    t = run(ap, t, 2.0, lambda now: ap.on_manual_control(now, 0, 500, CENTRE, 0))
     right = ap.snapshot()
     assert right.roll > 0.05 and right.velocity[1] < -0.3
     # Yaw-right stick: clockwise, i.e. the ENU yaw decreases.
     yaw0 = right.yaw
-    run(ap, t, 0.5, lambda now: ap.on_manual_control(now, 0, 0, 0, 500))
+    run(ap, t, 0.5, lambda now: ap.on_manual_control(now, 0, 0, CENTRE, 500))
     assert ap.snapshot().yaw < yaw0 - 0.1
     assert ap.snapshot().mode_name == "MANUAL"
 
