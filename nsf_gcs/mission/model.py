@@ -12,16 +12,19 @@ Layout (see ``configs/missions/*.toml``)::
     [formation]          robots = [R1, R2, R3] vehicle names (default: the vehicles' order)
     [formation.reference]  preset = "table1" | ... and/or variables = {xF = "4*t/15", ...}
     [formation.controller] tasks, saturation, slope, sample_time_s
+    [[formations]]       instead of [formation]: several formations flown by one GCS, each
+                         with name, robots (required), reference, controller and optional
+                         criteria / flight_criteria; [[vehicles]] then lists 3 per formation
     [criteria]           transient_s, RMS thresholds, settling tolerances
     [safety]             min_altitude_m, min_separation_m, ground_tolerance_m, check_step_s
     [simulation]         initial, seed, perturbation_m
-    [runtime]            flying on MAVLink vehicles: control rate, setpoint type, link-loss
-                         policy, timeouts (all optional)
+    [runtime]            flying on MAVLink vehicles: backend ("mavlink" | "mavsdk"), control
+                         rate, setpoint type, link-loss policy, timeouts (all optional)
     [flight_criteria]    pass criteria of a flown mission (default: [criteria])
 
-Extension points kept open on purpose: the runtime issue adds link settings to ``[safety]`` and
-``[[vehicles]]`` (new optional fields), and several formations would add ``[[formations]]``
-next to ``[formation]``; :attr:`Mission.formations` already returns a list.
+A mission of several formations is flown as one mission per formation (:meth:`Mission.split`):
+everything downstream (reference, controller, constraint check, results) sees one formation
+of three vehicles at a time.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ __all__ = [
     "ControllerConfig",
     "CriteriaConfig",
     "FormationConfig",
+    "FormationEntry",
     "Mission",
     "MissionInfo",
     "ReferenceConfig",
@@ -277,6 +281,21 @@ class RuntimeConfig(_Strict):
     min_battery_frac: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
     takeoff_altitude_m: Annotated[float, Field(gt=0.0, le=100.0)] | None = None  # default:
     # each quad's initial_position_m z (where the form-up starts)
+    # The vehicle link: our own MAVLink stack, or MAVSDK 4.x (Telemetry / Action / Offboard).
+    backend: Literal["mavlink", "mavsdk"] = "mavlink"
+    # With MAVSDK, how setpoints go out: SET_POSITION_TARGET_LOCAL_NED through MavlinkDirect
+    # (every field, acceleration included), or the Offboard plugin, which has no velocity +
+    # acceleration setpoint and so cannot carry the acceleration feed-forward.
+    mavsdk_setpoint_path: Literal["mavlink_direct", "offboard"] = "mavlink_direct"
+
+    @model_validator(mode="after")
+    def _feedforward_needs_direct_path(self) -> Self:
+        if self.mavsdk_setpoint_path == "offboard" and self.acceleration_feedforward:
+            raise ValueError(
+                'mavsdk_setpoint_path = "offboard" cannot send acceleration_feedforward = true '
+                "(MAVSDK's Offboard plugin has no velocity + acceleration setpoint): use "
+                'mavsdk_setpoint_path = "mavlink_direct" or acceleration_feedforward = false')
+        return self
 
 
 class SimulationConfig(_Strict):
@@ -293,10 +312,41 @@ class FormationConfig(_Strict):
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
 
 
+class FormationEntry(FormationConfig):
+    """One table of ``[[formations]]``: a named formation with its own robots (required),
+    reference, controller and, optionally, its own pass criteria (default: the mission's)."""
+
+    name: Name | None = None  # default: formation<k> (1-based); names the results
+    robots: tuple[Name, Name, Name]
+    criteria: CriteriaConfig | None = None
+    flight_criteria: CriteriaConfig | None = None
+
+
+# Up to 84 formations: the MAVLink sysid space (1..254) holds 3 x 84 vehicles.
+MAX_VEHICLES = 252
+
+
+def _check_zf(reference: ReferenceConfig, ground: tuple[bool, ...], where: str) -> None:
+    preset_gives_zf = reference.preset == "table1"
+    if not any(ground) and "zF" not in reference.variables and not preset_gives_zf:
+        raise ValueError(
+            f"{where}.reference.variables.zF: required when no vehicle is a rover "
+            "(with a rover it is computed from the ground constraint)"
+        )
+
+
 class Mission(_Strict):
+    # Dumps use the file's keys ([formation] / [[formations]]), so a dump validates again.
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True,
+                              serialize_by_alias=True)
+
     mission: MissionInfo
-    vehicles: Annotated[list[VehicleConfig], Field(min_length=3, max_length=3)]
-    formation: FormationConfig
+    vehicles: Annotated[list[VehicleConfig], Field(min_length=3, max_length=MAX_VEHICLES)]
+    # Exactly one of the two. Stored under other names so that `formation` (the single one)
+    # and `formations` (all of them) can be properties valid for both layouts.
+    single_formation: FormationConfig | None = Field(default=None, alias="formation")
+    formation_entries: Annotated[list[FormationEntry], Field(min_length=1, max_length=84)] | \
+        None = Field(default=None, alias="formations")  # fmt: skip
     criteria: CriteriaConfig = Field(default_factory=CriteriaConfig)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
@@ -314,11 +364,103 @@ class Mission(_Strict):
         return 1 + next(i for i, v in enumerate(self.vehicles) if v is vehicle)
 
     @model_validator(mode="after")
-    def _robots_name_vehicles(self) -> Self:
+    def _one_formation_layout(self) -> Self:
         names = [v.name for v in self.vehicles]
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"vehicles: duplicate name(s) {', '.join(duplicates)}")
+        entries = self.formation_entries
+        if (self.single_formation is None) == (entries is None):
+            raise ValueError("give exactly one of [formation] (one formation) and "
+                             "[[formations]] (several); " + (
+                                 "both are present" if entries else "neither is present"))
+        if entries is None:
+            if len(self.vehicles) != 3:
+                raise ValueError(f"vehicles: a mission with one [formation] has exactly 3 "
+                                 f"vehicles, got {len(self.vehicles)} (several formations: "
+                                 "use [[formations]], 3 vehicles each)")
+            return self
+        if len(self.vehicles) != 3 * len(entries):
+            raise ValueError(f"vehicles: {len(entries)} formations need {3 * len(entries)} "
+                             f"vehicles (3 each), got {len(self.vehicles)}")
+        used: dict[str, str] = {}
+        for k, entry in enumerate(entries):
+            where = f"formations[{k}]"
+            unknown = [r for r in entry.robots if r not in names]
+            if unknown:
+                raise ValueError(f"{where}.robots: unknown vehicle(s) {', '.join(unknown)} "
+                                 f"(vehicles are {', '.join(names)})")
+            for r in entry.robots:
+                if r in used:
+                    raise ValueError(f"{where}.robots: vehicle {r} is already in {used[r]}; "
+                                     "each vehicle flies in one formation only")
+                used[r] = where
+        labels = self.formation_names
+        repeated = sorted({n for n in labels if labels.count(n) > 1})
+        if repeated:
+            raise ValueError(f"formations: duplicate name(s) {', '.join(repeated)}")
+        return self
+
+    @property
+    def formation_names(self) -> list[str]:
+        """The name of each formation: the mission's name for a single [formation]."""
+        if self.formation_entries is None:
+            return [self.mission.name]
+        return [e.name or f"formation{k + 1}" for k, e in enumerate(self.formation_entries)]
+
+    @property
+    def formation(self) -> FormationConfig:
+        """The formation of a one-formation mission (see :meth:`split` for several)."""
+        if self.single_formation is not None:
+            return self.single_formation
+        entries = self.formation_entries or []
+        if len(entries) == 1:
+            return entries[0]
+        raise ValueError(f"mission {self.mission.name} has {len(entries)} formations: "
+                         "split() it into one mission per formation")
+
+    @property
+    def formations(self) -> list[FormationConfig]:
+        """All formations of the mission, in file order."""
+        if self.single_formation is not None:
+            return [self.single_formation]
+        return list(self.formation_entries or [])
+
+    def split(self) -> list[Mission]:
+        """One mission per formation: its three vehicles in R1, R2, R3 order with their sysids
+        made explicit (the numbering of this file), named after the formation, with the
+        formation's criteria where it has its own. A one-formation mission returns itself."""
+        if self.formation_entries is None:
+            return [self]
+        out: list[Mission] = []
+        by_name = {v.name: v for v in self.vehicles}
+        for entry, name in zip(self.formation_entries, self.formation_names, strict=True):
+            vehicles = [by_name[r].model_copy(update={"sysid": self.sysid_of(by_name[r])})
+                        for r in entry.robots]
+            formation = FormationConfig(robots=entry.robots, reference=entry.reference,
+                                        controller=entry.controller)
+            criteria = entry.criteria or self.criteria
+            flight = entry.flight_criteria or (self.flight_criteria if entry.criteria is None
+                                               else None)  # fmt: skip
+            out.append(Mission.model_validate({
+                "mission": self.mission.model_copy(update={"name": name}),
+                "vehicles": vehicles, "formation": formation, "criteria": criteria,
+                "safety": self.safety, "simulation": self.simulation, "runtime": self.runtime,
+                "flight_criteria": flight}))
+        return out
+
+    @model_validator(mode="after")
+    def _robots_name_vehicles(self) -> Self:
+        if self.formation_entries is not None:
+            by_name = {v.name: v for v in self.vehicles}
+            for k, entry in enumerate(self.formation_entries):
+                ground = tuple(by_name[r].ground for r in entry.robots)
+                if all(ground):
+                    raise ValueError(f"formations[{k}].robots: at least one vehicle must be a "
+                                     "quad")
+                _check_zf(entry.reference, ground, f"formations[{k}]")
+            return self
+        names = [v.name for v in self.vehicles]
         robots = self.formation.robots
         if robots is not None:
             unknown = [r for r in robots if r not in names]
@@ -331,13 +473,7 @@ class Mission(_Strict):
                 raise ValueError("formation.robots: each vehicle may appear only once")
         if all(v.ground for v in self.robot_vehicles()):
             raise ValueError("vehicles: at least one vehicle must be a quad")
-        reference = self.formation.reference
-        preset_gives_zf = reference.preset == "table1"
-        if not any(self.ground) and "zF" not in reference.variables and not preset_gives_zf:
-            raise ValueError(
-                "formation.reference.variables.zF: required when no vehicle is a rover "
-                "(with a rover it is computed from the ground constraint)"
-            )
+        _check_zf(self.formation.reference, self.ground, "formation")
         return self
 
     def robot_vehicles(self) -> tuple[VehicleConfig, VehicleConfig, VehicleConfig]:
@@ -352,11 +488,6 @@ class Mission(_Strict):
         """Which of R1, R2, R3 are ground vehicles."""
         r1, r2, r3 = self.robot_vehicles()
         return r1.ground, r2.ground, r3.ground
-
-    @property
-    def formations(self) -> list[FormationConfig]:
-        """All formations of the mission (one for now)."""
-        return [self.formation]
 
     @model_validator(mode="after")
     def _unique_sysids(self) -> Self:
