@@ -1,15 +1,19 @@
 """The GCS control loop's figures on loopback. Prints figures; asserts nothing.
 
 1. Latency, 3 vehicles: the built-in emulator (`nsf-sitl` subprocess, real time) runs Table 1's
-   three quads; the GCS control loop drives the Table 1 formation at 30 Hz over real UDP. Per
-   tick: "compute" = GCS processing from the tick's telemetry snapshot to the last setpoint
-   handed to the socket; "receive-to-send" = from the newest position received to that send
-   (it includes the wait for the tick: a fixed-rate loop samples the 50 Hz stream).
+   three quads; the GCS control loop drives the Table 1 formation at 30 Hz over real UDP, once
+   with data-aligned ticks (the default: a tick runs when the last of the three delivered a
+   fresh position, or at a deadline) and once on the fixed grid, for comparison. Per tick:
+   "compute" = GCS processing from the tick's telemetry snapshot to the last setpoint handed
+   to the socket; "receive-to-send" = from the newest position received to that send, i.e. the
+   latency the GCS adds (on the grid it includes the wait for the tick: a fixed-rate loop
+   samples the 50 Hz stream; data-aligned it includes the loop's wake-up on the arrival).
 2. Scale: the largest number of formations of three one GCS process drives at 30 Hz without a
-   missed cycle. Vehicles are a telemetry streamer subprocess (LOCAL_POSITION_NED at 50 Hz and
-   HEARTBEAT at 1 Hz per vehicle, all on one port, as many PX4 instances behind one udp://
-   port would); the emulator's 200 Hz physics for 90+ vehicles would not fit in real time on
-   this machine, and the GCS work does not depend on who sends the positions.
+   missed cycle, with data-aligned ticks. Vehicles are a telemetry streamer subprocess
+   (LOCAL_POSITION_NED at 50 Hz and HEARTBEAT at 1 Hz per vehicle, all on one port, as many
+   PX4 instances behind one udp:// port would); the emulator's 200 Hz physics for 90+
+   vehicles would not fit in real time on this machine, and the GCS work does not depend on
+   who sends the positions.
 
 Run: .venv/bin/python benchmarks/bench_gcs_loop.py [--quick]
 """
@@ -36,6 +40,7 @@ from nsf_gcs.runtime.control_loop import (
     FormationSlot,
     Phase,
     ReferenceTable,
+    TickAlignment,
     TickSample,
 )
 from nsf_gcs.runtime.supervisor import SafetyLimits, SafetySupervisor
@@ -73,7 +78,7 @@ def _limits() -> SafetyLimits:
                         geofence_min_m=(-1e4, -1e4, -1e3), geofence_max_m=(1e4, 1e4, 1e3))
 
 
-async def latency(seconds: float) -> None:
+async def latency(seconds: float, alignment: TickAlignment) -> None:
     mission = load_mission(MISSION)
     workdir = Path("/tmp") / f"bench_gcs_loop_{time.time_ns()}"
     async with run_emulator(mission.vehicles, workdir, speedup=1.0) as emulated:
@@ -92,16 +97,18 @@ async def latency(seconds: float) -> None:
                 age.append(s.age_ms + s.compute_ms)
 
             loop = ControlLoop(clock, [slot], SafetySupervisor(_limits()), rate_hz=RATE_HZ,
-                               on_sample=on_sample)  # fmt: skip
+                               on_sample=on_sample, alignment=alignment)  # fmt: skip
             stop = asyncio.Event()
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(loop.run(stop))
                 await asyncio.sleep(seconds)
                 stop.set()
-    print(f"latency, 3 vehicles (emulator, real time), {len(compute)} ticks at {RATE_HZ:g} Hz:")
+    print(f"latency, 3 vehicles (emulator, real time), {alignment.value}-aligned ticks, "
+          f"{len(compute)} ticks in {seconds:g} s at {RATE_HZ:g} Hz:")
     print(f"  GCS compute, snapshot -> setpoints sent: {_pct(compute)}")
     print(f"  newest position received -> setpoints sent: {_pct(age)}")
-    print(f"  missed cycles: {loop.stats.missed_cycles}")
+    print(f"  missed cycles: {loop.stats.missed_cycles}, ticks at the deadline: "
+          f"{loop.stats.deadline_ticks}")
 
 
 # --- telemetry streamer (a subprocess: `bench_gcs_loop.py --stream PORT N`) -----------------
@@ -156,6 +163,9 @@ async def scale_run(n_formations: int, seconds: float) -> tuple[int, float, floa
             if stale:
                 print(f"  ({stale} vehicles' positions were stale at the end)")
             ticks = np.asarray(loop.stats.compute_ms)
+            if loop.stats.deadline_ticks:
+                print(f"  ({loop.stats.deadline_ticks} of {loop.stats.ticks} ticks ran at the "
+                      "deadline)")  # fmt: skip
             return loop.stats.missed_cycles, float(np.percentile(ticks, 50)), float(
                 np.percentile(ticks, 99))
     finally:
@@ -164,7 +174,7 @@ async def scale_run(n_formations: int, seconds: float) -> tuple[int, float, floa
 
 
 async def scale(seconds: float, counts: list[int]) -> None:
-    print(f"scale: formations of three at {RATE_HZ:g} Hz, {seconds:g} s each "
+    print(f"scale: formations of three at {RATE_HZ:g} Hz, data-aligned, {seconds:g} s each "
           "(tick = all formations' snapshot, supervisor, controllers, setpoints):")
     best = 0
     for n in counts:
@@ -188,7 +198,8 @@ def main() -> None:
         stream(*args.stream)
         return
     seconds = 4.0 if args.quick else 10.0
-    asyncio.run(latency(seconds))
+    for alignment in (TickAlignment.DATA, TickAlignment.GRID):
+        asyncio.run(latency(seconds, alignment))
     # MAVLink sysids 1..254 (255 is the GCS): at most 84 formations of three on one network.
     asyncio.run(scale(seconds / 2, [10, 20, 30, 45, 60, 84]))
 

@@ -1,7 +1,28 @@
 """The GCS control loop: a fixed-rate tick over telemetry snapshots, driving many formations.
 
-Every tick (period 1 / rate_hz in clock seconds, on a fixed grid: a late wake-up skips the
-missed ticks and counts them, it never bursts):
+When a tick runs (period P = 1 / rate_hz in clock seconds; a late wake-up skips the missed
+ticks and counts them, it never bursts):
+
+* alignment "grid": at the grid times g_k = g_0 + k P. Positions arrive at their own rate
+  (50 Hz from PX4 and the emulator), so a tick uses data up to a period old: the GCS adds
+  P / 2 on average between the last position received and the setpoints sent.
+* alignment "data" (the default): tick k runs in the window [g_k - P/2, g_k + deadline] at the
+  moment every driven vehicle (of a formation that is not IDLE, link not lost) has delivered a
+  position newer than the one the previous tick used and received inside the window; the
+  arrival of the last one wakes the loop (a per-vehicle listener on `VehicleTelemetry`, no
+  polling), so the GCS adds only its processing time. If some vehicle has not delivered by the
+  deadline (default P/2), the tick runs then with what is there and the staleness rules apply
+  unchanged (a silent vehicle costs the others half a period, never a stall). With nothing to
+  wait for (every formation IDLE) the tick keeps to the grid time. All formations are aligned
+  together, in one tick: the supervisor is one decision over every vehicle (separation across
+  formations, "every vehicle holds" link policy), which per-formation ticks would split.
+  Timing uses the tick's actual time t: the controller's dt (and the feed-forward derivative,
+  the position-reference integration, the compensator) is t minus the previous tick's time,
+  and the reference is interpolated at the mission time k P + (t - g_k): the offset of up to
+  P/2 from the grid is ~1.7 cm of reference at 1 m/s, too much to ignore at a control gain of
+  a few 1/s. A missed cycle is a window that closed a full period before the loop got to it.
+
+Every tick:
 
 1. snapshot every driven vehicle's latest position and velocity and their ages;
 2. the safety supervisor decides (link loss, setpoint age, geofence, altitude, separation,
@@ -27,7 +48,9 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import enum
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -54,6 +77,7 @@ __all__ = [
     "Phase",
     "ReferenceTable",
     "SetpointKind",
+    "TickAlignment",
     "TickSample",
 ]
 
@@ -75,6 +99,11 @@ class SetpointKind(enum.Enum):
     VELOCITY = "velocity"
     POSITION_VELOCITY = "position_velocity"
     MANUAL = "manual"  # quads: GCS-side compensator -> MANUAL_CONTROL; rovers: velocity
+
+
+class TickAlignment(enum.Enum):
+    DATA = "data"  # tick when every driven vehicle delivered a fresh position (or a deadline)
+    GRID = "grid"  # tick at the fixed grid times
 
 
 class Compensator(Protocol):
@@ -109,6 +138,20 @@ class ReferenceTable:
     @property
     def steps(self) -> int:
         return self.q_ref.shape[0] - 1
+
+    def at(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """(q_ref (9,) at t_s, q_ref_dot (9,) at t_s + dt / 2), linearly interpolated between
+        the grid rows (angles are unwrapped, so the interpolation is valid) and clamped to the
+        table's span [0, steps dt]."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"reference time must be finite, got {t_s}")
+        f = min(max(t_s / self.dt_s, 0.0), float(self.steps))
+        i = min(int(f), self.steps - 1) if self.steps > 0 else 0
+        w = f - i
+        if w <= 0.0 or self.steps == 0:
+            return self.q_ref[i], self.q_ref_dot[i]
+        return ((1.0 - w) * self.q_ref[i] + w * self.q_ref[i + 1],
+                (1.0 - w) * self.q_ref_dot[i] + w * self.q_ref_dot[i + 1])  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,6 +270,9 @@ class LoopStats:
     missed_cycles: int = 0
     compute_ms: list[float] = field(default_factory=list)  # per tick, all formations
     max_compute_ms: float = 0.0
+    # Data alignment: ticks run at the deadline because some driven vehicle had not delivered
+    # a fresh position by then (a silent or slow vehicle; its staleness is the supervisor's).
+    deadline_ticks: int = 0
 
 
 class ControlLoop:
@@ -247,9 +293,21 @@ class ControlLoop:
         accel_filter_s: float = 0.1,
         max_accel_m_s2: float = 3.0,
         max_position_lead_m: float = 2.0,
+        alignment: TickAlignment | str = TickAlignment.DATA,
+        deadline_fraction: float = 0.5,
     ) -> None:
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
             raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
+        try:
+            self.alignment = TickAlignment(alignment)
+        except ValueError:
+            raise ValueError(f"tick alignment must be one of "
+                             f"{[a.value for a in TickAlignment]}, got {alignment!r}") from None
+        # At most P/2 so that the windows [g_k - P/2, g_k + deadline] never overlap.
+        if not (math.isfinite(deadline_fraction) and 0.0 < deadline_fraction <= 0.5):
+            raise ValueError(f"tick deadline_fraction must be in (0, 0.5] of the period, got "
+                             f"{deadline_fraction}")  # fmt: skip
+        self.deadline_fraction = float(deadline_fraction)
         names = [f.name for f in formations]
         if len(set(names)) != len(names):
             raise ValueError(f"formation names must be unique, got {names}")
@@ -283,6 +341,12 @@ class ControlLoop:
         # vehicle deliberately left alone, e.g. while its link was lost, is not a stall).
         self._driven = np.zeros(len(self._vehicles), dtype=bool)
         self.aborted = False
+        # Data alignment: the position_seq each vehicle had at the previous tick, the vehicles
+        # the current window still waits for, and the event their last arrival sets.
+        self._used_seq = [0] * len(self._vehicles)
+        self._pending: set[int] = set()
+        self._all_fresh = asyncio.Event()
+        self._last_tick_t: float | None = None
 
     # --- commands from the runner (synchronous: take effect at the next tick) ----------------
     def formup(self, slot: FormationSlot) -> None:
@@ -334,7 +398,13 @@ class ControlLoop:
 
     # --- the loop ----------------------------------------------------------------------------
     async def run(self, stop: asyncio.Event) -> None:
-        """Tick on the fixed grid until `stop` is set."""
+        """Tick (aligned as `self.alignment` says) until `stop` is set."""
+        if self.alignment is TickAlignment.GRID:
+            await self._run_grid(stop)
+        else:
+            await self._run_data_aligned(stop)
+
+    async def _run_grid(self, stop: asyncio.Event) -> None:
         clock, period = self.clock, self.period_s
         next_t = clock.now()
         while not stop.is_set():
@@ -347,9 +417,87 @@ class ControlLoop:
             self.tick(now, missed)
             next_t += period
 
-    def tick(self, now: float, missed: int = 0) -> None:
-        """One control period at clock time `now` (`missed` ticks were skipped before it)."""
+    async def _run_data_aligned(self, stop: asyncio.Event) -> None:
+        clock, period = self.clock, self.period_s
+        lead, deadline = period / 2.0, self.deadline_fraction * period
+        removers = [vh.telemetry.add_position_listener(functools.partial(self._on_position, i))
+                    for i, vh in enumerate(self._vehicles)]  # fmt: skip
+        try:
+            grid_t = clock.now()
+            while not stop.is_set():
+                await clock.sleep_until(grid_t - lead)
+                close_t = grid_t + deadline
+                if clock.now() <= close_t:
+                    if self._open_window(grid_t - lead):
+                        await self._wait_fresh(close_t)
+                    else:  # nothing driven, nothing to align to: keep to the grid
+                        await clock.sleep_until(grid_t)
+                now = clock.now()
+                missed = int((now - close_t) // period) if now > close_t else 0
+                if missed > 0:  # a window closed a period before we got here: skip, count
+                    self.stats.missed_cycles += missed
+                    grid_t += missed * period
+                self.tick(now, missed, grid_t=grid_t)
+                grid_t += period
+        finally:
+            self._pending = set()
+            for remove in removers:
+                remove()
+
+    def _open_window(self, open_t: float) -> bool:
+        """Note which driven vehicles have no fresh position yet (newer than the previous
+        tick's, received at or after `open_t`); False if no vehicle is driven."""
+        lost = self.supervisor.lost_sysids
+        pending: set[int] = set()
+        driven = False
+        for i, vehicle in enumerate(self._vehicles):
+            if self._slot_of_vehicle[i].phase is Phase.IDLE or vehicle.sysid in lost:
+                continue  # not waited for: it gets no setpoint from this data anyway
+            driven = True
+            tel = vehicle.telemetry
+            stamp = tel.received_at("position")
+            if tel.position_seq <= self._used_seq[i] or stamp is None or stamp < open_t:
+                pending.add(i)
+        self._pending = pending
+        return driven
+
+    def _on_position(self, index: int) -> None:
+        """Position listener of vehicle `index` (runs in the link's receive path)."""
+        pending = self._pending
+        if index in pending:
+            pending.discard(index)
+            if not pending:
+                self._all_fresh.set()
+
+    async def _wait_fresh(self, close_t: float) -> None:
+        """Until every pending vehicle delivered, or clock time `close_t` (the deadline)."""
+        clock = self.clock
+        while self._pending:
+            remaining = close_t - clock.now()
+            if remaining <= 0.0:
+                self.stats.deadline_ticks += 1
+                break
+            self._all_fresh.clear()
+            # A followed clock may stand still: wake at least every 0.5 ms real to re-check.
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(max(clock.real_duration(remaining), 5e-4)):
+                    await self._all_fresh.wait()
+        self._pending = set()
+
+    def tick(self, now: float, missed: int = 0, *, grid_t: float | None = None) -> None:
+        """One control period at clock time `now` (`missed` ticks were skipped before it).
+
+        grid_t None: grid semantics (dt = the nominal period times 1 + missed, reference at
+        the grid row). grid_t given (data alignment): dt = now - the previous tick's time, and
+        the reference is taken at the mission time shifted by now - grid_t."""
         t0 = time.perf_counter()
+        if grid_t is None:
+            offset, dt = 0.0, self.period_s * (1 + missed)
+        else:
+            last = self._last_tick_t
+            offset = now - grid_t
+            dt = now - last if last is not None and now > last else self.period_s * (1 + missed)
+        self._last_tick_t = now
         n = len(self._vehicles)
         x = np.zeros((n, 3))
         v = np.zeros((n, 3))
@@ -361,6 +509,7 @@ class ControlLoop:
             tel = vehicle.telemetry
             pos = tel.position
             stamp = tel.received_at("position")
+            self._used_seq[i] = tel.position_seq
             if pos is not None and stamp is not None:
                 x[i] = pos.position_enu
                 v[i] = pos.velocity_enu
@@ -395,7 +544,7 @@ class ControlLoop:
                         slot.hold_stale[i] = False
                 self._send_hold(slot, fresh)
                 continue
-            sample = self._step(slot, xs, now, missed)
+            sample = self._step(slot, xs, now, missed, dt, offset)
             if sample is not None and self.on_sample is not None:
                 sample.compute_ms = (time.perf_counter() - t0) * 1e3
                 sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
@@ -420,10 +569,11 @@ class ControlLoop:
                     self.aborted = True
             self.events.put(LoopEvent(f.kind.value, f.severity, name, f.sysids, now, f.message))
 
-    def _step(self, slot: FormationSlot, x: FloatArray, now: float,
-              missed: int) -> TickSample | None:  # fmt: skip
+    def _step(self, slot: FormationSlot, x: FloatArray, now: float, missed: int, dt: float,
+              offset: float) -> TickSample | None:  # fmt: skip
+        """One FORMUP / TRACK step; dt [s] since the previous tick, offset [s] of this tick
+        from its grid time (0 on the grid: the table row itself)."""
         table = slot.table
-        dt = self.period_s * (1 + missed)
         if slot.phase is Phase.FORMUP:
             q_ref = table.q_ref[0]
             out = slot.controller.step(x, q_ref, np.zeros(9), dt)
@@ -454,9 +604,13 @@ class ControlLoop:
                                           tuple(vh.sysid for vh in slot.vehicles), now,
                                           f"formation {slot.name}: reference completed"))
                 return None
-            q_ref = table.q_ref[kk]
-            out = slot.controller.step(x, q_ref, table.q_ref_dot[kk], dt)
-            t_mission = kk * table.dt_s
+            if offset == 0.0:
+                t_mission = kk * table.dt_s
+                q_ref, q_ref_dot = table.q_ref[kk], table.q_ref_dot[kk]
+            else:
+                t_mission = max(0.0, kk * table.dt_s + offset)
+                q_ref, q_ref_dot = table.at(t_mission)
+            out = slot.controller.step(x, q_ref, q_ref_dot, dt)
             slot.k = kk + 1 + missed
         self._send(slot, out.velocity, x, dt)
         slot.controller_steps += 1

@@ -3,11 +3,17 @@
 The control loop reads snapshots and must know how old each is: `age_s(field, now)` is
 infinite for a value never received. Updates are two dict stores per message (no copies), so
 90 vehicles streaming at 50 Hz cost nothing noticeable.
+
+Position arrivals are also counted (`position_seq`) and announced to listeners, so the control
+loop can compute the moment the last vehicle of a formation delivered a fresh position instead
+of polling. Both backends (our `VehicleProxy`, the MAVSDK backend) go through `update`, so both
+announce the same way.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from nsf_gcs.mavlink.decoders import (
     Attitude,
@@ -47,7 +53,8 @@ FIELDS = frozenset(_FIELD_OF_TYPE.values())
 class VehicleTelemetry:
     """Latest record per field ('position', 'attitude', 'heartbeat', ...) with arrival times."""
 
-    __slots__ = ("_flavour", "_flavour_key", "_latest", "_stamp", "link", "updates")
+    __slots__ = ("_flavour", "_flavour_key", "_latest", "_position_listeners", "_stamp", "link",
+                 "position_seq", "updates")  # fmt: skip
 
     def __init__(self, link: SysidStats | None = None) -> None:
         self._latest: dict[str, TelemetryRecord] = {}
@@ -56,6 +63,9 @@ class VehicleTelemetry:
         self._flavour_key: tuple[int, int] | None = None
         self.link = link if link is not None else SysidStats()
         self.updates = 0
+        self.position_seq = 0  # LocalPosition records stored so far (the newest is number seq)
+        # A tuple replaced on change, so a listener may remove itself while being called.
+        self._position_listeners: tuple[Callable[[], None], ...] = ()
 
     def update(self, record: TelemetryRecord, now: float) -> bool:
         """Store `record` as the latest of its field at clock time `now`; False if untracked."""
@@ -65,7 +75,23 @@ class VehicleTelemetry:
         self._latest[name] = record
         self._stamp[name] = now
         self.updates += 1
+        if name == "position":
+            self.position_seq += 1
+            for listener in self._position_listeners:
+                listener()
         return True
+
+    def add_position_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
+        """Call `listener()` after each position update (already stored, `position_seq` already
+        incremented); returns the function that removes it. Listeners run inside the link's
+        receive path: they must be quick and must not raise (e.g. set an asyncio.Event)."""
+        self._position_listeners = (*self._position_listeners, listener)
+
+        def remove() -> None:
+            self._position_listeners = tuple(
+                f for f in self._position_listeners if f is not listener)
+
+        return remove
 
     def age_s(self, field: str, now: float) -> float:
         """Age [clock s] of the latest value of `field`; inf if never received."""
