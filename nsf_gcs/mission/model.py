@@ -261,6 +261,10 @@ class RuntimeConfig(_Strict):
     # Send the derivative of the commanded velocities as acceleration feed-forward to quads:
     # without it the quad's velocity loop lags its command by ~0.5 s.
     acceleration_feedforward: bool = True
+    # data: each control tick runs when every driven vehicle delivered a fresh position (at most
+    # half a period after the grid time), so the GCS adds only its processing time to the
+    # position-to-setpoint latency; grid: ticks at fixed times (up to a period of extra latency).
+    tick_alignment: Literal["data", "grid"] = "data"
     # A vehicle's position older than this is never used: the link-loss policy applies.
     telemetry_timeout_s: Annotated[float, Field(gt=0.0, le=2.0)] = 0.25
     # hold: every vehicle holds and the mission resumes when the link is back (landing after
