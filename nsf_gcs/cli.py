@@ -1,6 +1,7 @@
 """``nsf-gcs`` command line: a thin layer over the mission package.
 
     nsf-gcs run MISSION.toml [MORE.toml ...] [--sitl] [--speedup K] [--out DIR]
+                [--backend mavlink|mavsdk]
     nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
 
@@ -68,6 +69,8 @@ def _parser() -> argparse.ArgumentParser:
     _simulation_options(demo)
     demo.add_argument("--speedup", type=float, default=4.0, metavar="K",
                       help="emulator speed-up (sim seconds per real second, default 4)")
+    demo.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
+                      help="vehicle link: our MAVLink stack (default) or MAVSDK")
     return parser
 
 
@@ -79,6 +82,9 @@ def _flight_options(parser: argparse.ArgumentParser, default_speedup: float) -> 
                              "emulator run at K)")
     parser.add_argument("--seed", type=int, default=0, help="emulator seed (noise, faults)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
+                        help="vehicle link: our MAVLink stack or MAVSDK (default: the "
+                             "mission's [runtime] backend, else mavlink)")
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
@@ -112,12 +118,17 @@ def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
     mission = load_mission(mission_path)
-    summary = run_offline(
-        mission, args.out, duration_s=args.duration, initial=args.initial, seed=args.seed,
-        plots=not args.no_plots,
-    )
-    _print_summary(summary, args.out)
-    return EXIT_OK if summary.passed else EXIT_FAILED_CRITERIA
+    parts = mission.split()  # several [[formations]]: each simulated alone, in out/<name>
+    passed = True
+    for part in parts:
+        out = args.out if len(parts) == 1 else args.out / part.mission.name
+        summary = run_offline(
+            part, out, duration_s=args.duration, initial=args.initial, seed=args.seed,
+            plots=not args.no_plots,
+        )
+        _print_summary(summary, out)
+        passed &= summary.passed
+    return EXIT_OK if passed else EXIT_FAILED_CRITERIA
 
 
 class _Display:
@@ -185,7 +196,8 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
     display = _Display()
     outcome = asyncio.run(fly(
         missions, out, sitl=args.sitl, speedup=args.speedup, seed=args.seed or 0, say=display.say,
-        progress=display.progress, plots=not args.no_plots, handle_signals=True))
+        progress=display.progress, plots=not args.no_plots, handle_signals=True,
+        backend=getattr(args, "backend", None)))
     display.say("done")
     if outcome.code == EXIT_BAD_CONFIG:
         print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)

@@ -1,5 +1,6 @@
-"""Wiring of a flight: (optionally) the emulator, the clock, the tlog, the vehicle links and the
-mission runner; writes ``summary.json``. What ``nsf-gcs run`` and ``nsf-gcs demo`` call.
+"""Wiring of a flight: (optionally) the emulator, the clock, the tlog, the vehicle backend (our
+MAVLink stack or MAVSDK, ``[runtime] backend``) and the mission runner; writes
+``summary.json``. What ``nsf-gcs run`` and ``nsf-gcs demo`` call.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ import contextlib
 import signal
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from nsf_gcs.mission.emulator import EmulatorError, run_emulator
 from nsf_gcs.mission.loader import ConfigError
@@ -19,6 +20,9 @@ from nsf_gcs.mission.runner import (
     FlightOutcome,
     MissionRunner,
     ProgressFn,
+    VehiclePlan,
+    check_formations_apart,
+    one_per_formation,
     open_tlog,
     plan_vehicles,
     write_summary,
@@ -29,9 +33,11 @@ from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.sim_clock import FollowedClock
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
-__all__ = ["fly"]
+__all__ = ["BACKENDS", "fly"]
 
 SourceCheck = Callable[[], str | None]  # why the vehicles' source (emulator) is gone, or None
+Backend = Literal["mavlink", "mavsdk"]
+BACKENDS: tuple[Backend, ...] = ("mavlink", "mavsdk")
 
 
 @contextlib.asynccontextmanager
@@ -42,15 +48,16 @@ async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool
     if not sitl:
         yield None, None
         return
-    vehicles = [v for m in missions for v in m.vehicles]
+    vehicles = [v for m in missions for v in m.vehicles]  # the files' order: sysid = index + 1
     if len(missions) > 1:
-        for m_index, m in enumerate(missions):
-            for j, v in enumerate(m.vehicles):
-                if v.sysid is None or v.sysid != 3 * m_index + j + 1:
+        index = 0
+        for m in missions:
+            for v in m.vehicles:
+                index += 1
+                if v.sysid is None or v.sysid != index:
                     raise ConfigError(
                         f"--sitl with several missions numbers the vehicles 1..n across the "
-                        f"files: give {m.mission.name} vehicle {v.name} sysid = "
-                        f"{3 * m_index + j + 1}")  # fmt: skip
+                        f"files: give {m.mission.name} vehicle {v.name} sysid = {index}")
     async with run_emulator(vehicles, out_dir, speedup=speedup, seed=seed,
                             faults=faults) as emulated:  # fmt: skip
         yield {e.sysid: e.gcs_url for e in emulated}, emulated.exit_reason
@@ -68,20 +75,25 @@ async def fly(
     progress: ProgressFn | None = None,
     plots: bool = True,
     handle_signals: bool = False,
+    backend: Backend | None = None,
 ) -> FlightOutcome:
-    """Fly `missions` (one formation each) and write the results in `out_dir`.
+    """Fly `missions` (each of one or several formations) and write the results in `out_dir`.
 
-    Config problems and infeasible references give exit code 2 before anything starts (no
-    emulator, no link). With `sitl` the built-in emulator runs the missions' vehicles as a
-    subprocess at `speedup`; otherwise the vehicles are reached at their configured URLs
-    (and a `speedup` other than 1 means an external emulator at that speed-up).
+    Config problems and infeasible references (robots of two formations too close included)
+    give exit code 2 before anything starts (no emulator, no link). With `sitl` the built-in
+    emulator runs the missions' vehicles as a subprocess at `speedup`; otherwise the vehicles
+    are reached at their configured URLs (and a `speedup` other than 1 means an external
+    emulator at that speed-up). `backend` overrides the first mission's ``[runtime] backend``
+    (the loop's settings all come from the first mission).
     """
     if not missions:
         raise ConfigError("no mission given")
+    chosen = backend or missions[0].runtime.backend
     try:
-        plan_vehicles(missions)  # sysid conflicts
-        for m in missions:
-            prepare_mission(m)  # the whole-horizon check before anything starts
+        if chosen not in BACKENDS:
+            raise ConfigError(f"backend {chosen!r} unknown; allowed: {', '.join(BACKENDS)}")
+        plan_vehicles(missions)  # sysid conflicts, formation names
+        check_formations_apart([prepare_mission(m) for m in one_per_formation(missions)])
     except ConfigError as exc:
         return FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
     except ValueError as exc:  # ReferenceDefinitionError, InfeasibleReference
@@ -90,8 +102,9 @@ async def fly(
     try:
         async with _maybe_emulator(missions, out_dir, sitl, speedup, seed,
                                    faults) as (urls, source_check):  # fmt: skip
-            outcome = await _fly_on_links(missions, out_dir, urls, speedup, follow=sitl or
-                                          speedup != 1.0, own_emulator=sitl, say=say,
+            outcome = await _fly_on_links(missions, out_dir, urls, speedup, chosen,
+                                          follow=sitl or speedup != 1.0, own_emulator=sitl,
+                                          say=say,
                                           source_check=source_check, progress=progress,
                                           plots=plots, handle_signals=handle_signals)  # fmt: skip
     except ConfigError as exc:
@@ -103,34 +116,58 @@ async def fly(
     return outcome
 
 
+@contextlib.asynccontextmanager
+async def _open_backend(backend: Backend, missions: Sequence[Mission], plans: list[VehiclePlan],
+                        clock: Clock, tlog: Any, own_emulator: bool,
+                        ) -> AsyncIterator[dict[int, VehicleBackend]]:
+    """The vehicles on `backend`, with a FollowedClock fed from the followed vehicles' stamps:
+    every vehicle of the built-in emulator (one sim time), or only the first of an external
+    one (it may be several processes with different boot times)."""
+    rt = missions[0].runtime
+    endpoints = [VehicleEndpoint(p.url, p.sysid) for p in plans]
+    followed = [p.sysid for p in plans] if own_emulator else [plans[0].sysid]
+    if backend == "mavlink":
+        async with open_vehicles(endpoints, clock=clock, tlog=tlog,
+                                 command_timeout_s=rt.command_timeout_s,
+                                 command_retries=rt.command_retries) as proxies:  # fmt: skip
+            if isinstance(clock, FollowedClock):
+                handler = clock.follow(*followed)
+                for sysid in followed:
+                    proxies[sysid].link.subscribe(sysid, handler)
+            yield dict(proxies)
+        return
+    # MAVSDK (imported here: it loads the native library). It has no frame hook: the tlog
+    # stays empty, and the clock follows the ATTITUDE stamps MAVSDK exposes. Its Offboard
+    # re-sending is stopped after the supervisor's setpoint age limit.
+    from nsf_gcs.runtime.mavsdk_backend import open_mavsdk_vehicles
+
+    async with open_mavsdk_vehicles(
+            endpoints, clock=clock, setpoint_path=rt.mavsdk_setpoint_path,
+            setpoint_timeout_s=missions[0].safety.setpoint_max_age_s) as mavsdk:  # fmt: skip
+        if isinstance(clock, FollowedClock):
+            clock.follow(*followed)  # registers the sources; the stamps come from MAVSDK
+            for sysid in followed:
+                mavsdk[sysid].observe_boot_time(clock.observe_stamp)
+        yield dict(mavsdk)
+
+
 async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[int, str] | None,
-                        speedup: float, *, follow: bool, own_emulator: bool,
+                        speedup: float, backend: Backend, *, follow: bool, own_emulator: bool,
                         say: Callable[[str], None] | None, source_check: SourceCheck | None,
                         progress: ProgressFn | None, plots: bool,
                         handle_signals: bool) -> FlightOutcome:  # fmt: skip
     plans = plan_vehicles(missions, urls)
-    rt = missions[0].runtime
     clock: Clock = FollowedClock(speedup) if follow else ScaledClock(speedup)
-    endpoints = [VehicleEndpoint(p.url, p.sysid) for p in plans]
     with open_tlog(out_dir) as tlog:
         try:
-            async with open_vehicles(endpoints, clock=clock, tlog=tlog,
-                                     command_timeout_s=rt.command_timeout_s,
-                                     command_retries=rt.command_retries) as proxies:  # fmt: skip
-                if isinstance(clock, FollowedClock):
-                    # The built-in emulator: all its vehicles share its sim time. An external
-                    # one may be several processes: follow the first vehicle only.
-                    followed = [p.sysid for p in plans] if own_emulator else [plans[0].sysid]
-                    handler = clock.follow(*followed)
-                    for sysid in followed:
-                        proxies[sysid].link.subscribe(sysid, handler)
-                vehicles: dict[int, VehicleBackend] = dict(proxies)
+            async with _open_backend(backend, missions, plans, clock, tlog,
+                                     own_emulator) as vehicles:  # fmt: skip
                 runner = MissionRunner(missions, plans, vehicles, clock, out_dir, say=say,
                                        progress=progress, plots=plots,
                                        source_check=source_check)  # fmt: skip
                 with _signals(runner, handle_signals):
                     outcome = await runner.fly()
-        except OSError as exc:
+        except OSError as exc:  # ConnectionError of MAVSDK included
             return FlightOutcome(ExitCode.VEHICLE_FAILURE, f"cannot open the links: {exc}")
         # Closed transports release their sockets on the next loop iteration: let them, so
         # the ports are free when this returns.

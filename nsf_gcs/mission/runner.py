@@ -8,8 +8,10 @@ infeasible reference (nothing armed), 3 link or vehicle failure, 4 interrupted (
 
 Results go to the output directory as the flight goes: ``flight.tlog`` (every frame, both
 directions), ``timeseries.csv`` (flushed every 0.5 s), and at the end ``summary.json`` and the
-paper-style plots. The vehicles are reached through `open_vehicles` (our MAVLink stack); the
-loop and this runner only use the `VehicleBackend` protocol, the seam for another backend.
+paper-style plots. The vehicles are reached through `open_vehicles` (our MAVLink stack) or
+`open_mavsdk_vehicles` (MAVSDK); the loop and this runner only use the `VehicleBackend`
+protocol. A mission file of several ``[[formations]]`` is flown as one mission per formation
+(`Mission.split`); `plan_vehicles` and `MissionRunner` split what they are given.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from nsf_gcs.mission.flight_results import FlightRecorder, FormationInfo, percen
 from nsf_gcs.mission.loader import ConfigError
 from nsf_gcs.mission.model import Mission, VehicleConfig
 from nsf_gcs.mission.results import summarize
-from nsf_gcs.mission.setup import build_controller, prepare_mission, robot_names
+from nsf_gcs.mission.setup import PreparedMission, build_controller, prepare_mission, robot_names
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
 from nsf_gcs.runtime.control_loop import (
@@ -47,7 +49,8 @@ from nsf_gcs.runtime.control_loop import (
 from nsf_gcs.runtime.supervisor import SafetyLimits, SafetySupervisor, Severity
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
-__all__ = ["ExitCode", "FlightOutcome", "MissionAborted", "MissionRunner", "VehiclePlan",
+__all__ = ["ExitCode", "FlightOutcome", "FormationsTooClose", "MissionAborted", "MissionRunner",
+           "VehiclePlan", "check_formations_apart", "one_per_formation",
            "plan_vehicles"]  # fmt: skip
 
 log = logging.getLogger(__name__)
@@ -74,6 +77,59 @@ class _Interrupted(Exception):
     pass
 
 
+def one_per_formation(missions: Sequence[Mission]) -> list[Mission]:
+    """`missions` with each multi-formation mission split into one mission per formation
+    (in file order); raises ConfigError when two formations of the flight share a name (the
+    results are named after them)."""
+    flat = [part for m in missions for part in m.split()]
+    names = [m.mission.name for m in flat]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ConfigError(f"formation name(s) {', '.join(repeated)} used more than once in "
+                          "this flight; give each mission / formation a distinct name")
+    return flat
+
+
+class FormationsTooClose(ValueError):
+    """Two formations' references bring robots of different formations too close."""
+
+
+def check_formations_apart(prepared: Sequence[PreparedMission]) -> None:
+    """Refuse references that bring robots of two different formations closer than the larger
+    of their missions' `safety.min_separation_m` at some time of the flight.
+
+    Each reference is sampled every `safety.check_step_s` (the smallest of the missions) over
+    the longest duration; a shorter mission's robots are taken at its last reference point
+    afterwards. Only pairs whose swept bounding boxes come within the distance are compared,
+    so far-apart formations cost one box test. The form-up transit is not checked.
+    Raises FormationsTooClose naming the two robots, their formations and the first time.
+    """
+    if len(prepared) < 2:
+        return
+    step = min(p.mission.safety.check_step_s for p in prepared)
+    horizon = max(p.duration_s for p in prepared)
+    times = np.arange(0.0, horizon + 0.5 * step, step)
+    tracks = [p.reference.positions(np.minimum(times, p.duration_s)) for p in prepared]  # (N,3,3)
+    boxes = [(x.reshape(-1, 3).min(axis=0), x.reshape(-1, 3).max(axis=0)) for x in tracks]
+    for a in range(len(prepared)):
+        for b in range(a + 1, len(prepared)):
+            limit = max(prepared[a].mission.safety.min_separation_m,
+                        prepared[b].mission.safety.min_separation_m)
+            (lo_a, hi_a), (lo_b, hi_b) = boxes[a], boxes[b]
+            if np.any(lo_a - limit > hi_b) or np.any(lo_b - limit > hi_a):
+                continue
+            # (N, 3 robots of a, 3 robots of b)
+            gap = np.linalg.norm(tracks[a][:, :, None, :] - tracks[b][:, None, :, :], axis=-1)
+            close = np.argwhere(gap < limit)
+            if close.size:
+                k, i, j = (int(v) for v in close[0])
+                ma, mb = prepared[a].mission, prepared[b].mission
+                raise FormationsTooClose(
+                    f"formations {ma.mission.name} and {mb.mission.name}: "
+                    f"{robot_names(ma)[i]} and {robot_names(mb)[j]} {gap[k, i, j]:.2f} m apart "
+                    f"at t = {times[k]:.2f} s (safety.min_separation_m = {limit:g})")
+
+
 @dataclass(frozen=True)
 class VehiclePlan:
     """One vehicle of the flight: which mission (formation) and robot it is, and how to reach
@@ -88,9 +144,10 @@ class VehiclePlan:
 def plan_vehicles(missions: Sequence[Mission],
                   urls: dict[int, str] | None = None) -> list[VehiclePlan]:  # fmt: skip
     """Every vehicle of `missions` with its sysid and URL (`urls` by sysid overrides the files;
-    the default URL of sysid s is udpin://127.0.0.1:(14539 + s), PX4 SITL's API port)."""
+    the default URL of sysid s is udpin://127.0.0.1:(14539 + s), PX4 SITL's API port).
+    `mission_index` is that of `one_per_formation(missions)`."""
     plans: list[VehiclePlan] = []
-    for m_index, mission in enumerate(missions):
+    for m_index, mission in enumerate(one_per_formation(missions)):
         for vehicle in mission.vehicles:
             sysid = mission.sysid_of(vehicle)
             default = f"udpin://127.0.0.1:{14539 + sysid}"
@@ -115,7 +172,8 @@ ProgressFn = Callable[[str, float, dict[str, float]], None]  # phase, mission cl
 
 
 class MissionRunner:
-    """Flies `missions` (one formation each) on `vehicles` {sysid: backend}; see the module."""
+    """Flies `missions` on `vehicles` {sysid: backend}; see the module. Missions of several
+    formations are split (`one_per_formation`), as `plan_vehicles` does for `plans`."""
 
     def __init__(
         self,
@@ -130,7 +188,7 @@ class MissionRunner:
         plots: bool = True,
         source_check: Callable[[], str | None] | None = None,
     ) -> None:
-        self.missions = list(missions)
+        self.missions = one_per_formation(missions)
         # Says why the vehicles' source (the built-in emulator) is gone; None while it runs.
         self.source_check = source_check or (lambda: None)
         self.plans = list(plans)
@@ -656,7 +714,11 @@ class MissionRunner:
         }  # fmt: skip
         if len(per_formation) == 1:
             return per_formation[0] | flight
-        return {"formations": per_formation} | flight
+        # Several formations: the full entries in flight order, and the verdicts by name.
+        return {"formations": per_formation, "passed": passed_all,
+                "by_formation": {e["mission"]: {k: e.get(k) for k in (
+                    "passed", "samples", "formup_time_s", "rms_error")} for e in per_formation},
+                } | flight  # fmt: skip
 
 
 async def _bounded(aw: Awaitable[Any], real_timeout_s: float) -> None:
