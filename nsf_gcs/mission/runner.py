@@ -307,6 +307,7 @@ class MissionRunner:
                 p.sysid: p.config.max_speed_m_s for p in self.plans},
             compensators=self._compensators(), on_sample=self._sampler(recorder),
             acceleration_feedforward=rt.acceleration_feedforward,
+            alignment=rt.tick_alignment,
         )  # fmt: skip
         self.loop = loop
         stop_loop = asyncio.Event()
