@@ -218,8 +218,8 @@ class VehicleEndpoint:
         ctx, out, flat = self._ctx, self._out, self._flat
         frames: list[bytes] = []
         for msg_id in due:
-            fields = FLAT_FIELDS.get(msg_id) if flat is not None else None
-            if fields is not None and flat is not None:
+            fields = FLAT_FIELDS.get(msg_id)
+            if flat is not None and fields is not None:
                 frames.append(flat.frame(msg_id, fields(snap, ctx), out.seq, self.sysid,
                                          COMPID_AUTOPILOT))
             else:
