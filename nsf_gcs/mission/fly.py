@@ -33,7 +33,7 @@ from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.sim_clock import FollowedClock
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
-__all__ = ["BACKENDS", "fly"]
+__all__ = ["BACKENDS", "Backend", "fly"]
 
 SourceCheck = Callable[[], str | None]  # why the vehicles' source (emulator) is gone, or None
 Backend = Literal["mavlink", "mavsdk"]

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode
+from nsf_gcs.mission.fly import Backend
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
 from nsf_gcs.runtime.clock import ScaledClock
@@ -18,6 +19,8 @@ from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
 SPEEDUP = 4.0  # fast enough for the suite, slow enough for a loaded 2-core machine
+# The vehicle backends the in-the-loop tests run on ([runtime] backend / fly(backend=...)).
+BACKENDS: tuple[Backend, ...] = ("mavlink", "mavsdk")
 
 
 def mission_text(name: str, *replacements: tuple[str, str], append: str = "") -> str:
@@ -59,5 +62,6 @@ async def observe(urls: Sequence[tuple[str, int]], seconds: float) -> dict[int, 
     return out
 
 
-__all__ = ["MISSIONS", "SPEEDUP", "ModeIntent", "mission_text", "observe", "read_timeseries",
+__all__ = ["BACKENDS", "MISSIONS", "SPEEDUP", "ModeIntent", "mission_text", "observe",
+           "read_timeseries",
            "write_mission"]

@@ -1,6 +1,6 @@
 """The GCS process is killed (SIGKILL) mid-flight: every vehicle falls back to hold within the
 offboard-loss time (COM_OF_LOSS_T = 1 s) instead of following its last setpoint. The emulator
-is started by the test, so it outlives the killed `nsf-gcs run`."""
+is started by the test, so it outlives the killed `nsf-gcs run`. On both vehicle backends."""
 
 from __future__ import annotations
 
@@ -10,7 +10,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from gcs_helpers import MISSIONS, SPEEDUP, ModeIntent, mission_text, observe, read_timeseries
+from gcs_helpers import (
+    BACKENDS,
+    MISSIONS,
+    SPEEDUP,
+    ModeIntent,
+    mission_text,
+    observe,
+    read_timeseries,
+)
 
 from nsf_gcs.mission.emulator import run_emulator
 from nsf_gcs.mission.loader import load_mission
@@ -33,7 +41,8 @@ async def _wait_for_line(stream: asyncio.StreamReader, needle: str, timeout_s: f
                 return lines
 
 
-async def test_killed_gcs_leaves_vehicles_holding(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", BACKENDS)
+async def test_killed_gcs_leaves_vehicles_holding(tmp_path: Path, backend: str) -> None:
     base = load_mission(MISSIONS / "table1_3uav.toml")
     async with run_emulator(base.vehicles, tmp_path / "emu", speedup=SPEEDUP) as emulated:
         text = mission_text("table1_3uav", *(
@@ -44,7 +53,7 @@ async def test_killed_gcs_leaves_vehicles_holding(tmp_path: Path) -> None:
         out = tmp_path / "out"
         gcs = await asyncio.create_subprocess_exec(
             sys.executable, "-m", "nsf_gcs.cli", "run", str(mission_file), "--speedup",
-            str(SPEEDUP), "--out", str(out), "--no-plots",
+            str(SPEEDUP), "--out", str(out), "--no-plots", "--backend", backend,
             stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT)
         try:
             assert gcs.stdout is not None
@@ -67,4 +76,5 @@ async def test_killed_gcs_leaves_vehicles_holding(tmp_path: Path) -> None:
         # A killed GCS loses at most about a second of its CSV: rows of the tracking are there.
         columns, table = read_timeseries(out / "timeseries.csv")
         assert table.shape[0] >= 30 and columns[0] == "t"
-        assert (out / "flight.tlog").stat().st_size > 10_000
+        if backend == "mavlink":  # MAVSDK records no frames in the tlog
+            assert (out / "flight.tlog").stat().st_size > 10_000

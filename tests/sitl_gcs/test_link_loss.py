@@ -1,6 +1,8 @@
 """A vehicle's link drops for 2 s mid-mission (the emulator's outage window, both directions):
 detected within 0.5 s, every vehicle holds (the lost one gets nothing, the others position
-holds), then the mission resumes (policy "hold") or everything lands (policy "land")."""
+holds), then the mission resumes (policy "hold") or everything lands (policy "land"). The
+hold-and-resume runs on both vehicle backends (the tlog check on our MAVLink stack only: MAVSDK
+records no frames)."""
 
 from __future__ import annotations
 
@@ -8,11 +10,11 @@ import json
 from pathlib import Path
 
 import pytest
-from gcs_helpers import SPEEDUP, mission_text, write_mission
+from gcs_helpers import BACKENDS, SPEEDUP, mission_text, write_mission
 from pymavlink import mavutil
 
 from nsf_gcs.mavlink.messages import decode_type_mask
-from nsf_gcs.mission.fly import fly
+from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.runner import ExitCode
 
 pytestmark = pytest.mark.timeout(180)
@@ -27,11 +29,12 @@ def _events(summary: dict, kind: str) -> list[dict]:
     return [e for e in summary["events"] if e.get("event") == kind]
 
 
-async def test_link_drop_holds_then_resumes(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", BACKENDS)
+async def test_link_drop_holds_then_resumes(tmp_path: Path, backend: Backend) -> None:
     mission = write_mission(tmp_path, mission_text("table1_3uav"))
     notes: list[str] = []
     outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        faults=FAULTS, say=notes.append)
+                        faults=FAULTS, say=notes.append, backend=backend)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     lost = _events(summary, "link_lost")
     assert [e["message"].split(":")[0] for e in lost] == ["vehicle 2"], notes
@@ -48,7 +51,8 @@ async def test_link_drop_holds_then_resumes(tmp_path: Path) -> None:
     assert summary["exit_reason"].startswith("mission completed")
     assert outcome.code in (ExitCode.OK, ExitCode.CRITERIA)
     assert notes[-1] == "landed and disarmed"
-    _check_hold_setpoints(tmp_path / "out" / "flight.tlog", lost[0]["t_clock"])
+    if backend == "mavlink":
+        _check_hold_setpoints(tmp_path / "out" / "flight.tlog", lost[0]["t_clock"])
 
 
 def _check_hold_setpoints(tlog: Path, t_lost: float) -> None:
