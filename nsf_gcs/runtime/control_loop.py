@@ -18,9 +18,11 @@ ticks and counts them, it never bursts):
   formations, "every vehicle holds" link policy), which per-formation ticks would split.
   Timing uses the tick's actual time t: the controller's dt (and the feed-forward derivative,
   the position-reference integration, the compensator) is t minus the previous tick's time,
-  and the reference is interpolated at the mission time k P + (t - g_k): the offset of up to
-  P/2 from the grid is ~1.7 cm of reference at 1 m/s, too much to ignore at a control gain of
-  a few 1/s. A missed cycle is a window that closed a full period before the loop got to it.
+  and the reference is interpolated at the mission time k P + (t - g_k) - (t_s - g_s), where
+  s is the tick tracking started (or resumed) at, so that it starts at its row exactly and
+  then follows real time: the offset of up to P/2 from the grid is ~1.7 cm of reference at
+  1 m/s, too much to ignore at a control gain of a few 1/s. A missed cycle is a window that
+  closed a full period before the loop got to it.
 
 Every tick:
 
@@ -244,6 +246,9 @@ class FormationSlot:
         self.settle_s = settle_s
         self.phase = Phase.IDLE
         self.k = 0  # grid index of the reference during TRACK
+        # Data alignment: the tick's offset from its grid time when tracking (re)started, so
+        # the reference starts (and resumes) exactly at its row k and then follows real time.
+        self.track_offset: float | None = None
         self.hold_points: FloatArray = np.zeros((3, 3))
         self.hold_reason = ""
         self.hold_stale = [False, False, False]  # no fresh position since the hold began
@@ -382,6 +387,7 @@ class ControlLoop:
         slot.controller.reset(self._positions(slot))
         slot.phase = phase
         slot._formup_ok_since = None
+        slot.track_offset = None
 
     def stop(self, slot: FormationSlot) -> None:
         """Send nothing more to this formation (e.g. once landing was commanded)."""
@@ -587,6 +593,7 @@ class ControlLoop:
                 self._send(slot, out.velocity, x, dt)
                 slot.phase = Phase.TRACK
                 slot.k = 0
+                slot.track_offset = None
                 slot.controller.reset(x)
                 slot.prev_velocity = None
                 slot.position_ref = None
@@ -604,11 +611,14 @@ class ControlLoop:
                                           tuple(vh.sysid for vh in slot.vehicles), now,
                                           f"formation {slot.name}: reference completed"))
                 return None
-            if offset == 0.0:
+            if slot.track_offset is None:
+                slot.track_offset = offset
+            shift = offset - slot.track_offset  # of this tick from the grid, since the start
+            if shift == 0.0:  # on the grid: the row itself (always so with grid alignment)
                 t_mission = kk * table.dt_s
                 q_ref, q_ref_dot = table.q_ref[kk], table.q_ref_dot[kk]
             else:
-                t_mission = max(0.0, kk * table.dt_s + offset)
+                t_mission = max(0.0, kk * table.dt_s + shift)
                 q_ref, q_ref_dot = table.at(t_mission)
             out = slot.controller.step(x, q_ref, q_ref_dot, dt)
             slot.k = kk + 1 + missed

@@ -105,9 +105,10 @@ async def test_last_arrival_triggers_the_tick_and_a_silent_vehicle_only_costs_th
         first = min(used, key=lambda s: s.t_clock)
         assert 0.0 <= first.t_clock - t_sent < 0.2 * PERIOD + 0.1, (t_sent, first.t_clock)
     # The reference runs on the ticks' actual times (not in whole periods).
-    t_clock = np.array([s.t_clock for s in samples[1:]])
-    t_mission = np.array([s.t_mission for s in samples[1:]])
-    assert np.allclose(t_mission - t_mission[0], t_clock - t_clock[0], atol=1e-9)
+    t_clock = np.array([s.t_clock for s in samples])
+    t_mission = np.array([s.t_mission for s in samples])
+    assert t_mission[0] == 0.0  # tracking starts at the reference's start
+    assert np.allclose(t_mission, t_clock - t_clock[0], atol=1e-9)
     assert not np.allclose(np.diff(t_clock) % PERIOD, 0.0, atol=1e-3)
 
 
