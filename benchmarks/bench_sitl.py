@@ -20,7 +20,9 @@ sends (~10-20 us on a small VM) and shows that cost.
 "Keeps its physics rate" = over a 3 s (wall) window after 1 s of warm-up, the physics
 advanced at least 98 % of K * 200 steps per wall second and ended the window less than 50 ms
 (wall) behind the clock. The run stops a ladder at the first failure. The figures depend on
-what else the machine runs: run it on a quiet machine, more than once.
+what else the machine runs: run it on a quiet machine, more than once. Each line also shows the
+emulator process's CPU time per second of sim time over the window, which depends less on
+the machine's other load than the pass/fail ladder does.
 Usage: .venv/bin/python benchmarks/bench_sitl.py [--quick] [--flying] [--waking-client]
 """
 
@@ -166,7 +168,9 @@ async def measure(n_quads: int, n_rovers: int, speedup: float, setpoint_hz: floa
             sp0 = sum(ep.counters.setpoints for ep in sim.endpoints)
             busy0 = sim.stats.busy_wall_s
             wall0 = time.monotonic()
+            cpu0 = time.process_time()
             await asyncio.sleep(WINDOW_S)
+            cpu = time.process_time() - cpu0
             wall = time.monotonic() - wall0
             steps = sim.stats.steps - steps0
             sim_dt = sim.sim_time() - t0
@@ -182,6 +186,7 @@ async def measure(n_quads: int, n_rovers: int, speedup: float, setpoint_hz: floa
                 "setpoint_fraction": (setpoints / (setpoint_hz * n * sim_dt)
                                       if setpoint_hz > 0 and sim_dt > 0 else math.nan),
                 "lag_end_wall_ms": lag_end_wall_s * 1000.0,
+                "cpu_ms_per_sim_s": cpu * 1000.0 / sim_dt if sim_dt > 0 else math.nan,
                 "flying": float(flying) if fly else math.nan,
             }
         finally:
@@ -201,7 +206,8 @@ def fmt(k: str, r: dict[str, float]) -> str:
         sp_text += f", flying OFFBOARD {int(r['flying'])}"
     return (f"  {k}: physics rate {r['rate_fraction']:6.1%} of target, "
             f"lag at end {r['lag_end_wall_ms']:6.1f} ms, loop busy {r['busy_fraction']:5.1%}, "
-            f"behind ticks {int(r['behind_ticks'])}{sp_text}")
+            f"behind ticks {int(r['behind_ticks'])}, "
+            f"CPU {r['cpu_ms_per_sim_s']:5.1f} ms per sim s{sp_text}")
 
 
 def passed(r: dict[str, float]) -> bool:
