@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 import random
 import socket
 from collections.abc import AsyncIterator, Callable, Mapping
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -25,9 +23,6 @@ import pytest
 from nsf_gcs.mavlink.decoders import LandedState
 from nsf_gcs.mavlink.messages import SetpointError
 from nsf_gcs.mavlink.modes import ModeIntent, ModeNotAvailable, VehicleClass
-from nsf_gcs.mission.emulator import run_emulator
-from nsf_gcs.mission.loader import load_mission
-from nsf_gcs.mission.runner import ExitCode, MissionRunner, plan_vehicles
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.commands import (
@@ -41,7 +36,6 @@ from nsf_gcs.runtime.mavsdk_backend import (
     mavsdk_url,
     open_mavsdk_vehicles,
 )
-from nsf_gcs.runtime.sim_clock import FollowedClock
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError, open_vehicles
 from sitl.config import validate_vehicle_set
@@ -54,7 +48,6 @@ HOST = "127.0.0.1"
 STARTS = [(0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (0.0, -4.0, 0.0)]  # ENU [m]
 YAWS = [0.0, 0.5, math.pi / 2]  # ENU [rad]
 SETPOINT_HZ = 30.0
-MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
 Backends = Mapping[int, VehicleBackend]
 
 
@@ -496,31 +489,5 @@ async def test_proxy_and_mavsdk_backends_report_the_same_flight() -> None:
     assert mav["rover_velocity"] == pytest.approx(proxy["rover_velocity"], abs=0.15)
 
 
-# --- a whole mission through the MAVSDK backend ----------------------------------------------
-
-
-async def test_the_paper_mission_flies_within_criteria_through_mavsdk(tmp_path: Path) -> None:
-    """Table 2 (two quads and a rover) flown by the mission runner on MavsdkVehicle: the same
-    runner, control loop and pass criteria as with the pymavlink proxy (tests/sitl_gcs)."""
-    mission = load_mission(MISSIONS / "table2_2uav_1ugv.toml")
-    notes: list[str] = []
-    async with run_emulator(mission.vehicles, tmp_path, speedup=SPEEDUP, seed=3) as emulated:
-        plans = plan_vehicles([mission], {e.sysid: e.gcs_url for e in emulated})
-        clock = FollowedClock(SPEEDUP)
-        eps = [VehicleEndpoint(p.url, p.sysid) for p in plans]
-        # The loop sends velocity + acceleration feed-forward: the exact-mask path.
-        async with open_mavsdk_vehicles(eps, clock=clock,
-                                        setpoint_path=SetpointPath.MAVLINK_DIRECT) as vehicles:
-            vehicles[plans[0].sysid].observe_boot_time(clock.observe_stamp)
-            backends: dict[int, VehicleBackend] = dict(vehicles)
-            runner = MissionRunner([mission], plans, backends, clock, tmp_path, plots=False,
-                                   say=notes.append)  # fmt: skip
-            outcome = await runner.fly()
-            errors = {s: v.last_setpoint_error for s, v in vehicles.items() if v.setpoint_errors}
-    summary = json.loads((tmp_path / "summary.json").read_text()) if \
-        (tmp_path / "summary.json").exists() else outcome.summary  # fmt: skip
-    assert outcome.code is ExitCode.OK, (outcome.reason, notes)
-    assert summary is not None and summary["passed"] is True, summary
-    assert summary["holds"] == 0
-    assert notes[-1] == "landed and disarmed"
-    assert not errors
+# The whole paper missions through the MAVSDK backend (mission runner, control loop, pass
+# criteria) are flown by tests/sitl_gcs/test_fly_missions.py, parametrized over both backends.
