@@ -1,7 +1,11 @@
 """Median time of one formation-controller step, and the speed-up over a naive baseline.
 
 One step = kinematics + analytic Jacobian + the task-priority law (eq. 22 with saturation,
-damping, speed-limit scaling) for 3 robots: ``FormationController.command``.
+damping, speed-limit scaling) for 3 robots: ``FormationController.command``. For the paper's
+two tasks on three aerial robots (the default, and what is timed first) the controller uses
+the analytic inverse Jacobian dx/dq, which is eq. (22) exactly (see the controller); the
+general law (damped pseudo-inverses of the analytic J and recursive projection, taken with
+ground robots, other task lists, or near a singularity) is timed too, as the second figure.
 
 The baseline is the straightforward transcription of the paper that a first implementation
 would be: numpy forward kinematics (np.cross, np.linalg.norm, arccos), a central-difference
@@ -93,9 +97,16 @@ def main() -> None:
     if gap > 1e-6:
         raise SystemExit(f"baseline and controller disagree by {gap:.3g} m/s: not comparable")
 
+    general = FormationController(fast_path=False)
+    general_gap = float(np.max(np.abs(general.command(x, q_ref, q_ref_dot).velocity - baseline)))
+    if general_gap > 1e-6:
+        raise SystemExit(f"general law and baseline disagree by {general_gap:.3g} m/s")
+
     ours_us = median_us(lambda: controller.command(x, q_ref, q_ref_dot), args.calls)
+    general_us = median_us(lambda: general.command(x, q_ref, q_ref_dot), args.calls)
     base_us = median_us(lambda: naive_step(x, q_ref, q_ref_dot), max(args.calls // 10, 500))
     print(f"controller step (kinematics + Jacobian + law, 3 robots): median {ours_us:.1f} us")
+    print(f"general law (J, damped pinv, projection):                 median {general_us:.1f} us")
     print(f"naive baseline (FD Jacobian + numpy pinv):                median {base_us:.1f} us")
     print(f"speed-up over the baseline: {base_us / ours_us:.1f}x")
     print("targets: <= 50 us, >= 15x")

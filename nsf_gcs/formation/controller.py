@@ -37,8 +37,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from nsf_gcs.formation.kinematics import (
     WRAPPED_ROWS,
-    analyse,
+    FrameGeometry,
     inverse,
+    measure,
+    wrap_scalar,
 )
 from nsf_gcs.formation.pseudoinverse import Damping, damped_pinv
 from nsf_gcs.formation.tasks import PriorityTask, Task, default_tasks
@@ -57,12 +59,6 @@ Mode = Literal["nullspace", "joint_fallback"]
 #: the long path has exact zeros); at a saturated limit they must not block a whole task.
 _NOISE_M_S: Final = 1e-12
 _ZEROS9: Final = (0.0,) * 9
-#: Column groups of J^-1 in q order: the centroid rows 0..2, then shape and orientation 3..8.
-_TASK_SPLIT: Final = np.array([0, 3])
-# The wrapped rows are contiguous, so a slice (a view, cheaper than fancy indexing) covers them.
-_ANGLES: Final = slice(WRAPPED_ROWS[0], WRAPPED_ROWS[-1] + 1)
-if tuple(range(9)[_ANGLES]) != WRAPPED_ROWS:  # pragma: no cover - guards a layout change
-    raise ImportError("controller assumes contiguous wrapped rows")
 
 
 @dataclass(frozen=True)
@@ -116,13 +112,16 @@ class ControllerOutput(NamedTuple):
         return v[:2].copy() if ground else v.copy()
 
 
-def _finite_vector9(values: ArrayLike, what: str) -> NDArray[np.float64]:
-    arr = values if type(values) is np.ndarray else np.asarray(values, dtype=float)
+def _finite_vector9(values: ArrayLike, what: str) -> tuple[NDArray[np.float64], list[float]]:
+    """The 9 values as an array and as floats (the hot path's two forms)."""
+    arr = np.asarray(values, dtype=float)
     if arr.shape != (9,):
         raise ValueError(f"{what} must have shape (9,), got {arr.shape}")
-    if not math.isfinite(float(arr.sum())):
-        raise ValueError(f"{what} must be finite, got {arr.tolist()}")
-    return arr
+    floats: list[float] = arr.tolist()
+    # A sum of finite values is finite (short of 1e308 overflow); cheaper than np.isfinite.
+    if not math.isfinite(sum(floats)):
+        raise ValueError(f"{what} must be finite, got {floats}")
+    return arr, floats
 
 
 def _limits(values: ArrayLike, what: str) -> tuple[float, float, float]:
@@ -175,8 +174,10 @@ class FormationController:
         self._decoupled = pair is not None
         if pair is not None:
             by_row = sorted(pair, key=lambda t: t.rows[0])
-            self._saturation_q = np.concatenate([t.saturation for t in by_row])
-            self._gain_q = np.concatenate([t.slope / t.saturation for t in by_row])
+            self._saturation_q: list[float] = np.concatenate(
+                [t.saturation for t in by_row]).tolist()
+            self._gain_q: list[float] = np.concatenate(
+                [t.slope / t.saturation for t in by_row]).tolist()
             self._centroid_first = pair[0].rows[0] == 0
         eps = self.damping.threshold
         # trace((J1 J1^T)^-1) <= 1 / eps^2 proves sigma_min(J1) >= eps (no damping needed).
@@ -238,24 +239,27 @@ class FormationController:
         """Velocity references without integrating x_d (``position_ref`` echoes x)."""
         # Kept lean on purpose: this runs at 30 Hz for every formation of a GCS process, and at
         # this size numpy's per-call overhead, not arithmetic, is the cost.
-        qr = _finite_vector9(q_ref, "q_ref")
-        qrd = _finite_vector9(q_ref_dot, "q_ref_dot")
+        qr, qr_list = _finite_vector9(q_ref, "q_ref")
+        qrd, qrd_list = _finite_vector9(q_ref_dot, "q_ref_dot")
         xa = np.asarray(x, dtype=float).reshape(3, 3)
-        q, jac, corner_sine, cos_theta = analyse(xa)
-        error = qr - q
-        angles = error[_ANGLES]  # a view: wrapped in place to (-pi, pi]
-        np.subtract(math.pi, np.mod(math.pi - angles, 2.0 * math.pi), out=angles)
+        geometry = measure(xa)
+        q_list = geometry.q
+        error_list = [r - m for r, m in zip(qr_list, q_list, strict=True)]
+        for k in WRAPPED_ROWS:
+            error_list[k] = wrap_scalar(error_list[k])
+        q, error = np.array(q_list), np.array(error_list)
 
-        self._update_mode(corner_sine, cos_theta)
+        self._update_mode(geometry.corner_sine(), geometry.cos_theta())
         if self._mode == "joint_fallback":
             velocity = self._joint_fallback(xa, qr, qrd)
             return ControllerOutput(velocity, xa, q, error, self._mode, (), 0.0)
 
         if self._decoupled:
-            fast = self._decoupled_command(jac, error, qrd)
+            fast = self._decoupled_command(geometry, error_list, qrd_list)
             if fast is not None:
                 return ControllerOutput(fast[0], xa, q, error, "nullspace", fast[1], fast[2])
 
+        jac = np.array(geometry.jacobian_rows()).reshape(9, 9)
         cols = self._active
         v: NDArray[np.float64] | None = None
         prev: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -293,22 +297,26 @@ class FormationController:
         )
 
     def _decoupled_command(
-        self, jac: NDArray[np.float64], error: NDArray[np.float64], qrd: NDArray[np.float64]
+        self, geometry: FrameGeometry, error: list[float], qrd: list[float]
     ) -> tuple[NDArray[np.float64], tuple[float, float], float] | None:
-        """Eq. (22) as J^-1 r (see ``_decoupled_pair``); None near a singularity."""
-        try:
-            jac_inv = np.linalg.inv(jac)
-        except np.linalg.LinAlgError:
-            return None
-        shape_cols = jac_inv[:, 3:]
-        trace = float(np.einsum("ij,ij->", shape_cols, shape_cols))  # trace((J1 J1^T)^-1)
+        """Eq. (22) as J^-1 r (see ``_decoupled_pair``), in plain floats; None when damping
+        may be needed.
+
+        J^-1 is the analytic inverse differential kinematics: its centroid columns move every
+        robot alike, its shape and orientation columns are J1's pseudo-inverse.
+        """
+        trace = geometry.shape_pinv_norm2()  # trace((J1 J1^T)^-1)
         if not 0.0 < trace <= self._trace_limit:
             return None  # damping may be needed: take the general path
-        # Both tasks' rates r = qdot_d + L tanh(k L^-1 e) at once, in q order; then each task's
-        # contribution J^-1[:, rows] r[rows] as the two column sums of J^-1 * r (one call).
-        rate = qrd + self._saturation_q * np.tanh(self._gain_q * error)
-        by_task: list[list[float]] = np.add.reduceat(jac_inv * rate, _TASK_SPLIT, axis=1).T.tolist()
-        first, second = by_task if self._centroid_first else by_task[::-1]
+        # Both tasks' rates r = qdot_d + L tanh(k L^-1 e) at once, in q order.
+        rate = [
+            d + s * math.tanh(g * e)
+            for d, s, g, e in zip(qrd, self._saturation_q, self._gain_q, error, strict=True)
+        ]
+        cx, cy, cz = rate[0], rate[1], rate[2]
+        centroid = [cx, cy, cz, cx, cy, cz, cx, cy, cz]
+        shape = geometry.velocities_for_rates([0.0, 0.0, 0.0, *rate[3:]])
+        first, second = (centroid, shape) if self._centroid_first else (shape, centroid)
         first_scale = self._feasible_scale(_ZEROS9, first)
         v = [first_scale * c for c in first]
         second_scale = self._feasible_scale(v, second)

@@ -16,13 +16,15 @@ coincident robots, a vertical e_x) the functions still return finite numbers, an
 to a fallback instead of trusting an ill-defined orientation.
 
 The hot path (the controller, 30 Hz per formation, many formations per process) calls
-``forward_and_jacobian``; it is written with plain floats because numpy's per-call overhead on
+``measure`` and reads q, the Jacobian J = dq/dx or its analytic inverse dx/dq from the
+``FrameGeometry``; it is written with plain floats because numpy's per-call overhead on
 3-vectors dominates at this size (np.cross alone costs ~40 us here).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
@@ -41,6 +43,8 @@ _THIRD: Final = 1.0 / 3.0
 _TWO_THIRDS: Final = 2.0 / 3.0
 
 Vec3 = tuple[float, float, float]
+#: Offsets of the robots from the centroid, and their in-plane rates per unit p_F, q_F, beta_F.
+_InverseBasis = tuple[list[Vec3], list[float], list[float], list[float]]
 
 
 def wrap_angle(angle: ArrayLike) -> NDArray[np.float64]:
@@ -91,10 +95,14 @@ def _any_perpendicular(e: Vec3) -> Vec3:
     return _scale(c, 1.0 / _norm(c))
 
 
-class _Frame:
-    """Intermediate quantities shared by the forward kinematics and the Jacobian."""
+class FrameGeometry:
+    """One measurement of the triangle: q, the frame axes, and what both Jacobians share.
 
-    __slots__ = ("a_norm", "b_norm", "d1", "d2", "ex", "ey", "ez", "q", "u", "v")
+    Built by ``measure``; the controller's hot path reads it directly instead of going through
+    numpy arrays.
+    """
+
+    __slots__ = ("_basis", "a_norm", "b_norm", "d1", "d2", "ex", "ey", "ez", "q", "u", "v")
 
     def __init__(self, p: list[list[float]]) -> None:
         r1, r2, r3 = p
@@ -123,6 +131,7 @@ class _Frame:
         self.u, self.v, self.d1, self.d2 = u, v, d1, d2
         self.ex, self.ey, self.ez = ex, ey, ez
         self.a_norm, self.b_norm = a_norm, b_norm
+        self._basis: _InverseBasis | None = None
 
     def corner_sine(self) -> float:
         """Sine of the sharpest corner: |b| = 2 * area, over the product of its two sides."""
@@ -195,21 +204,131 @@ class _Frame:
             *row_d1, *row_d2, *row_beta, *row_phi, *row_theta, *row_psi,
         ]
 
+    def cos_theta(self) -> float:
+        """cos(theta_F) >= 0: 0 where e_x is vertical and yaw and roll are undefined."""
+        return math.hypot(self.ex[0], self.ex[1])
+
+    def velocities_for_rates(self, q_rate: Sequence[float]) -> list[float]:
+        """vec(xdot) = J^-1 qdot: the robot velocities that move q at the rate ``q_rate`` (9).
+
+        The analytic inverse differential kinematics, the derivative of ``inverse`` at the
+        measured q: a centroid rate moves every robot alike; a shape rate deforms the triangle
+        in its plane with the centroid and the axes held (e_x keeps pointing at R1); an
+        orientation rate turns it rigidly about the centroid with the angular velocity
+        w = phi' e_x + theta' Rz(psi) e_y + psi' z of the Z-Y-X angles.
+        Valid where the Jacobian is regular (a healthy triangle, |theta_F| < pi/2).
+        """
+        offsets, by_p, by_q, by_beta = self._inverse_basis()
+        rp, rq, rb = q_rate[3], q_rate[4], q_rate[5]
+        ex, ey = self.ex, self.ey
+        c = math.hypot(ex[0], ex[1])
+        w0 = q_rate[6] * ex[0] - q_rate[7] * ex[1] / c
+        w1 = q_rate[6] * ex[1] + q_rate[7] * ex[0] / c
+        w2 = q_rate[6] * ex[2] + q_rate[8]
+        out: list[float] = []
+        for i in range(3):
+            o0, o1, o2 = offsets[i]
+            dx = rp * by_p[2 * i] + rq * by_q[2 * i] + rb * by_beta[2 * i]
+            dy = rp * by_p[2 * i + 1] + rq * by_q[2 * i + 1] + rb * by_beta[2 * i + 1]
+            out += (
+                q_rate[0] + dx * ex[0] + dy * ey[0] + w1 * o2 - w2 * o1,
+                q_rate[1] + dx * ex[1] + dy * ey[1] + w2 * o0 - w0 * o2,
+                q_rate[2] + dx * ex[2] + dy * ey[2] + w0 * o1 - w1 * o0,
+            )
+        return out
+
+    def shape_pinv_norm2(self) -> float:
+        """trace((J1 J1^T)^-1) for J1 = the shape + orientation rows of J.
+
+        Those rows are translation-invariant and the centroid rows span the translations, so
+        J1's pseudo-inverse is the last six columns of J^-1 and this is their squared
+        Frobenius norm; sigma_min(J1) >= 1 / sqrt(this).
+        """
+        offsets, by_p, by_q, by_beta = self._inverse_basis()
+        total = sum(d * d for d in by_p) + sum(d * d for d in by_q) + sum(d * d for d in by_beta)
+        ex = self.ex
+        c = math.hypot(ex[0], ex[1])
+        a0, a1 = -ex[1] / c, ex[0] / c  # the pitch axis Rz(psi) e_y (horizontal)
+        for o0, o1, o2 in offsets:
+            along_ex = o0 * ex[0] + o1 * ex[1] + o2 * ex[2]
+            along_pitch = o0 * a0 + o1 * a1
+            o_sq = o0 * o0 + o1 * o1 + o2 * o2
+            # |e_x x o|^2 + |a x o|^2 + |z x o|^2 for the three orientation columns
+            total += 3.0 * o_sq - along_ex * along_ex - along_pitch * along_pitch - o2 * o2
+        return total
+
+    def _inverse_basis(self) -> _InverseBasis:
+        """Robot offsets from the centroid (world), and the in-plane rates per unit shape rate.
+
+        Built like ``triangle_in_frame``: R1 at the origin, R2 at (p, 0), R3 at
+        q (cos beta, sin beta), then shifted to the centroid c and turned so that e_x points at
+        R1. With the centroid and the world axes held, a shape rate moves the points by dP, c by
+        dc and turns e_x by w = (dc . e_y) / |c - R1| in that plane, so a robot's position l in
+        the formation frame moves by dl = (du . e_x - w l_y, du . e_y + w l_x), du = dP - dc.
+        Returned per shape variable (p_F, q_F, beta_F) as [dl_x, dl_y] of R1, R2, R3.
+        """
+        if self._basis is not None:
+            return self._basis
+        p, q = self.d1, self.d2
+        inv = 1.0 / (p * q)
+        cb, sb = _dot(self.u, self.v) * inv, self.b_norm * inv
+        cx, cy = (p + q * cb) * _THIRD, q * sb * _THIRD
+        n = math.hypot(cx, cy)
+        ex0, ex1 = -cx / n, -cy / n  # e_x, and e_y = (-ex1, ex0), in the construction plane
+        points = ((0.0, 0.0), (p, 0.0), (q * cb, q * sb))
+        frame_xy = [((px - cx) * ex0 + (py - cy) * ex1, (py - cy) * ex0 - (px - cx) * ex1)
+                    for px, py in points]
+        ex, ey = self.ex, self.ey
+        offsets: list[Vec3] = [
+            (lx * ex[0] + ly * ey[0], lx * ex[1] + ly * ey[1], lx * ex[2] + ly * ey[2])
+            for lx, ly in frame_xy
+        ]
+        (l1x, l1y), (l2x, l2y), (l3x, l3y) = frame_xy
+        # unit rates of p (R2 along +x), q (R3 radially) and beta (R3 around R1); R1 never moves
+        bases = []
+        for d2x, d3x, d3y in ((1.0, 0.0, 0.0), (0.0, cb, sb), (0.0, -q * sb, q * cb)):
+            dcx, dcy = (d2x + d3x) * _THIRD, d3y * _THIRD
+            w = (dcy * ex0 - dcx * ex1) / n
+            # du = dP - dc for R1 (dP = 0), R2 (dP = (d2x, 0)) and R3 (dP = (d3x, d3y))
+            u2x, u3x, u3y = d2x - dcx, d3x - dcx, d3y - dcy
+            bases.append([
+                -dcx * ex0 - dcy * ex1 - w * l1y, -dcy * ex0 + dcx * ex1 + w * l1x,
+                u2x * ex0 - dcy * ex1 - w * l2y, -dcy * ex0 - u2x * ex1 + w * l2x,
+                u3x * ex0 + u3y * ex1 - w * l3y, u3y * ex0 - u3x * ex1 + w * l3x,
+            ])
+        self._basis = (offsets, bases[0], bases[1], bases[2])
+        return self._basis
+
 
 def forward(x: ArrayLike) -> NDArray[np.float64]:
     """Formation variables q (9,) from robot positions x (3, 3), world frame, z up."""
-    return np.array(_Frame(_positions(x)).q)
+    return np.array(FrameGeometry(_positions(x)).q)
 
 
 def jacobian(x: ArrayLike) -> NDArray[np.float64]:
     """Analytic Jacobian dq/dvec(x), shape (9, 9), at robot positions x (3, 3)."""
-    return np.array(_Frame(_positions(x)).jacobian_rows()).reshape(9, 9)
+    return np.array(FrameGeometry(_positions(x)).jacobian_rows()).reshape(9, 9)
 
 
 def forward_and_jacobian(x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(forward(x), jacobian(x))`` sharing the intermediate results."""
-    frame = _Frame(_positions(x))
+    frame = FrameGeometry(_positions(x))
     return np.array(frame.q), np.array(frame.jacobian_rows()).reshape(9, 9)
+
+
+def measure(x: ArrayLike) -> FrameGeometry:
+    """The triangle at robot positions x (3, 3): q, axes, both Jacobians on demand."""
+    return FrameGeometry(_positions(x))
+
+
+def inverse_jacobian(x: ArrayLike) -> NDArray[np.float64]:
+    """Analytic inverse Jacobian dvec(x)/dq (9, 9) at robot positions x: J(x)^-1.
+
+    Exact on the valid domain (see ``FrameGeometry.velocities_for_rates``).
+    """
+    geometry = measure(x)
+    columns = [geometry.velocities_for_rates(row) for row in np.eye(9).tolist()]
+    return np.array(columns).T
 
 
 def analyse(
@@ -219,12 +338,12 @@ def analyse(
 
     The last two are ``triangle_quality(x)``, computed from the same intermediates.
     """
-    frame = _Frame(_positions(x))
+    frame = FrameGeometry(_positions(x))
     return (
         np.array(frame.q),
         np.array(frame.jacobian_rows()).reshape(9, 9),
         frame.corner_sine(),
-        math.hypot(frame.ex[0], frame.ex[1]),
+        frame.cos_theta(),
     )
 
 
@@ -286,5 +405,5 @@ def triangle_quality(x: ArrayLike) -> tuple[float, float]:
     0 for collinear or coincident robots); the second is 0 where the yaw and roll of the
     formation are undefined (e_x vertical). Both measure distance to a kinematic singularity.
     """
-    frame = _Frame(_positions(x))
-    return frame.corner_sine(), math.hypot(frame.ex[0], frame.ex[1])
+    frame = FrameGeometry(_positions(x))
+    return frame.corner_sine(), frame.cos_theta()

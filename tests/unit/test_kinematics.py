@@ -18,7 +18,9 @@ from nsf_gcs.formation.kinematics import (
     forward,
     forward_and_jacobian,
     inverse,
+    inverse_jacobian,
     jacobian,
+    measure,
     triangle_quality,
     wrap_angle,
     wrap_scalar,
@@ -87,6 +89,28 @@ def test_analytic_jacobian_matches_central_differences(x: np.ndarray) -> None:
     numeric = central_difference_jacobian(x)
     scale = max(1.0, np.abs(numeric).max())
     assert np.max(np.abs(analytic - numeric)) / scale <= 1e-6
+
+
+@settings(max_examples=300, deadline=None)
+@given(formation)
+def test_analytic_inverse_jacobian_is_the_derivative_of_inverse_and_inverts_j(
+    q: np.ndarray,
+) -> None:
+    """dx/dq (the controller's hot path) against central differences of ``inverse`` and
+    against J^-1; and the shape block's squared norm is trace((J1 J1^T)^-1)."""
+    x = inverse(q)
+    analytic = inverse_jacobian(x)
+    h = 1e-6
+    numeric = np.column_stack([
+        (inverse(q + h * e) - inverse(q - h * e)).ravel() / (2 * h) for e in np.eye(9)
+    ])
+    scale = max(1.0, np.abs(numeric).max())
+    assert np.max(np.abs(analytic - numeric)) / scale <= 1e-6
+    identity_gap = np.abs(jacobian(x) @ analytic - np.eye(9)).max()
+    assert identity_gap <= 1e-8 * max(1.0, np.abs(analytic).max())
+    j1 = jacobian(x)[3:]
+    trace = float(np.trace(np.linalg.inv(j1 @ j1.T)))
+    assert measure(x).shape_pinv_norm2() == pytest.approx(trace, rel=1e-7)
 
 
 def test_paper_table1_formation_is_where_the_notes_say() -> None:
