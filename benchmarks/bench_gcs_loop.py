@@ -198,8 +198,10 @@ def main() -> None:
         stream(*args.stream)
         return
     seconds = 4.0 if args.quick else 10.0
-    for alignment in (TickAlignment.DATA, TickAlignment.GRID):
-        asyncio.run(latency(seconds, alignment))
+    # The default alignment over 30 s (900 ticks: a p99 of 9 samples, not 3); the grid for
+    # comparison only.
+    asyncio.run(latency(3 * seconds, TickAlignment.DATA))
+    asyncio.run(latency(seconds, TickAlignment.GRID))
     # MAVLink sysids 1..254 (255 is the GCS): at most 84 formations of three on one network.
     asyncio.run(scale(seconds / 2, [10, 20, 30, 45, 60, 84]))
 

@@ -27,16 +27,20 @@ ticks and counts them, it never bursts):
 Every tick:
 
 1. snapshot every driven vehicle's latest position and velocity and their ages;
-2. the safety supervisor decides (link loss, setpoint age, geofence, altitude, separation,
-   speed); a HOLD finding puts every formation into hold, an ABORT finding too, and both are
-   reported to the mission runner as `LoopEvent`s;
+2. the safety supervisor's link checks decide who may be driven (link loss, setpoint age);
+   a HOLD finding puts every formation into hold, and is reported to the mission runner as a
+   `LoopEvent`;
 3. each formation, by phase: FORMUP steps its controller towards the reference's start
    (q_ref(0), no feed-forward) and switches itself to TRACK once every error stayed within the
    tolerances for `settle_s`; TRACK steps the controller along the reference (feed-forward
    taken at the middle of the period, which the command is held for); HOLD / DONE send a
    position hold at the points latched when the phase began; IDLE sends nothing;
 4. setpoints go out at once (velocity, position + velocity, or MANUAL_CONTROL through a
-   GCS-side compensator for quads).
+   GCS-side compensator for quads);
+5. the supervisor's state checks (geofence, altitude, separation, speed) run on the same
+   snapshot; a HOLD or ABORT finding holds every formation and sends the hold setpoints in
+   this tick, overriding the commands of step 4 about a millisecond after they left. The
+   vehicles' reaction is the same as checking first; the setpoints do not wait for it.
 
 A vehicle whose position is older than the telemetry timeout is never driven from it: it gets
 no setpoint at all (its own offboard-loss failsafe holds it), and the others hold. Setpoints
@@ -526,8 +530,7 @@ class ControlLoop:
             if self._driven[i] and phase is not Phase.IDLE and sent_at is not None:
                 sp_age[i] = now - sent_at
             airborne[i] = phase in (Phase.FORMUP, Phase.TRACK)
-        findings = self.supervisor.check(self._sysids, x, v, age, sp_age, self._aerial,
-                                         airborne, self._max_speed)  # fmt: skip
+        findings, fresh_mask = self.supervisor.check_links(self._sysids, age, sp_age)
         if findings:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
@@ -555,6 +558,17 @@ class ControlLoop:
                 sample.compute_ms = (time.perf_counter() - t0) * 1e3
                 sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
                 self.on_sample(sample)
+        # The geometric checks run after the setpoints went out (the latency the GCS adds
+        # is what a vehicle waits for its setpoint); a formation they put on hold gets its
+        # hold setpoints in this same tick, so no vehicle flies on the tick's command longer.
+        findings = self.supervisor.check_state(self._sysids, x, v, fresh_mask, self._aerial,
+                                               airborne, self._max_speed)  # fmt: skip
+        if findings:
+            was_holding = [slot.phase is Phase.HOLD for slot in self.formations]
+            self._react(findings, now)
+            for slot, held in zip(self.formations, was_holding, strict=True):
+                if slot.phase is Phase.HOLD and not held:
+                    self._send_hold(slot, [vh.sysid not in lost for vh in slot.vehicles])
         for i, vehicle in enumerate(self._vehicles):
             self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
         elapsed_ms = (time.perf_counter() - t0) * 1e3

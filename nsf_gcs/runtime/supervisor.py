@@ -137,7 +137,7 @@ class SafetySupervisor:
         airborne: BoolArray,
         max_speed_m_s: FloatArray,
     ) -> list[Finding]:
-        """Findings for N vehicles.
+        """Findings for N vehicles: ``check_links`` then ``check_state``.
 
         positions, velocities (N, 3) [m, m/s, world ENU]; position_age_s (N,) age of each
         position [clock s] (inf: never received); setpoint_age_s (N,) age of each vehicle's last
@@ -145,15 +145,22 @@ class SafetySupervisor:
         vehicles whose altitude is guarded now (form-up and tracking); max_speed_m_s (N,)
         horizontal limits. Values of lost vehicles are ignored by every geometric check.
         """
-        n = len(sysids)
-        if positions.shape != (n, 3) or velocities.shape != (n, 3):
-            raise ValueError(f"positions and velocities must have shape ({n}, 3), got "
-                             f"{positions.shape} and {velocities.shape}")  # fmt: skip
+        findings, fresh = self.check_links(sysids, position_age_s, setpoint_age_s)
+        findings += self.check_state(sysids, positions, velocities, fresh, aerial, airborne,
+                                     max_speed_m_s)  # fmt: skip
+        return findings
+
+    def check_links(
+        self, sysids: tuple[int, ...], position_age_s: FloatArray, setpoint_age_s: FloatArray,
+    ) -> tuple[list[Finding], BoolArray]:
+        """Link loss and setpoint age (see ``check``), and which vehicles are fresh.
+
+        The control loop runs this before computing setpoints: it decides who may be driven.
+        """
         lim, ep = self.limits, self._episodes
         findings: list[Finding] = []
         fresh = position_age_s <= lim.telemetry_timeout_s
-        for i in range(n):
-            s = sysids[i]
+        for i, s in enumerate(sysids):
             if not fresh[i] and s not in ep.lost:
                 ep.lost.add(s)
                 age = position_age_s[i]
@@ -167,6 +174,29 @@ class SafetySupervisor:
         stale_sp = fresh & (setpoint_age_s > lim.setpoint_max_age_s)  # NaN compares False
         self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
                           lambda i: f"last setpoint {setpoint_age_s[i]:.2f} s old (loop stall)")
+        return findings, fresh
+
+    def check_state(
+        self,
+        sysids: tuple[int, ...],
+        positions: FloatArray,
+        velocities: FloatArray,
+        fresh: BoolArray,
+        aerial: BoolArray,
+        airborne: BoolArray,
+        max_speed_m_s: FloatArray,
+    ) -> list[Finding]:
+        """Geofence, altitude, speed and separation of the fresh vehicles (see ``check``).
+
+        The control loop runs this right after sending the tick's setpoints (they do not
+        wait for it) and sends the holds of any reaction in the same tick.
+        """
+        n = len(sysids)
+        if positions.shape != (n, 3) or velocities.shape != (n, 3):
+            raise ValueError(f"positions and velocities must have shape ({n}, 3), got "
+                             f"{positions.shape} and {velocities.shape}")  # fmt: skip
+        lim, ep = self.limits, self._episodes
+        findings: list[Finding] = []
         lo = np.asarray(lim.geofence_min_m)
         hi = np.asarray(lim.geofence_max_m)
         outside = fresh & np.any((positions < lo) | (positions > hi), axis=1)
