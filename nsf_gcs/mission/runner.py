@@ -292,6 +292,9 @@ class MissionRunner:
 
     async def _fly(self, prepared: list[Any], recorder: FlightRecorder) -> FlightOutcome:
         rt = self.runtime
+        # Tabulating the references takes ~0.1 s of CPU per formation: done before the
+        # vehicles are heard, so that it never stalls the telemetry the loop will fly on.
+        slots = self._slots(prepared)
         try:
             await self._connect()
             await self._preflight()
@@ -300,7 +303,6 @@ class MissionRunner:
         except MissionAborted as exc:
             self._note(f"mission not started: {exc}")
             return FlightOutcome(exc.code, str(exc))
-        slots = self._slots(prepared)
         loop = ControlLoop(
             self.clock, slots, SafetySupervisor(self._limits()), rate_hz=rt.control_rate_hz,
             setpoint=SetpointKind(rt.setpoint), max_speed_m_s={

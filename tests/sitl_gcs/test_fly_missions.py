@@ -39,15 +39,9 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
     assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
     assert max(summary["rms_error"][n] for n in Q_NAMES[5:]) <= criteria.max_rms_angle_rad
     assert summary["min_separation_flight_m"] >= mission.safety.min_separation_m
-    if backend == "mavlink":
-        assert summary["holds"] == 0
-    else:
-        # Known weakness of the MAVSDK backend (reported): a rover's position callbacks can
-        # pause for ~0.2 real s (~0.9 sim s at 4x) right after it enters OFFBOARD, which the
-        # supervisor rightly takes for a lost link; the mission must hold and then resume.
-        lost = [e for e in summary["events"] if e.get("event") == "link_lost"]
-        assert summary["holds"] <= 1 and len(lost) == summary["holds"], summary["events"]
-        assert all(e["phase"] == "formup" for e in lost), lost
+    # No hold on either backend: nothing stalls the telemetry (the runner tabulates the
+    # references before connecting; a 0.14 s stall there once made MAVSDK's feed look lost).
+    assert summary["holds"] == 0, summary["events"]
     assert summary["loop_latency_ms"]["p50"] is not None
     for sysid in ("1", "2", "3"):
         assert summary["links"][sysid]["received"] > 1000
