@@ -48,6 +48,7 @@ import concurrent.futures
 import contextlib
 import enum
 import json
+import logging
 import math
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
@@ -55,6 +56,7 @@ from typing import Any
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.exceptions import MavsdkError
+from mavsdk.logging import LogLevel, log_subscribe
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.manual_control import ManualControl
 from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
@@ -592,6 +594,22 @@ class MavsdkVehicle:
 
 # --- the fleet ------------------------------------------------------------------------------
 
+_mavsdk_log = logging.getLogger("nsf_gcs.mavsdk")
+_LOG_LEVELS = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO,
+               LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}  # fmt: skip
+
+
+def _route_mavsdk_logs() -> None:
+    """MAVSDK's own log lines (its debug chatter included) go to Python logging, not stderr,
+    so the operator's console shows them at the level it is configured for."""
+
+    def handler(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+        _mavsdk_log.log(_LOG_LEVELS.get(level, logging.INFO), "%s", message)
+        return True  # handled: MAVSDK prints nothing itself
+
+    log_subscribe(handler)
+
+
 
 async def _discover(mavsdk: Mavsdk, vehicles: dict[int, MavsdkVehicle],
                     executor: concurrent.futures.Executor, poll_wall_s: float) -> None:
@@ -631,6 +649,7 @@ async def open_mavsdk_vehicles(
     re-sending; needed for the control loop's velocity + acceleration feed-forward), see
     `SetpointPath`. Everything (tasks, subscriptions, threads, MAVSDK) is released on exit.
     """
+    _route_mavsdk_logs()
     sysids = [e.sysid for e in endpoints]
     duplicates = sorted({s for s in sysids if sysids.count(s) > 1})
     if duplicates:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import math
 import random
 import socket
@@ -394,6 +395,21 @@ async def test_a_vehicle_that_never_appears_times_out_cleanly() -> None:
                 await vehicles[9].wait_heartbeat(2.0)
             with pytest.raises(VehicleStateError, match="not discovered"):
                 await vehicles[9].arm()
+
+
+async def test_mavsdk_log_lines_go_to_python_logging(
+    caplog: pytest.LogCaptureFixture, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """MAVSDK's own lines (discovery, its debug chatter) reach the GCS's logging, named
+    ``nsf_gcs.mavsdk``, and MAVSDK prints nothing to the terminal by itself."""
+    caplog.set_level(logging.DEBUG, logger="nsf_gcs.mavsdk")
+    clock = ScaledClock(SPEEDUP)
+    async with emulator() as sim, open_mavsdk_vehicles(endpoints(sim)[:1], clock=clock) as v:
+        await v[1].wait_heartbeat(10.0 * SPEEDUP)
+    messages = [r.getMessage() for r in caplog.records if r.name == "nsf_gcs.mavsdk"]
+    assert any("New system on" in m for m in messages), messages
+    out, err = capfd.readouterr()
+    assert "New system on" not in out + err
 
 
 async def test_bad_configuration_is_refused_with_a_clear_message() -> None:
