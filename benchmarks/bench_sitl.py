@@ -32,7 +32,6 @@ import argparse
 import asyncio
 import math
 import os
-import random
 import selectors
 import socket
 import sys
@@ -40,6 +39,7 @@ import time
 
 from pymavlink.dialects.v20 import common
 
+from nsf_gcs.mission.emulator import free_port_block
 from sitl.config import validate_vehicle_set
 from sitl.runner import run_vehicles
 
@@ -49,24 +49,6 @@ WINDOW_S = 3.0
 RATE_OK = 0.98
 OFFBOARD_CUSTOM_MODE = 6 << 16  # PX4 main mode OFFBOARD
 MAX_CLIENT_SLEEP_S = 0.005  # the client drains its sockets at least this often (wall)
-
-
-def free_port_block(n: int) -> int:
-    for _ in range(100):
-        base = random.randrange(20000, 60000 - n)
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no block of {n} free UDP ports")
 
 
 # ------------------------------------------------------------------ client process

@@ -10,8 +10,6 @@ by the speed-up itself, while flights take a quarter of their sim duration.
 from __future__ import annotations
 
 import asyncio
-import random
-import socket
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from typing import Any
@@ -22,29 +20,12 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from nsf_gcs.mission.emulator import free_port_block
 from sitl.config import validate_vehicle_set
 from sitl.runner import Simulation, run_vehicles
 
 SPEEDUP = 4.0
 HOST = "127.0.0.1"
-
-
-def _free_port_block(n: int) -> int:
-    for _ in range(50):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP ports")
 
 
 @dataclass
@@ -77,7 +58,7 @@ async def eventually(cond: Callable[[], Any], within_s: float, what: str,
 async def mavsdk_fleet() -> AsyncIterator[tuple[Simulation, dict[int, Drone]]]:
     """Two quads and a fast rover on free ports, a MAVSDK instance with one udpin connection per
     vehicle, all three systems discovered and connected."""
-    base = _free_port_block(6)
+    base = free_port_block(6)
     config = validate_vehicle_set({
         "vehicles": [
             {"kind": "quad", "position_enu_m": [0.0, 0.0, 0.0]},

@@ -14,8 +14,6 @@ import asyncio
 import contextlib
 import logging
 import math
-import random
-import socket
 from collections.abc import AsyncIterator, Callable, Mapping
 from typing import Any
 
@@ -24,6 +22,7 @@ import pytest
 from nsf_gcs.mavlink.decoders import LandedState
 from nsf_gcs.mavlink.messages import SetpointError
 from nsf_gcs.mavlink.modes import ModeIntent, ModeNotAvailable, VehicleClass
+from nsf_gcs.mission.emulator import free_port_block
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.commands import (
@@ -52,27 +51,9 @@ SETPOINT_HZ = 30.0
 Backends = Mapping[int, VehicleBackend]
 
 
-def _free_port_block(n: int) -> int:
-    for _ in range(50):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP ports")
-
-
 @contextlib.asynccontextmanager
 async def emulator(seed: int = 5) -> AsyncIterator[Simulation]:
-    base = _free_port_block(6)
+    base = free_port_block(6)
     config = validate_vehicle_set({
         "vehicles": [
             {"kind": "quad", "position_enu_m": list(STARTS[0]), "yaw_rad": YAWS[0]},
@@ -387,7 +368,7 @@ async def test_refused_requests_raise_the_gcs_typed_errors(fleet: Any) -> None:
 async def test_a_vehicle_that_never_appears_times_out_cleanly() -> None:
     async with emulator() as sim:
         clock = ScaledClock(SPEEDUP)
-        ghost_port = _free_port_block(1)
+        ghost_port = free_port_block(1)
         eps = [*endpoints(sim)[:1], VehicleEndpoint(f"udpin://{HOST}:{ghost_port}", 9)]
         async with open_mavsdk_vehicles(eps, clock=clock) as vehicles:
             await vehicles[1].wait_heartbeat(10.0 * SPEEDUP)
