@@ -64,7 +64,9 @@ class SpeedLimiter:
     (position) and its velocity (feed-forward), so the vehicle's speed stays near the limit
     instead of overshooting it the way a raw far position step would. Axes with only a
     velocity setpoint pass through (clipped); the carrot then follows the vehicle so a later
-    position target starts from where the vehicle is and how it moves.
+    position target starts from where the vehicle is and how it moves. Axes with a position
+    and a velocity (a trajectory, as a GCS streams it in OFFBOARD) pass through too, with the
+    velocity clipped, as PX4 takes them: the carrot rides the trajectory.
 
     State: carrot position (m) and velocity (m/s), world ENU. ``reset`` at each mode start.
     """
@@ -108,6 +110,13 @@ class SpeedLimiter:
         if px is None and py is None:
             self._cx, self._cy = pos[0], pos[1]
             self._cvx, self._cvy = vel[0], vel[1]
+        elif px is not None and py is not None and vx is not None and vy is not None:
+            # A trajectory (positions with their velocities), as a GCS streams it in OFFBOARD:
+            # PX4 feeds it to its position controller unshaped, and so does this (the
+            # controller's saturated position loop bounds the approach). A carrot accelerating
+            # at a fraction of the airframe's limit would lag a fast reference by metres.
+            self._cx, self._cy = px, py
+            self._cvx, self._cvy = vx, vy
         else:
             if px is None:
                 self._cx, self._cvx = pos[0], vel[0]
@@ -155,6 +164,8 @@ class SpeedLimiter:
         # --- vertical ---------------------------------------------------------------------
         if pz is None:
             self._cz, self._cvz = pos[2], vel[2]
+        elif vz is not None:  # a vertical trajectory: unshaped, as above
+            self._cz, self._cvz = pz, vz
         else:
             dz = pz - self._cz
             ff = vz or 0.0

@@ -84,6 +84,24 @@ def test_settled_setpoint_passes_through_unchanged() -> None:
         1.0, 0.0, 0.0)
 
 
+def test_a_trajectory_passes_through_unshaped_and_the_carrot_rides_it() -> None:
+    """Position with velocity (what a GCS streams in OFFBOARD) is not slowed by the carrot's
+    acceleration limit, as in PX4; only its velocity is clipped to the speed limits."""
+    lim = SpeedLimiter(accel_xy_m_s2=1.0, accel_z_m_s2=1.0)
+    lim.reset(0.0, 0.0, 1.0)  # at rest, far from the trajectory
+    sp = Setpoint(position=(5.0, 0.0, 2.0), velocity=(2.0, 0.0, 0.5))
+    assert lim.limit(sp, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), DT, 3.0, 1.0, 1.0) is sp
+    assert lim.carrot == (5.0, 0.0, 2.0)
+    fast = Setpoint(position=(5.0, 0.0, 2.0), velocity=(4.0, 0.0, 0.5))
+    out = lim.limit(fast, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), DT, 3.0, 1.0, 1.0)
+    assert out.position == (5.0, 0.0, 2.0) and out.velocity == (3.0, 0.0, 0.5)
+    # A plain position target (no velocity) is still shaped: the carrot moves on from the
+    # trajectory by one step (of at most the speed limit), it does not jump to the target.
+    far = Setpoint(position=(10.0, 0.0, 2.0))
+    shaped = lim.limit(far, (5.0, 0.0, 2.0), (0.0, 0.0, 0.0), DT, 3.0, 1.0, 1.0)
+    assert shaped.position[0] is not None and shaped.position[0] < 5.1
+
+
 def test_stick_sign_conventions() -> None:
     cmd = quad_manual_command(1.0, 0.5, -0.2, 0.3)
     assert (cmd.pitch, cmd.roll, cmd.climb, cmd.yaw_rate) == (-1.0, 0.5, -0.2, -0.3)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, read_timeseries
+from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, mission_text, read_timeseries, write_mission
 from pymavlink import mavutil
 
 from nsf_gcs.formation.kinematics import Q_NAMES, forward, wrap_angle
@@ -78,3 +78,21 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
         assert counts.get((sysid, "HEARTBEAT"), 0) >= 20
     assert counts.get((255, "SET_POSITION_TARGET_LOCAL_NED"), 0) > 2000
     assert counts.get((255, "COMMAND_LONG"), 0) >= 9  # arm, takeoff, mode, land, ...
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+async def test_position_velocity_setpoints_fly_table2_within_criteria(
+    backend: Backend, tmp_path: Path
+) -> None:
+    """[runtime] setpoint = "position_velocity": the integrated position reference with its
+    velocity, on the fastest mission (the centroid moves at up to 2.2 m/s, a fast rover at R1)."""
+    text = mission_text("table2_2uav_1ugv", append='\n[runtime]\nsetpoint = "position_velocity"\n')
+    mission = write_mission(tmp_path, text)
+    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
+                        say=lambda _: None, backend=backend)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert outcome.code is ExitCode.OK, (outcome.reason, summary.get("criteria"))
+    criteria = mission.criteria_for_flight
+    assert max(summary["rms_error"][n] for n in ("xF", "yF", "zF")) <= criteria.max_rms_centroid_m
+    assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
+    assert summary["holds"] == 0
