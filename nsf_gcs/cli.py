@@ -2,6 +2,7 @@
 
     nsf-gcs run MISSION.toml [MORE.toml ...] [--sitl] [--speedup K] [--out DIR]
                 [--backend mavlink|mavsdk]
+    nsf-gcs console MISSION.toml [...] [--sitl] ...   the same flight in the operator console
     nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
 
@@ -61,6 +62,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: runs/<mission name>)")
     _flight_options(run, default_speedup=1.0)
+    console = commands.add_parser(
+        "console", help="fly missions like `run`, in the operator console (a terminal UI)")
+    console.add_argument("mission", type=Path, nargs="+", help="mission TOML file(s)")
+    console.add_argument("--out", type=Path, default=None,
+                         help="output directory (default: runs/<mission name>)")
+    _flight_options(console, default_speedup=1.0)
     demo = commands.add_parser(
         "demo", help="fly the paper's Table 1 mission on the built-in emulator")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
@@ -189,10 +196,9 @@ def _print_flight(summary: dict[str, Any], code: int, reason: str, out_dir: Path
 def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Namespace) -> int:
     from nsf_gcs.mission.fly import fly
 
-    if not (0.0 < args.speedup <= 100.0):
-        raise ConfigError(f"--speedup must be in (0, 100], got {args.speedup}")
+    _check_speedup(args.speedup)
     missions = [load_mission(p) for p in mission_paths]
-    out = out_dir or Path("runs") / "+".join(m.mission.name for m in missions)
+    out = out_dir or _default_out(missions)
     display = _Display()
     outcome = asyncio.run(fly(
         missions, out, sitl=args.sitl, speedup=args.speedup, seed=args.seed or 0, say=display.say,
@@ -205,11 +211,46 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
     return int(outcome.code)
 
 
+def _check_speedup(speedup: float) -> None:
+    if not (0.0 < speedup <= 100.0):
+        raise ConfigError(f"--speedup must be in (0, 100], got {speedup}")
+
+
+def _default_out(missions: Sequence[Any]) -> Path:
+    return Path("runs") / "+".join(m.mission.name for m in missions)
+
+
+def _console(mission_paths: Sequence[Path], out_dir: Path | None,
+             args: argparse.Namespace) -> int:  # fmt: skip
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
+    _check_speedup(args.speedup)
+    missions = [load_mission(p) for p in mission_paths]
+    out = out_dir or _default_out(missions)
+    # Imported here: nothing headless loads Textual.
+    from nsf_gcs.tui.console import FormationConsole
+
+    app = FormationConsole(missions, out, sitl=args.sitl, speedup=args.speedup,
+                           seed=args.seed or 0, backend=args.backend,
+                           plots=not args.no_plots)  # fmt: skip
+    code = app.run()
+    outcome = app.outcome
+    if outcome is None:  # closed before anything was flown
+        print("nsf-gcs console: closed before the flight started", file=sys.stderr)
+        return EXIT_INTERRUPTED if code is None else code
+    if outcome.code == EXIT_BAD_CONFIG:
+        print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
+    _print_flight(outcome.summary, int(outcome.code), outcome.reason, out)
+    return int(outcome.code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "run":
             return _fly(args.mission, args.out, args)
+        if args.command == "console":
+            return _console(args.mission, args.out, args)
         if args.command == "demo" and not args.offline:
             args.sitl = True
             return _fly([DEMO_MISSION], args.out, args)

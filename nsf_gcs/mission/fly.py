@@ -76,6 +76,7 @@ async def fly(
     plots: bool = True,
     handle_signals: bool = False,
     backend: Backend | None = None,
+    on_runner: Callable[[MissionRunner], None] | None = None,
 ) -> FlightOutcome:
     """Fly `missions` (each of one or several formations) and write the results in `out_dir`.
 
@@ -84,7 +85,9 @@ async def fly(
     emulator runs the missions' vehicles as a subprocess at `speedup`; otherwise the vehicles
     are reached at their configured URLs (and a `speedup` other than 1 means an external
     emulator at that speed-up). `backend` overrides the first mission's ``[runtime] backend``
-    (the loop's settings all come from the first mission).
+    (the loop's settings all come from the first mission). `on_runner` is called with the
+    `MissionRunner` once the links are open (an operator console reads its vehicles and asks it
+    to stop through it).
     """
     if not missions:
         raise ConfigError("no mission given")
@@ -106,7 +109,8 @@ async def fly(
                                           follow=sitl or speedup != 1.0, own_emulator=sitl,
                                           say=say,
                                           source_check=source_check, progress=progress,
-                                          plots=plots, handle_signals=handle_signals)  # fmt: skip
+                                          plots=plots, handle_signals=handle_signals,
+                                          on_runner=on_runner)  # fmt: skip
     except ConfigError as exc:
         outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
     except EmulatorError as exc:
@@ -154,8 +158,9 @@ async def _open_backend(backend: Backend, missions: Sequence[Mission], plans: li
 async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[int, str] | None,
                         speedup: float, backend: Backend, *, follow: bool, own_emulator: bool,
                         say: Callable[[str], None] | None, source_check: SourceCheck | None,
-                        progress: ProgressFn | None, plots: bool,
-                        handle_signals: bool) -> FlightOutcome:  # fmt: skip
+                        progress: ProgressFn | None, plots: bool, handle_signals: bool,
+                        on_runner: Callable[[MissionRunner], None] | None,
+                        ) -> FlightOutcome:  # fmt: skip
     plans = plan_vehicles(missions, urls)
     clock: Clock = FollowedClock(speedup) if follow else ScaledClock(speedup)
     with open_tlog(out_dir) as tlog:
@@ -165,6 +170,8 @@ async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[i
                 runner = MissionRunner(missions, plans, vehicles, clock, out_dir, say=say,
                                        progress=progress, plots=plots,
                                        source_check=source_check)  # fmt: skip
+                if on_runner is not None:
+                    on_runner(runner)
                 with _signals(runner, handle_signals):
                     outcome = await runner.fly()
         except OSError as exc:  # ConnectionError of MAVSDK included

@@ -93,3 +93,11 @@ def test_demo_console_script(tmp_path: Path) -> None:
     assert "mission table1_3uav" in completed.stdout
     assert "result: PASS" in completed.stdout
     assert (tmp_path / "demo" / "summary.json").exists()
+
+
+def test_console_without_a_terminal_is_exit_2_with_a_hint(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    mission = Path(__file__).resolve().parents[2] / "configs" / "missions" / "table1_3uav.toml"
+    assert main(["console", str(mission), "--sitl"]) == EXIT_BAD_CONFIG  # pytest has no tty
+    assert "needs a terminal; use `nsf-gcs run`" in capsys.readouterr().err

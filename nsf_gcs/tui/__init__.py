@@ -1,0 +1,1 @@
+"""The operator console (Textual): `nsf-gcs console`. Nothing headless imports this package."""

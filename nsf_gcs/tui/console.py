@@ -1,0 +1,189 @@
+"""`nsf-gcs console`: the operator console, a Textual app around the same flight as `nsf-gcs run`.
+
+It flies the missions exactly as the headless runner does (`nsf_gcs.mission.fly`, in the app's
+event loop) and shows, four times a second, the phase and the current formation errors, one
+row per vehicle (mode, armed, landed state, position, speed, battery, position age, frames
+received), and the runner's notes and every warning logged meanwhile.
+
+Keys: `l` lands everything now (the mission ends with exit code 4, as on SIGINT); `q` (or
+ctrl+c) first lands everything when a flight is under way and closes the console once every
+vehicle is down and the logs are written, so that quitting never leaves a vehicle in the air
+without setpoints. The console's return value is the flight's exit code.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from collections.abc import Awaitable, Callable, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.widgets import DataTable, Footer, Header, RichLog, Static
+from textual.worker import Worker
+
+from nsf_gcs.mission.fly import Backend, fly
+from nsf_gcs.mission.model import Mission
+from nsf_gcs.mission.runner import ExitCode, FlightOutcome, MissionRunner
+from nsf_gcs.tui.rows import VEHICLE_COLUMNS, status_line, vehicle_row
+
+__all__ = ["FormationConsole"]
+
+log = logging.getLogger(__name__)
+FlyFn = Callable[..., Awaitable[FlightOutcome]]
+REFRESH_S = 0.25
+
+
+class _ToConsole(logging.Handler):
+    """Warnings logged anywhere (MAVSDK's threads included) into the console's event log."""
+
+    def __init__(self, write: Callable[[str], None], loop: asyncio.AbstractEventLoop) -> None:
+        super().__init__(logging.WARNING)
+        self._write = write
+        self._loop = loop
+        self._thread = threading.get_ident()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = f"{record.levelname.lower()}: {record.name}: {record.getMessage()}"
+        if threading.get_ident() == self._thread:
+            self._write(text)
+        else:  # widgets belong to the app's thread; never block a foreign one on it
+            self._loop.call_soon_threadsafe(self._write, text)
+
+
+class FormationConsole(App[int]):
+    """Flies `missions` like `nsf-gcs run` and shows it; returns the exit code."""
+
+    TITLE = "nsf_gcs console"
+    CSS = """
+    #status { height: 2; padding: 0 1; background: $boost; }
+    #vehicles { height: auto; max-height: 16; }
+    #events { height: 1fr; border: round $primary; }
+    """
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("l", "land", "Land all now"),
+        Binding("q", "quit", "Quit (lands first)", priority=True),
+        Binding("ctrl+c", "quit", "Quit", show=False, priority=True),
+    ]
+
+    def __init__(self, missions: Sequence[Mission], out_dir: Path, *, sitl: bool = False,
+                 speedup: float = 1.0, seed: int = 0, backend: Backend | None = None,
+                 plots: bool = True, fly_fn: FlyFn = fly) -> None:  # fmt: skip
+        super().__init__()
+        self.missions = list(missions)
+        self.out_dir = out_dir
+        self._fly_args: dict[str, Any] = {"sitl": sitl, "speedup": speedup, "seed": seed,
+                                          "backend": backend, "plots": plots}  # fmt: skip
+        self._fly_fn = fly_fn
+        self.runner: MissionRunner | None = None
+        self.outcome: FlightOutcome | None = None
+        self.notes: list[str] = []  # everything the event log showed, for tests and the end
+        self._quit_when_done = False
+        self._start = time.monotonic()
+        self._phase = "start"
+        self._clock_s = 0.0
+        self._errors: dict[str, float] = {}
+        self._handler: _ToConsole | None = None
+        self._flight: Worker[None] | None = None
+
+    # --- layout ---------------------------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static(id="status")
+        yield DataTable(id="vehicles", zebra_stripes=True, cursor_type="none")
+        yield RichLog(id="events", wrap=True, markup=False)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.sub_title = " + ".join(m.mission.name for m in self.missions)
+        self.query_one(DataTable).add_columns(*VEHICLE_COLUMNS)
+        self._handler = _ToConsole(self.say, asyncio.get_running_loop())
+        logging.getLogger().addHandler(self._handler)
+        self._flight = self.run_worker(self._fly(), name="flight", exit_on_error=False)
+        self.set_interval(REFRESH_S, self.refresh_view)
+        self.refresh_view()
+
+    def on_unmount(self) -> None:
+        if self._handler is not None:
+            logging.getLogger().removeHandler(self._handler)
+
+    # --- the flight -----------------------------------------------------------------------
+    async def _fly(self) -> None:
+        self.say(f"flying {self.sub_title}; results in {self.out_dir}")
+        try:
+            outcome = await self._fly_fn(self.missions, self.out_dir, say=self.say,
+                                         progress=self._progress, on_runner=self._bind,
+                                         **self._fly_args)  # fmt: skip
+        except Exception as exc:  # the runner lands what it armed before this surfaces
+            log.exception("flight failed")
+            outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, f"GCS failure: {exc!r}")
+        self.outcome = outcome
+        verdict = "PASS" if outcome.code is ExitCode.OK else "FAIL"
+        self.say(f"result: {verdict} ({outcome.reason}); exit {int(outcome.code)}; files in "
+                 f"{self.out_dir}")  # fmt: skip
+        self.refresh_view()
+        if self._quit_when_done:
+            self.exit(int(outcome.code))
+        else:
+            self.say("press q to close")
+
+    def _bind(self, runner: MissionRunner) -> None:
+        self.runner = runner
+
+    def _progress(self, phase: str, clock_s: float, errors: dict[str, float]) -> None:
+        self._phase, self._clock_s, self._errors = phase, clock_s, errors
+
+    # --- view -----------------------------------------------------------------------------
+    def say(self, text: str) -> None:
+        line = f"[{time.monotonic() - self._start:7.1f} s] {text}"
+        self.notes.append(text)
+        if self.is_running:
+            self.query_one(RichLog).write(line)
+
+    def refresh_view(self) -> None:
+        runner = self.runner
+        phase = "done" if self.outcome is not None else (runner.phase if runner else "start")
+        clock_s = runner.clock.now() if runner is not None else self._clock_s
+        status = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
+        keys = "q: close" if self.outcome is not None else "l: land all now   q: land, then quit"
+        self.query_one("#status", Static).update(f"{status}\n{keys}")
+        if runner is None:
+            return
+        table = self.query_one(DataTable)
+        table.clear()
+        now = runner.clock.now()
+        for plan in runner.plans:
+            vehicle = runner.vehicles.get(plan.sysid)
+            if vehicle is not None:
+                table.add_row(*vehicle_row(plan.sysid, plan.config.name, plan.config.kind,
+                                           vehicle.telemetry, now))  # fmt: skip
+
+    # --- operator actions -----------------------------------------------------------------
+    def action_land(self) -> None:
+        if self.outcome is not None:
+            return
+        if self.runner is None:
+            self.say("nothing is flying yet: q closes the console")
+            return
+        self.say("operator: land everything now")
+        self.runner.request_stop("operator: land")
+
+    async def action_quit(self) -> None:
+        if self.outcome is not None:
+            self.exit(int(self.outcome.code))
+            return
+        if self.runner is None:  # links not open yet: nothing is armed, stop at once
+            if self._flight is not None:
+                self._flight.cancel()
+            self.exit(int(ExitCode.INTERRUPTED))
+            return
+        if self._quit_when_done:
+            self.say("still landing: the console closes once every vehicle is down")
+            return
+        self._quit_when_done = True
+        self.say("operator: quit; landing everything first")
+        self.runner.request_stop("operator: quit")

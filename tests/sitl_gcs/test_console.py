@@ -1,0 +1,115 @@
+"""The operator console (`nsf-gcs console`) driven headless through Textual's pilot, flying the
+real emulator over UDP: it shows the vehicles and the notes, `l` lands everything mid-flight,
+`q` mid-flight lands first and closes only when everything is down, and a finished flight's
+exit code is the console's return value."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from gcs_helpers import SPEEDUP, mission_text, write_mission
+from textual.pilot import Pilot
+from textual.widgets import DataTable
+
+from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.tui.console import FormationConsole
+from nsf_gcs.tui.rows import VEHICLE_COLUMNS
+
+pytestmark = pytest.mark.timeout(150)
+SIZE = (160, 40)
+
+
+async def until(pilot: Pilot[int], condition: Callable[[], bool], timeout_s: float,
+                what: str) -> None:  # fmt: skip
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        await pilot.pause(0.2)
+
+
+def console(tmp_path: Path) -> FormationConsole:
+    mission = write_mission(tmp_path, mission_text("table1_3uav"))
+    return FormationConsole([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP,
+                            plots=False)  # fmt: skip
+
+
+def table_rows(app: FormationConsole) -> list[list[str]]:
+    table = app.query_one(DataTable)
+    return [[str(c) for c in table.get_row_at(i)] for i in range(table.row_count)]
+
+
+async def test_a_whole_flight_shows_the_vehicles_and_returns_the_exit_code(
+    tmp_path: Path,
+) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
+                    60.0, "tracking")  # fmt: skip
+        await pilot.pause(0.6)  # a refresh with tracking data
+        rows = table_rows(app)
+        assert [r[0] for r in rows] == ["1", "2", "3"]
+        mode = VEHICLE_COLUMNS.index("mode")
+        armed = VEHICLE_COLUMNS.index("armed")
+        assert all(r[mode] == "OFFBOARD" and r[armed] == "yes" for r in rows), rows
+        up = VEHICLE_COLUMNS.index("up m")
+        assert all(float(r[up]) > 1.0 for r in rows), rows
+        await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
+        assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
+        assert "landed and disarmed" in app.notes
+        await pilot.press("q")
+        await pilot.pause(0.2)
+    assert app.return_value == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["exit_code"] == 0
+
+
+async def test_l_lands_everything_mid_flight(tmp_path: Path) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
+                    60.0, "tracking")  # fmt: skip
+        await pilot.press("l")
+        await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
+        assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
+        assert "operator: land" in app.outcome.reason
+        assert "landed and disarmed" in app.notes
+        await pilot.pause(0.3)
+        landed = VEHICLE_COLUMNS.index("landed")
+        assert all(r[landed] == "on ground" for r in table_rows(app)), table_rows(app)
+        await pilot.press("q")
+    assert app.return_value == int(ExitCode.INTERRUPTED)
+
+
+async def test_q_mid_flight_lands_first_then_closes(tmp_path: Path) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
+                    60.0, "tracking")  # fmt: skip
+        await pilot.press("q")
+        await until(pilot, lambda: not app.is_running, 60.0, "the console to close")
+    # It closed only once the flight had ended with everything landed and disarmed.
+    assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
+    assert app.return_value == int(ExitCode.INTERRUPTED)
+    quit_at = app.notes.index("operator: quit; landing everything first")
+    assert "landed and disarmed" in app.notes[quit_at:]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["exit_reason"] == "interrupted: operator: quit"
+
+
+async def test_a_bad_flight_plan_is_refused_with_exit_2_and_nothing_flies(
+    tmp_path: Path,
+) -> None:
+    mission = write_mission(tmp_path, mission_text("table1_3uav"))
+    # The same formation twice: its vehicles' sysids and its name collide.
+    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True, speedup=SPEEDUP,
+                           plots=False)  # fmt: skip
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.outcome is not None, 30.0, "the refusal")
+        assert app.outcome is not None and app.outcome.code is ExitCode.BAD_CONFIG
+        assert app.runner is None  # no link was opened, nothing armed
+        await pilot.press("q")
+    assert app.return_value == int(ExitCode.BAD_CONFIG)
