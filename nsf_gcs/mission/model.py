@@ -271,6 +271,9 @@ class RuntimeConfig(_Strict):
     # link_loss_abort_s without it); land: land every quad and stop every rover at once.
     link_loss: Literal["hold", "land"] = "hold"
     link_loss_abort_s: Annotated[float, Field(gt=0.0, le=600.0)] = 10.0
+    # An operator's hold (the console's `h`) lasts until resumed, but at most this long: then
+    # everything lands (a forgotten hold must not run the batteries down in the air).
+    operator_hold_max_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 300.0
     connect_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 20.0
     command_timeout_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
     command_retries: Annotated[int, Field(ge=0, le=10)] = 3

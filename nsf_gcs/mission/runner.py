@@ -208,11 +208,38 @@ class MissionRunner:
         self._last_errors: dict[str, float] = {}
         self._holds = 0
         self._hold_clock_s = 0.0
+        self._operator_hold = asyncio.Event()  # set while an operator's hold is on
+        self._operator_resumed = asyncio.Event()
 
     # --- helpers ---------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
         self.stop_reason = reason
         self.stop_requested.set()
+
+    def request_hold(self) -> bool:
+        """An operator's hold: every formation holds where it is until `request_resume`
+        (or `operator_hold_max_s`, then everything lands). False if nothing is being driven
+        (before form-up, after the reference, while landing) or a hold is already on."""
+        loop = self.loop
+        if loop is None or self.phase not in ("formup", "track") or self._operator_hold.is_set():
+            return False
+        self._operator_hold.set()
+        loop.hold_all("operator")
+        loop.events.put(LoopEvent("operator_hold", Severity.HOLD, None, (), self.clock.now(),
+                                  "operator: hold"))  # fmt: skip
+        return True
+
+    def request_resume(self) -> bool:
+        """End an operator's hold; False if there is none."""
+        if not self._operator_hold.is_set():
+            return False
+        self._operator_hold.clear()
+        self._operator_resumed.set()
+        return True
+
+    @property
+    def operator_holding(self) -> bool:
+        return self._operator_hold.is_set()
 
     def _note(self, text: str, **extra: Any) -> None:
         self.events_log.append({"t_clock": round(self.clock.now(), 3), "phase": self.phase,
@@ -553,10 +580,13 @@ class MissionRunner:
         if event.kind == "link_lost" and rt.link_loss == "land":
             raise MissionAborted(f"{event.message}; link-loss policy: land",
                                  ExitCode.VEHICLE_FAILURE)  # fmt: skip
-        self._note("every vehicle holds" + (
-            f"; resuming if the link is back within {rt.link_loss_abort_s:g} s"
-            if event.kind == "link_lost" else ""))  # fmt: skip
-        deadline = start + rt.link_loss_abort_s
+        if event.kind == "operator_hold":
+            await self._operator_pause(loop)  # then as after any hold: links, OFFBOARD, resume
+        else:
+            self._note("every vehicle holds" + (
+                f"; resuming if the link is back within {rt.link_loss_abort_s:g} s"
+                if event.kind == "link_lost" else ""))  # fmt: skip
+        deadline = self.clock.now() + rt.link_loss_abort_s
         while loop.supervisor.lost_sysids:
             if self.stop_requested.is_set():
                 raise _Interrupted()
@@ -579,6 +609,28 @@ class MissionRunner:
         self._hold_clock_s += held
         self._note(f"resumed after holding {held:.2f} s")
         return held
+
+    async def _operator_pause(self, loop: ControlLoop) -> None:
+        """Hold until the operator resumes; a stop request, the emulator's end, a safety
+        abort or `operator_hold_max_s` end it (then everything lands)."""
+        limit = self.runtime.operator_hold_max_s
+        self._note(f"every vehicle holds until the operator resumes (at most {limit:g} s)")
+        deadline = self.clock.now() + limit
+        self._operator_resumed.clear()
+        while self._operator_hold.is_set():
+            if self.stop_requested.is_set():
+                raise _Interrupted()
+            self._check_source()
+            if self.clock.now() > deadline:
+                self._operator_hold.clear()
+                raise MissionAborted(f"operator hold longer than {limit:g} s: landing",
+                                     ExitCode.INTERRUPTED)  # fmt: skip
+            with contextlib.suppress(TimeoutError):
+                other = await loop.events.get(self.clock.real_duration(0.1))
+                self._note(other.message, event=other.kind, severity=other.severity.value)
+                if other.severity is Severity.ABORT:
+                    raise MissionAborted(f"safety: {other.message}", ExitCode.CRITERIA)
+        self._note("operator: resume")
 
     async def _reenter_offboard(self, sysid: int, v: VehicleBackend) -> None:
         """Command the driving mode again and wait for a heartbeat sent after the command

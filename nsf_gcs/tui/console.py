@@ -5,9 +5,11 @@ event loop) and shows, four times a second, the phase and the current formation 
 row per vehicle (mode, armed, landed state, position, speed, battery, position age, frames
 received), and the runner's notes and every warning logged meanwhile.
 
-Keys: `l` lands everything now (the mission ends with exit code 4, as on SIGINT); `q` (or
-ctrl+c) first lands everything when a flight is under way and closes the console once every
-vehicle is down and the logs are written, so that quitting never leaves a vehicle in the air
+Keys: `h` holds every formation where it is and `r` resumes it (the reference continues
+where it paused; a hold longer than `[runtime] operator_hold_max_s` lands everything); `l`
+lands everything now (the mission ends with exit code 4, as on SIGINT); `q` (or ctrl+c) first
+lands everything when a flight is under way and closes the console once every vehicle is down
+and the logs are written, so that quitting never leaves a vehicle in the air
 without setpoints. The console's return value is the flight's exit code.
 """
 
@@ -65,6 +67,8 @@ class FormationConsole(App[int]):
     #events { height: 1fr; border: round $primary; }
     """
     BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("h", "hold", "Hold all"),
+        Binding("r", "resume", "Resume"),
         Binding("l", "land", "Land all now"),
         Binding("q", "quit", "Quit (lands first)", priority=True),
         Binding("ctrl+c", "quit", "Quit", show=False, priority=True),
@@ -149,7 +153,8 @@ class FormationConsole(App[int]):
         phase = "done" if self.outcome is not None else (runner.phase if runner else "start")
         clock_s = runner.clock.now() if runner is not None else self._clock_s
         status = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
-        keys = "q: close" if self.outcome is not None else "l: land all now   q: land, then quit"
+        keys = "q: close" if self.outcome is not None else \
+            "h: hold all   r: resume   l: land all now   q: land, then quit"  # fmt: skip
         self.query_one("#status", Static).update(f"{status}\n{keys}")
         if runner is None:
             return
@@ -163,6 +168,17 @@ class FormationConsole(App[int]):
                                            vehicle.telemetry, now))  # fmt: skip
 
     # --- operator actions -----------------------------------------------------------------
+    def action_hold(self) -> None:
+        if self.runner is not None and self.outcome is None and self.runner.request_hold():
+            self.say("operator: hold everything where it is (r resumes)")
+        else:
+            self.say("nothing to hold: no formation is being driven")
+
+    def action_resume(self) -> None:
+        if self.runner is not None and self.runner.request_resume():
+            return  # the runner notes the resume once the vehicles are driven again
+        self.say("nothing to resume: no operator hold is on")
+
     def action_land(self) -> None:
         if self.outcome is not None:
             return

@@ -67,6 +67,46 @@ async def test_a_whole_flight_shows_the_vehicles_and_returns_the_exit_code(
     assert summary["exit_code"] == 0
 
 
+async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
+                    60.0, "tracking")  # fmt: skip
+        runner = app.runner
+        assert runner is not None and runner.loop is not None
+        await pilot.press("h")
+        await until(pilot, lambda: any("until the operator resumes" in n for n in app.notes),
+                    10.0, "the hold")  # fmt: skip
+        assert all(s.phase.name == "HOLD" for s in runner.loop.formations)
+        await pilot.pause(1.0)  # 4 s of sim time: the vehicles have stopped where they were
+        speed = VEHICLE_COLUMNS.index("speed m/s")
+        assert all(float(r[speed]) < 0.2 for r in table_rows(app)), table_rows(app)
+        await pilot.press("r")
+        await until(pilot, lambda: any(n.startswith("resumed after holding") for n in app.notes),
+                    20.0, "the resume")  # fmt: skip
+        assert all(s.phase.name == "TRACK" for s in runner.loop.formations)
+        await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
+        assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
+        await pilot.press("q")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["holds"] == 1 and summary["hold_time_s"] > 3.0
+
+
+async def test_a_forgotten_hold_lands_everything(tmp_path: Path) -> None:
+    text = mission_text("table1_3uav", append="\n[runtime]\noperator_hold_max_s = 2.0\n")
+    app = FormationConsole([write_mission(tmp_path, text)], tmp_path / "out", sitl=True,
+                           speedup=SPEEDUP, plots=False)  # fmt: skip
+    async with app.run_test(size=SIZE) as pilot:
+        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
+                    60.0, "tracking")  # fmt: skip
+        await pilot.press("h")
+        await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
+        assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
+        assert "operator hold longer than 2 s" in app.outcome.reason
+        assert "landed and disarmed" in app.notes
+        await pilot.press("q")
+
+
 async def test_l_lands_everything_mid_flight(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
