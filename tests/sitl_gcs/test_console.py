@@ -31,8 +31,23 @@ async def until(pilot: Pilot[int], condition: Callable[[], bool], timeout_s: flo
         await pilot.pause(0.2)
 
 
-def console(tmp_path: Path) -> FormationConsole:
-    mission = write_mission(tmp_path, mission_text("table1_3uav"))
+async def until_tracking(pilot: Pilot[int], app: FormationConsole) -> None:
+    await until(pilot, lambda: app.runner is not None and app.runner.phase == "track", 60.0,
+                "tracking")  # fmt: skip
+
+
+async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
+                         reason: str) -> None:  # fmt: skip
+    """Press `key` mid-flight; the flight must end landed, exit 4, for `reason`."""
+    await pilot.press(key)
+    await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
+    assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
+    assert reason in app.outcome.reason
+    assert "landed and disarmed" in app.notes
+
+
+def console(tmp_path: Path, append: str = "") -> FormationConsole:
+    mission = write_mission(tmp_path, mission_text("table1_3uav", append=append))
     return FormationConsole([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP,
                             plots=False)  # fmt: skip
 
@@ -47,8 +62,7 @@ async def test_a_whole_flight_shows_the_vehicles_and_returns_the_exit_code(
 ) -> None:
     app = console(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
-                    60.0, "tracking")  # fmt: skip
+        await until_tracking(pilot, app)
         await pilot.pause(0.6)  # a refresh with tracking data
         rows = table_rows(app)
         assert [r[0] for r in rows] == ["1", "2", "3"]
@@ -70,8 +84,7 @@ async def test_a_whole_flight_shows_the_vehicles_and_returns_the_exit_code(
 async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
-                    60.0, "tracking")  # fmt: skip
+        await until_tracking(pilot, app)
         runner = app.runner
         assert runner is not None and runner.loop is not None
         await pilot.press("h")
@@ -93,30 +106,18 @@ async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> N
 
 
 async def test_a_forgotten_hold_lands_everything(tmp_path: Path) -> None:
-    text = mission_text("table1_3uav", append="\n[runtime]\noperator_hold_max_s = 2.0\n")
-    app = FormationConsole([write_mission(tmp_path, text)], tmp_path / "out", sitl=True,
-                           speedup=SPEEDUP, plots=False)  # fmt: skip
+    app = console(tmp_path, append="\n[runtime]\noperator_hold_max_s = 2.0\n")
     async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
-                    60.0, "tracking")  # fmt: skip
-        await pilot.press("h")
-        await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
-        assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
-        assert "operator hold longer than 2 s" in app.outcome.reason
-        assert "landed and disarmed" in app.notes
+        await until_tracking(pilot, app)
+        await press_and_land(pilot, app, "h", "operator hold longer than 2 s")
         await pilot.press("q")
 
 
 async def test_l_lands_everything_mid_flight(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
-                    60.0, "tracking")  # fmt: skip
-        await pilot.press("l")
-        await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
-        assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
-        assert "operator: land" in app.outcome.reason
-        assert "landed and disarmed" in app.notes
+        await until_tracking(pilot, app)
+        await press_and_land(pilot, app, "l", "operator: land")
         await pilot.pause(0.3)
         landed = VEHICLE_COLUMNS.index("landed")
         assert all(r[landed] == "on ground" for r in table_rows(app)), table_rows(app)
@@ -127,8 +128,7 @@ async def test_l_lands_everything_mid_flight(tmp_path: Path) -> None:
 async def test_q_mid_flight_lands_first_then_closes(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.runner is not None and app.runner.phase == "track",
-                    60.0, "tracking")  # fmt: skip
+        await until_tracking(pilot, app)
         await pilot.press("q")
         await until(pilot, lambda: not app.is_running, 60.0, "the console to close")
     # It closed only once the flight had ended with everything landed and disarmed.
