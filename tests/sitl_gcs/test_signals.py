@@ -17,12 +17,16 @@ from nsf_gcs.cli import EXIT_INTERRUPTED
 pytestmark = pytest.mark.timeout(120)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-async def test_signal_lands_and_exits_4(tmp_path: Path, sig: signal.Signals) -> None:
+@pytest.mark.parametrize(("sig", "backend"), [(signal.SIGTERM, "mavlink"),
+                                              (signal.SIGINT, "mavlink"),
+                                              (signal.SIGTERM, "mavsdk")])  # fmt: skip
+async def test_signal_lands_and_exits_4(tmp_path: Path, sig: signal.Signals,
+                                        backend: str) -> None:  # fmt: skip
     out = tmp_path / "out"
     gcs = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "nsf_gcs.cli", "run", str(MISSIONS / "table1_3uav.toml"),
         "--sitl", "--speedup", str(SPEEDUP), "--out", str(out), "--no-plots",
+        "--backend", backend,
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT)
     lines: list[str] = []
     try:

@@ -9,9 +9,9 @@ import json
 from pathlib import Path
 
 import pytest
-from gcs_helpers import MISSIONS, SPEEDUP, mission_text, write_mission
+from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, mission_text, write_mission
 
-from nsf_gcs.mission.fly import fly
+from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.runner import ExitCode, plan_vehicles
 
@@ -34,11 +34,12 @@ def _formation_file(index: int, east_m: float) -> str:
     return text
 
 
-async def test_two_formations_one_file_one_gcs(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", BACKENDS)
+async def test_two_formations_one_file_one_gcs(tmp_path: Path, backend: Backend) -> None:
     mission = load_mission(MISSIONS / "two_formations.toml")
     notes: list[str] = []
     outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append)
+                        say=notes.append, backend=backend)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, notes)
     assert [f["mission"] for f in summary["formations"]] == ["west", "east"]
