@@ -1,9 +1,11 @@
 """The GCS control loop's figures on loopback. Prints figures; asserts nothing.
 
-1. Latency, 3 vehicles: the built-in emulator (`nsf-sitl` subprocess, real time) runs Table 1's
-   three quads; the GCS control loop drives the Table 1 formation at 30 Hz over real UDP, once
-   with data-aligned ticks (the default: a tick runs when the last of the three delivered a
-   fresh position, or at a deadline) and once on the fixed grid, for comparison. Per tick:
+1. Latency, 3 vehicles: the built-in emulator (`nsf-sitl` subprocess, real time, pinned to the
+   last CPU while this process keeps the others, as vehicles on their own computers would be;
+   an unpinned run follows for comparison) runs Table 1's three quads; the GCS control loop
+   drives the Table 1 formation at 30 Hz over real UDP, once with data-aligned ticks (the
+   default: a tick runs when the last of the three delivered a fresh position, or at a
+   deadline) and once on the fixed grid, for comparison. Per tick:
    "compute" = GCS processing from the tick's telemetry snapshot to the last setpoint handed
    to the socket; "receive-to-send" = from the newest position received to that send, i.e. the
    latency the GCS adds (on the grid it includes the wait for the tick: a fixed-rate loop
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import socket
 import sys
 import time
@@ -78,10 +81,24 @@ def _limits() -> SafetyLimits:
                         geofence_min_m=(-1e4, -1e4, -1e3), geofence_max_m=(1e4, 1e4, 1e3))
 
 
-async def latency(seconds: float, alignment: TickAlignment) -> None:
+def _pin_apart(emulator_pid: int) -> str:
+    """The emulator on the last CPU, this GCS process on the others: on one machine the
+    emulator's 200 Hz physics would otherwise preempt the GCS on its core at random, which
+    in the field (the vehicles are other computers) does not happen. Returns what was done."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return "not pinned (one CPU)"
+    os.sched_setaffinity(emulator_pid, {cpus[-1]})
+    os.sched_setaffinity(0, set(cpus[:-1]))
+    return f"GCS on CPU {','.join(map(str, cpus[:-1]))}, emulator on CPU {cpus[-1]}"
+
+
+async def latency(seconds: float, alignment: TickAlignment, pinned: bool = True) -> None:
     mission = load_mission(MISSION)
     workdir = Path("/tmp") / f"bench_gcs_loop_{time.time_ns()}"
+    cpus = os.sched_getaffinity(0)
     async with run_emulator(mission.vehicles, workdir, speedup=1.0) as emulated:
+        placement = _pin_apart(emulated.process.pid) if pinned else "not pinned"
         clock = ScaledClock(1.0)
         endpoints = [VehicleEndpoint(e.gcs_url, e.sysid) for e in emulated]
         async with open_vehicles(endpoints, clock=clock) as proxies:
@@ -103,8 +120,9 @@ async def latency(seconds: float, alignment: TickAlignment) -> None:
                 tg.create_task(loop.run(stop))
                 await asyncio.sleep(seconds)
                 stop.set()
+    os.sched_setaffinity(0, cpus)
     print(f"latency, 3 vehicles (emulator, real time), {alignment.value}-aligned ticks, "
-          f"{len(compute)} ticks in {seconds:g} s at {RATE_HZ:g} Hz:")
+          f"{len(compute)} ticks in {seconds:g} s at {RATE_HZ:g} Hz ({placement}):")
     print(f"  GCS compute, snapshot -> setpoints sent: {_pct(compute)}")
     print(f"  newest position received -> setpoints sent: {_pct(age)}")
     print(f"  missed cycles: {loop.stats.missed_cycles}, ticks at the deadline: "
@@ -198,9 +216,10 @@ def main() -> None:
         stream(*args.stream)
         return
     seconds = 4.0 if args.quick else 10.0
-    # The default alignment over 30 s (900 ticks: a p99 of 9 samples, not 3); the grid for
-    # comparison only.
+    # The default alignment over 30 s (900 ticks: a p99 of 9 samples, not 3), GCS and
+    # emulator on separate CPUs; then unpinned and on the grid, for comparison only.
     asyncio.run(latency(3 * seconds, TickAlignment.DATA))
+    asyncio.run(latency(seconds, TickAlignment.DATA, pinned=False))
     asyncio.run(latency(seconds, TickAlignment.GRID))
     # MAVLink sysids 1..254 (255 is the GCS): at most 84 formations of three on one network.
     asyncio.run(scale(seconds / 2, [10, 20, 30, 45, 60, 84]))
