@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import enum
+import gc
 import logging
 import math
 from collections.abc import Awaitable, Callable, Sequence
@@ -310,9 +311,16 @@ class MissionRunner:
                                1.0 / self.runtime.control_rate_hz) for m in self.missions]
         recorder = FlightRecorder(self.out_dir, infos)
         outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, "not flown")
+        # Everything allocated so far (modules, configs, reference tables) lives for the whole
+        # flight: out of the collector's sight, a full collection scans only what the flight
+        # allocates (36 ms -> a few ms here), a pause the 30 Hz loop and the telemetry
+        # timeout would otherwise feel.
+        gc.collect()
+        gc.freeze()
         try:
             outcome = await self._fly(prepared, recorder)
         finally:
+            gc.unfreeze()  # back under the collector (a process may fly again)
             recorder.close()
         outcome.summary = self._summary(outcome, recorder)
         return outcome

@@ -18,7 +18,8 @@ from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
-SPEEDUP = 4.0  # fast enough for the suite, slow enough for a loaded 2-core machine
+SPEEDUP = 3.0  # fast enough for the suite; at 4x a 2-core VM's scheduling hiccups (7-13 ms)
+# exceed a control period (8.3 ms wall) often enough to cost the tighter criteria
 # The vehicle backends the in-the-loop tests run on ([runtime] backend / fly(backend=...)).
 BACKENDS: tuple[Backend, ...] = ("mavlink", "mavsdk")
 
