@@ -2,8 +2,8 @@
 
 Each record is an 8-byte big-endian unsigned count of microseconds since the Unix epoch
 (wall time: logs are for people and tools, not for control), followed by the raw MAVLink
-frame bytes exactly as they crossed the wire, in both directions. pymavlink's
-`mavutil.mavlink_connection(path)` / `mavlogdump.py`, MAVExplorer and QGroundControl read it.
+frame bytes exactly as they crossed the wire, in both directions.
+pymavlink's `mavlink_connection(path)` / `mavlogdump.py`, MAVExplorer and QGroundControl read it.
 
 Records are buffered in memory and written to the file when the buffer grows past
 `max_buffer_bytes` or when `flush_if_due()` finds the last write older than

@@ -210,7 +210,6 @@ class MissionRunner:
         self._holds = 0
         self._hold_clock_s = 0.0
         self._operator_hold = asyncio.Event()  # set while an operator's hold is on
-        self._operator_resumed = asyncio.Event()
 
     # --- helpers ---------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
@@ -235,12 +234,7 @@ class MissionRunner:
         if not self._operator_hold.is_set():
             return False
         self._operator_hold.clear()
-        self._operator_resumed.set()
         return True
-
-    @property
-    def operator_holding(self) -> bool:
-        return self._operator_hold.is_set()
 
     def _note(self, text: str, **extra: Any) -> None:
         self.events_log.append({"t_clock": round(self.clock.now(), 3), "phase": self.phase,
@@ -594,19 +588,10 @@ class MissionRunner:
             self._note("every vehicle holds" + (
                 f"; resuming if the link is back within {rt.link_loss_abort_s:g} s"
                 if event.kind == "link_lost" else ""))  # fmt: skip
-        deadline = self.clock.now() + rt.link_loss_abort_s
-        while loop.supervisor.lost_sysids:
-            if self.stop_requested.is_set():
-                raise _Interrupted()
-            self._check_source()
-            if self.clock.now() > deadline:
-                raise MissionAborted(f"link not back within {rt.link_loss_abort_s:g} s "
-                                     f"({event.message})", ExitCode.VEHICLE_FAILURE)
-            with contextlib.suppress(TimeoutError):
-                other = await loop.events.get(self.clock.real_duration(0.1))
-                self._note(other.message, event=other.kind, severity=other.severity.value)
-                if other.severity is Severity.ABORT:
-                    raise MissionAborted(f"safety: {other.message}", ExitCode.CRITERIA)
+        await self._hold_while(loop, lambda: bool(loop.supervisor.lost_sysids),
+                               rt.link_loss_abort_s, MissionAborted(
+                                   f"link not back within {rt.link_loss_abort_s:g} s "
+                                   f"({event.message})", ExitCode.VEHICLE_FAILURE))  # fmt: skip
         # Back: vehicles whose offboard-loss failsafe switched them to hold re-enter OFFBOARD
         # (the loop has been streaming holds to them since their first fresh position).
         await self._within("resume", 1.0, self.clock.sleep(0.2))
@@ -619,26 +604,32 @@ class MissionRunner:
         return held
 
     async def _operator_pause(self, loop: ControlLoop) -> None:
-        """Hold until the operator resumes; a stop request, the emulator's end, a safety
-        abort or `operator_hold_max_s` end it (then everything lands)."""
+        """Hold until the operator resumes, at most `operator_hold_max_s` (then land)."""
         limit = self.runtime.operator_hold_max_s
         self._note(f"every vehicle holds until the operator resumes (at most {limit:g} s)")
-        deadline = self.clock.now() + limit
-        self._operator_resumed.clear()
-        while self._operator_hold.is_set():
+        try:
+            await self._hold_while(loop, self._operator_hold.is_set, limit, MissionAborted(
+                f"operator hold longer than {limit:g} s: landing", ExitCode.INTERRUPTED))
+        finally:
+            self._operator_hold.clear()
+        self._note("operator: resume")
+
+    async def _hold_while(self, loop: ControlLoop, holding: Callable[[], bool],
+                          limit_s: float, overdue: MissionAborted) -> None:  # fmt: skip
+        """Wait while `holding()`, noting the loop's events; raise `overdue` after limit_s
+        clock seconds. A stop request, the emulator's end and a safety abort end it too."""
+        deadline = self.clock.now() + limit_s
+        while holding():
             if self.stop_requested.is_set():
                 raise _Interrupted()
             self._check_source()
             if self.clock.now() > deadline:
-                self._operator_hold.clear()
-                raise MissionAborted(f"operator hold longer than {limit:g} s: landing",
-                                     ExitCode.INTERRUPTED)  # fmt: skip
+                raise overdue
             with contextlib.suppress(TimeoutError):
                 other = await loop.events.get(self.clock.real_duration(0.1))
                 self._note(other.message, event=other.kind, severity=other.severity.value)
                 if other.severity is Severity.ABORT:
                     raise MissionAborted(f"safety: {other.message}", ExitCode.CRITERIA)
-        self._note("operator: resume")
 
     async def _reenter_offboard(self, sysid: int, v: VehicleBackend) -> None:
         """Command the driving mode again and wait for a heartbeat sent after the command

@@ -88,8 +88,6 @@ class FormationConsole(App[int]):
         self.notes: list[str] = []  # everything the event log showed, for tests and the end
         self._quit_when_done = False
         self._start = time.monotonic()
-        self._phase = "start"
-        self._clock_s = 0.0
         self._errors: dict[str, float] = {}
         self._handler: _ToConsole | None = None
         self._flight: Worker[None] | None = None
@@ -139,7 +137,7 @@ class FormationConsole(App[int]):
         self.runner = runner
 
     def _progress(self, phase: str, clock_s: float, errors: dict[str, float]) -> None:
-        self._phase, self._clock_s, self._errors = phase, clock_s, errors
+        self._errors = errors  # phase and clock are read from the runner at each refresh
 
     # --- view -----------------------------------------------------------------------------
     def say(self, text: str) -> None:
@@ -151,7 +149,7 @@ class FormationConsole(App[int]):
     def refresh_view(self) -> None:
         runner = self.runner
         phase = "done" if self.outcome is not None else (runner.phase if runner else "start")
-        clock_s = runner.clock.now() if runner is not None else self._clock_s
+        clock_s = runner.clock.now() if runner is not None else 0.0
         status = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
         keys = "q: close" if self.outcome is not None else \
             "h: hold all   r: resume   l: land all now   q: land, then quit"  # fmt: skip
