@@ -11,6 +11,10 @@ In-process API::
 
     async with run_vehicles(config, speedup=10, seed=1) as sim:
         sim.vehicles[0].bind_port  # where to send to vehicle 1
+
+`run_vehicles_on_loop` runs them on the running loop's own clock and datagram endpoints
+instead: on a virtual-time loop (``lockstep.VirtualTimeLoop``) that is lockstep with whatever
+else runs on that loop, e.g. a ground station in the same process.
 """
 
 from __future__ import annotations
@@ -29,10 +33,17 @@ from sitl.config import VehicleSetConfig
 from sitl.faults import derive_seed
 from sitl.mavlink.endpoint import VehicleEndpoint
 from sitl.mavlink.telemetry import TelemetryContext, default_rates
+from sitl.mavlink.transport import TransportOpener, open_loop_udp, open_udp
 from sitl.profiles import load_profile
 
-MAX_CATCHUP_WALL_S = 0.02
+#: Catch-ups longer than this leave the sockets unread as long: at 40x, 20 ms of catch-up held
+#: a GCS's commands for 0.8 s of sim time, longer than its command timeout.
+MAX_CATCHUP_WALL_S = 0.005
 MIN_SLEEP_WALL_S = 0.0005
+#: A step is due when the clock reached its time up to this much: a timer set for the step's
+#: time may fire at a clock reading a rounding error short of it (a virtual-time loop wakes
+#: exactly at the timer), and waiting MIN_SLEEP_WALL_S more would shift every later step.
+_DUE_TOLERANCE_S = 1e-9
 
 
 @dataclass(frozen=True)
@@ -71,9 +82,13 @@ class PhysicsStats:
 class Simulation:
     """A started set of vehicles; see `run_vehicles`."""
 
-    def __init__(self, config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0) -> None:
+    def __init__(self, config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0,
+                 clock: SimClock | None = None,
+                 open_transport: TransportOpener = open_udp) -> None:  # fmt: skip
         self.config = config
-        self.clock = SimClock(speedup)
+        self.clock = clock if clock is not None else SimClock(speedup)
+        self._open_transport = open_transport
+        self._physics: asyncio.Task[None] | None = None  # run_vehicles' background loop
         self.stats = PhysicsStats()
         self._t = 0.0
         self._dt = config.physics_dt_s
@@ -104,6 +119,16 @@ class Simulation:
                 config.base_bind_port + i, config.base_remote_port + i,
             ))
 
+    def exit_reason(self) -> str | None:
+        """None while `run_vehicles`' physics loop runs; otherwise how it ended."""
+        task = self._physics
+        if task is None or not task.done():
+            return None
+        if task.cancelled():
+            return "the emulator was stopped"
+        exc = task.exception()
+        return "the emulator stopped" if exc is None else f"the emulator failed: {exc!r}"
+
     def sim_time(self) -> float:
         """Sim time the physics has reached (s); every event is stamped with it."""
         return self._t
@@ -111,7 +136,8 @@ class Simulation:
     async def open(self) -> None:
         try:
             for ports, endpoint in zip(self.vehicles, self.endpoints, strict=True):
-                await endpoint.open(ports.host, ports.bind_port, ports.remote_port)
+                await endpoint.open(ports.host, ports.bind_port, ports.remote_port,
+                                    self._open_transport)  # fmt: skip
         except OSError:
             self.close()
             raise
@@ -130,6 +156,11 @@ class Simulation:
         for endpoint in self.endpoints:
             endpoint.on_step(t_next)
         self.stats.steps += 1
+
+    def start(self, stop: asyncio.Event) -> asyncio.Task[None]:
+        """`run` as a task of the running loop (what `exit_reason` watches)."""
+        self._physics = asyncio.create_task(self.run(stop), name="sitl-physics")
+        return self._physics
 
     async def run(self, stop: asyncio.Event) -> None:
         """Step physics until `stop` is set.
@@ -173,7 +204,7 @@ class Simulation:
         clock, dt, stats = self.clock, self._dt, self.stats
         tick_start = time.monotonic()
         deadline = tick_start + MAX_CATCHUP_WALL_S
-        while self._t + dt <= clock.now():
+        while self._t + dt <= clock.now() + _DUE_TOLERANCE_S:
             self.step_once()
             if time.monotonic() > deadline:
                 stats.behind_ticks += 1
@@ -187,16 +218,31 @@ class Simulation:
 
 
 @contextlib.asynccontextmanager
+async def run_vehicles_on_loop(config: VehicleSetConfig, *,
+                               seed: int = 0) -> AsyncIterator[Simulation]:  # fmt: skip
+    """`run_vehicles` on the running loop's clock (sim time = loop time) and its datagram
+    endpoints: in lockstep on a virtual-time loop (see the module docstring)."""
+    clock = SimClock(1.0, monotonic=asyncio.get_running_loop().time)
+    async with run_vehicles(config, seed=seed, clock=clock,
+                            open_transport=open_loop_udp) as sim:  # fmt: skip
+        yield sim
+
+
+@contextlib.asynccontextmanager
 async def run_vehicles(
-    config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0
+    config: VehicleSetConfig, *, speedup: float = 1.0, seed: int = 0,
+    clock: SimClock | None = None, open_transport: TransportOpener = open_udp,
 ) -> AsyncIterator[Simulation]:
     """Open every vehicle's socket, run the physics loop in the background, and stop and close
     everything on exit (also on error or cancellation). Errors of the body propagate as they
-    are (not wrapped in an ExceptionGroup); an error of the physics loop is raised on exit."""
-    sim = Simulation(config, speedup=speedup, seed=seed)
+    are (not wrapped in an ExceptionGroup); an error of the physics loop is raised on exit.
+    `clock` (default: the wall clock at `speedup`) and `open_transport` (default: UDP sockets)
+    are what `run_vehicles_on_loop` replaces."""
+    sim = Simulation(config, speedup=speedup, seed=seed, clock=clock,
+                     open_transport=open_transport)  # fmt: skip
     await sim.open()
     stop = asyncio.Event()
-    physics = asyncio.create_task(sim.run(stop), name="sitl-physics")
+    physics = sim.start(stop)
     try:
         yield sim
     finally:

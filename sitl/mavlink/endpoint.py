@@ -45,8 +45,9 @@ from sitl.mavlink.telemetry import (
 )
 from sitl.mavlink.transport import (
     Address,
+    DatagramEndpoint,
     PeerTable,
-    UdpTransport,
+    TransportOpener,
     drop_partial_frame,
     new_codec,
     open_udp,
@@ -145,7 +146,7 @@ class VehicleEndpoint:
         self._flat: FlatCodec | None = (
             None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
         self._peers = PeerTable(self._new_parser)
-        self._transport: UdpTransport | None = None
+        self._transport: DatagramEndpoint | None = None
         self._remote: Address | None = None
         self._destinations: list[Address] = []
         self._pending: set[asyncio.TimerHandle] = set()
@@ -166,9 +167,10 @@ class VehicleEndpoint:
 
     # ---------------------------------------------------------------- lifecycle
 
-    async def open(self, host: str, bind_port: int, remote_port: int) -> None:
+    async def open(self, host: str, bind_port: int, remote_port: int,
+                   opener: TransportOpener = open_udp) -> None:  # fmt: skip
         """Bind (host, bind_port) and start sending to (host, remote_port)."""
-        self._transport = await open_udp(host, bind_port, self._on_datagram)
+        self._transport = await opener(host, bind_port, self._on_datagram)
         self._remote = (host, remote_port)
         self._refresh_destinations()
 

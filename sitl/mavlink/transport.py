@@ -13,12 +13,29 @@ from __future__ import annotations
 import asyncio
 import socket
 from collections import OrderedDict
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Awaitable, Callable
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common
 
 Address = tuple[str, int]
+OnDatagram = Callable[[bytes, Address], None]
+
+
+class DatagramEndpoint(Protocol):
+    """What a vehicle endpoint needs of its UDP transport (either opener below gives one)."""
+
+    socket_errors: int
+
+    def sendto(self, data: bytes, addr: Address) -> None: ...
+    def close(self) -> None: ...
+
+    @property
+    def local_address(self) -> Address | None: ...
+
+
+#: Binds (host, port) on the running loop and hands every datagram to the callback.
+TransportOpener = Callable[[str, int, OnDatagram], Awaitable[DatagramEndpoint]]
 
 MAX_PEERS = 16
 
@@ -179,9 +196,7 @@ class UdpTransport:
         return (str(host), int(port))
 
 
-async def open_udp(
-    host: str, port: int, on_datagram: Callable[[bytes, Address], None]
-) -> UdpTransport:
+async def open_udp(host: str, port: int, on_datagram: OnDatagram) -> UdpTransport:
     """Bind a UDP socket on (host, port) and start reading it on the running loop."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -192,3 +207,55 @@ async def open_udp(
         sock.close()
         raise
     return UdpTransport(sock, on_datagram)
+
+
+class _LoopDatagramProtocol(asyncio.DatagramProtocol):
+    def __init__(self, on_datagram: OnDatagram, endpoint: LoopUdpTransport) -> None:
+        self._on_datagram = on_datagram
+        self._endpoint = endpoint
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self._on_datagram(data, (addr[0], addr[1]))
+
+    def error_received(self, exc: Exception) -> None:
+        self._endpoint.socket_errors += 1
+
+
+class LoopUdpTransport:
+    """A vehicle's UDP endpoint through the running loop's own ``create_datagram_endpoint``:
+    on a virtual-time loop (``lockstep.VirtualTimeLoop``) that is its in-memory network, which
+    is how the emulator runs in lockstep with a GCS in the same process. (On an ordinary loop
+    it works too, but `open_udp`'s draining socket is the better choice there.)"""
+
+    def __init__(self) -> None:
+        self.socket_errors = 0
+        self._transport: asyncio.DatagramTransport | None = None
+
+    async def open(self, host: str, port: int, on_datagram: OnDatagram) -> None:
+        loop = asyncio.get_running_loop()
+        transport, _ = await loop.create_datagram_endpoint(
+            lambda: _LoopDatagramProtocol(on_datagram, self), local_addr=(host, port))
+        self._transport = transport
+
+    def sendto(self, data: bytes, addr: Address) -> None:
+        if self._transport is not None:
+            self._transport.sendto(data, addr)
+
+    def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    @property
+    def local_address(self) -> Address | None:
+        if self._transport is None:
+            return None
+        host, port = self._transport.get_extra_info("sockname")[:2]
+        return (str(host), int(port))
+
+
+async def open_loop_udp(host: str, port: int, on_datagram: OnDatagram) -> LoopUdpTransport:
+    """Bind (host, port) through the running loop's datagram endpoints (see LoopUdpTransport)."""
+    endpoint = LoopUdpTransport()
+    await endpoint.open(host, port, on_datagram)
+    return endpoint
