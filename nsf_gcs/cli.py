@@ -1,7 +1,7 @@
 """``nsf-gcs`` command line: a thin layer over the mission package.
 
-    nsf-gcs run MISSION.toml [MORE.toml ...] [--sitl] [--speedup K] [--out DIR]
-                [--backend mavlink|mavsdk]
+    nsf-gcs run MISSION.toml [MORE.toml ...] [--sitl [--lockstep|--realtime]] [--speedup K]
+                [--out DIR] [--backend mavlink|mavsdk]
     nsf-gcs console MISSION.toml [...] [--sitl] ...   the same flight in the operator console
     nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
@@ -19,6 +19,7 @@ import asyncio
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,10 @@ EXIT_VEHICLE_FAILURE = 3
 EXIT_INTERRUPTED = 4
 
 DEMO_MISSION = Path(__file__).resolve().parent.parent / "configs" / "missions" / "table1_3uav.toml"
+DEMO_REALTIME_SPEEDUP = 4.0
+#: --speedup's upper bound: the emulator's real-time ladder tops out at 100x; lockstep pacing
+#: is only a limit, any value is fine.
+_MAX_SPEEDUP = {"realtime": 100.0, "lockstep": 1e6}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,32 +66,46 @@ def _parser() -> argparse.ArgumentParser:
                      help="mission TOML file(s); several files fly several formations at once")
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: runs/<mission name>)")
-    _flight_options(run, default_speedup=1.0)
+    _flight_options(run)
     console = commands.add_parser(
         "console", help="fly missions like `run`, in the operator console (a terminal UI)")
     console.add_argument("mission", type=Path, nargs="+", help="mission TOML file(s)")
     console.add_argument("--out", type=Path, default=None,
                          help="output directory (default: runs/<mission name>)")
-    _flight_options(console, default_speedup=1.0)
+    _flight_options(console)
     demo = commands.add_parser(
         "demo", help="fly the paper's Table 1 mission on the built-in emulator")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
     demo.add_argument("--offline", action="store_true",
                       help="offline simulation (perfect velocity tracking) instead")
     _simulation_options(demo)
-    demo.add_argument("--speedup", type=float, default=4.0, metavar="K",
-                      help="emulator speed-up (sim seconds per real second, default 4)")
+    _timing_options(demo, realtime_default=DEMO_REALTIME_SPEEDUP)
     demo.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
                       help="vehicle link: our MAVLink stack (default) or MAVSDK")
     return parser
 
 
-def _flight_options(parser: argparse.ArgumentParser, default_speedup: float) -> None:
+def _timing_options(parser: argparse.ArgumentParser, realtime_default: float) -> None:
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="timing", action="store_const", const="lockstep",
+                      help="the emulator in this process on simulated time, in lockstep "
+                           "with the GCS: reproducible, as fast as the CPU allows (the "
+                           "default with --sitl and our MAVLink backend)")
+    mode.add_argument("--realtime", dest="timing", action="store_const", const="realtime",
+                      help="the emulator as its own process on the wall clock, at --speedup "
+                           "(for MAVSDK, QGroundControl or MAVProxy beside the GCS)")
+    parser.add_argument("--speedup", type=float, default=None, metavar="K",
+                        help="sim seconds per real second: in real time the emulator's "
+                             f"speed-up (default {realtime_default:g}); in lockstep at most "
+                             "K (default: no limit); without --sitl, an external emulator "
+                             "run at K")
+    parser.set_defaults(timing=None, realtime_speedup=realtime_default)
+
+
+def _flight_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sitl", action="store_true",
                         help="start the built-in emulator with the mission's vehicles")
-    parser.add_argument("--speedup", type=float, default=default_speedup, metavar="K",
-                        help="sim seconds per real second (with --sitl, or an external "
-                             "emulator run at K)")
+    _timing_options(parser, realtime_default=1.0)
     parser.add_argument("--seed", type=int, default=0, help="emulator seed (noise, faults)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
@@ -193,27 +212,57 @@ def _print_flight(summary: dict[str, Any], code: int, reason: str, out_dir: Path
     print(f"result: {verdict} ({reason}); exit {code}; files in {out_dir}")
 
 
+@dataclass(frozen=True)
+class _Timing:
+    """How a flight's time runs: lockstep (paced at `speedup`, None: unpaced) or real time."""
+
+    lockstep: bool
+    speedup: float | None
+
+
+def _timing(args: argparse.Namespace, missions: Sequence[Any]) -> _Timing:
+    """--lockstep / --realtime / --speedup, with the defaults: lockstep with --sitl on our
+    MAVLink backend (reproducible and fast), real time otherwise (MAVSDK's server and real
+    vehicles live on the wall clock)."""
+    backend = args.backend or missions[0].runtime.backend
+    mode = args.timing
+    if mode == "lockstep" and not args.sitl:
+        raise ConfigError("--lockstep needs --sitl: real vehicles live on the wall clock")
+    if mode == "lockstep" and backend == "mavsdk":
+        raise ConfigError("--lockstep flies our MAVLink backend only: MAVSDK's server is "
+                          "another process on the wall clock (use --realtime)")  # fmt: skip
+    if mode is None:
+        mode = "lockstep" if args.sitl and backend != "mavsdk" else "realtime"
+    if args.speedup is not None and not (0.0 < args.speedup <= _MAX_SPEEDUP[mode]):
+        raise ConfigError(f"--speedup must be in (0, {_MAX_SPEEDUP[mode]:g}] in {mode} mode, "
+                          f"got {args.speedup}")  # fmt: skip
+    if mode == "lockstep":
+        return _Timing(True, args.speedup)
+    return _Timing(False, args.speedup if args.speedup is not None else args.realtime_speedup)
+
+
 def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Namespace) -> int:
     from nsf_gcs.mission.fly import fly
 
-    _check_speedup(args.speedup)
     missions = [load_mission(p) for p in mission_paths]
+    timing = _timing(args, missions)
     out = out_dir or _default_out(missions)
     display = _Display()
-    outcome = asyncio.run(fly(
-        missions, out, sitl=args.sitl, speedup=args.speedup, seed=args.seed or 0, say=display.say,
-        progress=display.progress, plots=not args.no_plots, handle_signals=True,
-        backend=getattr(args, "backend", None)))
+    flight = fly(
+        missions, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
+        seed=args.seed or 0, say=display.say, progress=display.progress,
+        plots=not args.no_plots, handle_signals=True, backend=args.backend)
+    if timing.lockstep:
+        import lockstep
+
+        outcome = lockstep.run(flight, max_speedup=timing.speedup)
+    else:
+        outcome = asyncio.run(flight)
     display.say("done")
     if outcome.code == EXIT_BAD_CONFIG:
         print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
     _print_flight(outcome.summary, int(outcome.code), outcome.reason, out)
     return int(outcome.code)
-
-
-def _check_speedup(speedup: float) -> None:
-    if not (0.0 < speedup <= 100.0):
-        raise ConfigError(f"--speedup must be in (0, 100], got {speedup}")
 
 
 def _default_out(missions: Sequence[Any]) -> Path:
@@ -224,13 +273,17 @@ def _console(mission_paths: Sequence[Path], out_dir: Path | None,
              args: argparse.Namespace) -> int:  # fmt: skip
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
-    _check_speedup(args.speedup)
     missions = [load_mission(p) for p in mission_paths]
+    if args.timing == "lockstep":
+        raise ConfigError("the console flies in real time for now (it shares the flight's "
+                          "event loop); `nsf-gcs run --lockstep` is the lockstep flight")
+    args.timing = "realtime"
+    timing = _timing(args, missions)
     out = out_dir or _default_out(missions)
     # Imported here: nothing headless loads Textual.
     from nsf_gcs.tui.console import FormationConsole
 
-    app = FormationConsole(missions, out, sitl=args.sitl, speedup=args.speedup,
+    app = FormationConsole(missions, out, sitl=args.sitl, speedup=timing.speedup or 1.0,
                            seed=args.seed or 0, backend=args.backend,
                            plots=not args.no_plots)  # fmt: skip
     code = app.run()

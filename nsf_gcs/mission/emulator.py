@@ -1,13 +1,19 @@
-"""Start the built-in emulator (`nsf-sitl`) as a separate process with a mission's vehicles.
+"""Start the built-in emulator with a mission's vehicles: in lockstep on the running loop, or
+in real time as a separate process.
 
-A subprocess keeps `sitl` independent of the GCS (nothing of it is imported here) and gives the
-physics its own core. The vehicle set is written as a TOML file next to the results: vehicle j
-of the mission is emulator vehicle j (sysid j + 1) on the ground under its configured
-initial position, on a free block of loopback ports; the GCS listens on
-udpin://127.0.0.1:<remote port of j>. The emulator's output goes to `emulator.log`.
+The vehicle set is written as a TOML file next to the results: vehicle j of the mission is
+emulator vehicle j (sysid j + 1) on the ground under its configured initial position; the GCS
+listens on udpin://127.0.0.1:<remote port of j>.
 
-On Linux the child gets PR_SET_PDEATHSIG, so a GCS killed with SIGKILL does not leave an
-orphan emulator running.
+* `run_emulator_in_loop` (lockstep): the emulator runs on the GCS's own event loop, which must
+  be a `lockstep.VirtualTimeLoop`; both talk MAVLink over its in-memory UDP on the PX4 SITL
+  ports (vehicle j binds 14580 + j, sends to 14540 + j), and simulated time is the loop's
+  time. This module is the one place of nsf_gcs that imports `sitl` (and only then): the
+  emulator stays a peer that knows nothing of the GCS.
+* `run_emulator` (real time): `nsf-sitl` as a subprocess on a free block of loopback ports at a
+  speed-up, for clients outside this process (MAVSDK, QGroundControl). Its output goes to
+  `emulator.log`. On Linux the child gets PR_SET_PDEATHSIG, so a GCS killed with SIGKILL does
+  not leave an orphan emulator running.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import re
 import signal
 import socket
 import sys
-from collections.abc import AsyncIterator, Mapping, Sequence
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,9 +36,12 @@ from nsf_gcs.mission.loader import ConfigError
 from nsf_gcs.mission.model import VehicleConfig
 
 __all__ = ["EmulatedVehicle", "EmulatorError", "EmulatorRun", "run_emulator",
-           "vehicle_set_toml"]
+           "run_emulator_in_loop", "vehicle_set_toml"]
 
 HOST = "127.0.0.1"
+#: PX4 SITL's ports: vehicle j binds 14580 + j and sends to 14540 + j (in memory in lockstep).
+PX4_BIND_PORT = 14580
+PX4_REMOTE_PORT = 14540
 PROFILES_DIR = Path(__file__).resolve().parent.parent.parent / "configs" / "vehicles"
 _READY_LINE = re.compile(r"^vehicle (\d+) sysid (\d+) ")
 _PR_SET_PDEATHSIG = 1
@@ -53,16 +62,61 @@ class EmulatedVehicle:
 class EmulatorRun(list[EmulatedVehicle]):
     """The running emulator's vehicles (a list, in file order) and whether it still runs."""
 
-    def __init__(self, vehicles: list[EmulatedVehicle], process: asyncio.subprocess.Process,
-                 log_path: Path) -> None:  # fmt: skip
+    def __init__(self, vehicles: list[EmulatedVehicle],
+                 exit_reason: Callable[[], str | None]) -> None:  # fmt: skip
         super().__init__(vehicles)
-        self.process = process
-        self.log_path = log_path
+        self._exit_reason = exit_reason
 
     def exit_reason(self) -> str | None:
         """None while it runs; otherwise how it ended (for the operator)."""
-        code = self.process.returncode
-        return None if code is None else f"the emulator exited (code {code}; see {self.log_path})"
+        return self._exit_reason()
+
+
+def _process_exit_reason(process: asyncio.subprocess.Process,
+                         log_path: Path) -> Callable[[], str | None]:  # fmt: skip
+    def reason() -> str | None:
+        code = process.returncode
+        return None if code is None else f"the emulator exited (code {code}; see {log_path})"
+
+    return reason
+
+
+def _vehicles_at(n: int, base_bind: int, base_remote: int) -> list[EmulatedVehicle]:
+    return [EmulatedVehicle(j, j + 1, f"udpin://{HOST}:{base_remote + j}", base_bind + j)
+            for j in range(n)]  # fmt: skip
+
+
+@contextlib.asynccontextmanager
+async def run_emulator_in_loop(
+    vehicles: Sequence[VehicleConfig],
+    workdir: Path,
+    *,
+    seed: int = 0,
+    faults: Mapping[int, Mapping[str, Any]] | None = None,
+) -> AsyncIterator[EmulatorRun]:
+    """Run the emulator with `vehicles` on the running virtual-time loop until the block exits
+    (lockstep, see the module docstring).
+
+    Raises ConfigError for a vehicle the emulator does not know, or when the running loop is
+    not a `lockstep.VirtualTimeLoop` (on another loop the emulator would run on the wall clock
+    in this process, which no caller wants).
+    """
+    import lockstep
+    from sitl.config import ConfigError as EmulatorConfigError
+    from sitl.config import load_vehicle_set
+    from sitl.runner import run_vehicles_on_loop
+
+    if not isinstance(asyncio.get_running_loop(), lockstep.VirtualTimeLoop):
+        raise ConfigError("lockstep needs the virtual-time event loop (lockstep.run)")
+    n = len(vehicles)
+    config_path, _ = _write_config(workdir, vehicle_set_toml(vehicles, PX4_BIND_PORT,
+                                                             PX4_REMOTE_PORT, faults))
+    try:
+        config = load_vehicle_set(config_path)
+    except EmulatorConfigError as exc:
+        raise ConfigError(f"the emulator refused the vehicle set: {exc}") from exc
+    async with run_vehicles_on_loop(config, seed=seed) as sim:
+        yield EmulatorRun(_vehicles_at(n, PX4_BIND_PORT, PX4_REMOTE_PORT), sim.exit_reason)
 
 
 def free_port_block(n: int, tries: int = 50) -> int:
@@ -184,8 +238,9 @@ async def run_emulator(
         )
     try:
         ready = await _wait_ready(proc, log_path, n, start_timeout_s)
-        yield EmulatorRun([EmulatedVehicle(j, sysid, f"udpin://{HOST}:{base + n + j}", base + j)
-                           for j, sysid in enumerate(ready)], proc, log_path)  # fmt: skip
+        if ready != list(range(1, n + 1)):
+            raise EmulatorError(f"the emulator numbered the vehicles {ready}, not 1..{n}")
+        yield EmulatorRun(_vehicles_at(n, base, base + n), _process_exit_reason(proc, log_path))
     finally:
         await _stop(proc)
 

@@ -12,7 +12,7 @@ from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-from nsf_gcs.mission.emulator import EmulatorError, run_emulator
+from nsf_gcs.mission.emulator import EmulatorError, run_emulator, run_emulator_in_loop
 from nsf_gcs.mission.loader import ConfigError
 from nsf_gcs.mission.model import Mission
 from nsf_gcs.mission.runner import (
@@ -42,7 +42,7 @@ BACKENDS: tuple[Backend, ...] = ("mavlink", "mavsdk")
 
 @contextlib.asynccontextmanager
 async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool,
-                          speedup: float, seed: int,
+                          lockstep: bool, speedup: float, seed: int,
                           faults: Mapping[int, Mapping[str, Any]] | None,
                           ) -> AsyncIterator[tuple[dict[int, str] | None, SourceCheck | None]]:
     if not sitl:
@@ -58,8 +58,9 @@ async def _maybe_emulator(missions: Sequence[Mission], out_dir: Path, sitl: bool
                     raise ConfigError(
                         f"--sitl with several missions numbers the vehicles 1..n across the "
                         f"files: give {m.mission.name} vehicle {v.name} sysid = {index}")
-    async with run_emulator(vehicles, out_dir, speedup=speedup, seed=seed,
-                            faults=faults) as emulated:  # fmt: skip
+    emulator = (run_emulator_in_loop(vehicles, out_dir, seed=seed, faults=faults) if lockstep
+                else run_emulator(vehicles, out_dir, speedup=speedup, seed=seed, faults=faults))
+    async with emulator as emulated:
         yield {e.sysid: e.gcs_url for e in emulated}, emulated.exit_reason
 
 
@@ -68,6 +69,7 @@ async def fly(
     out_dir: Path,
     *,
     sitl: bool = False,
+    lockstep: bool = False,
     speedup: float = 1.0,
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
@@ -82,7 +84,9 @@ async def fly(
 
     Config problems and infeasible references (robots of two formations too close included)
     give exit code 2 before anything starts (no emulator, no link). With `sitl` the built-in
-    emulator runs the missions' vehicles as a subprocess at `speedup`; otherwise the vehicles
+    emulator runs the missions' vehicles: with `lockstep` on this (virtual-time) event loop,
+    where simulated time is the loop's time (`speedup` is then the loop's business: its
+    pacing), otherwise as a subprocess at `speedup` x real time. Without `sitl` the vehicles
     are reached at their configured URLs (and a `speedup` other than 1 means an external
     emulator at that speed-up). `backend` overrides the first mission's ``[runtime] backend``
     (the loop's settings all come from the first mission). `on_runner` is called with the
@@ -95,6 +99,12 @@ async def fly(
     try:
         if chosen not in BACKENDS:
             raise ConfigError(f"backend {chosen!r} unknown; allowed: {', '.join(BACKENDS)}")
+        if lockstep and not sitl:
+            raise ConfigError("lockstep needs the built-in emulator (--sitl): real vehicles "
+                              "live on the wall clock")  # fmt: skip
+        if lockstep and chosen == "mavsdk":
+            raise ConfigError("lockstep flies our MAVLink backend only: MAVSDK's server is "
+                              "another process on the wall clock (fly MAVSDK in real time)")
         plan_vehicles(missions)  # sysid conflicts, formation names
         check_formations_apart([prepare_mission(m) for m in one_per_formation(missions)])
     except ConfigError as exc:
@@ -103,11 +113,11 @@ async def fly(
         return FlightOutcome(ExitCode.BAD_CONFIG, f"reference cannot be flown: {exc}")
     _make_dir(out_dir)
     try:
-        async with _maybe_emulator(missions, out_dir, sitl, speedup, seed,
+        async with _maybe_emulator(missions, out_dir, sitl, lockstep, speedup, seed,
                                    faults) as (urls, source_check):  # fmt: skip
-            outcome = await _fly_on_links(missions, out_dir, urls, speedup, chosen,
-                                          follow=sitl or speedup != 1.0, own_emulator=sitl,
-                                          say=say,
+            clock = _clock(lockstep, follow=sitl or speedup != 1.0, speedup=speedup)
+            outcome = await _fly_on_links(missions, out_dir, urls, clock, chosen,
+                                          own_emulator=sitl, say=say,
                                           source_check=source_check, progress=progress,
                                           plots=plots, handle_signals=handle_signals,
                                           on_runner=on_runner)  # fmt: skip
@@ -155,14 +165,25 @@ async def _open_backend(backend: Backend, missions: Sequence[Mission], plans: li
         yield dict(mavsdk)
 
 
+def _clock(lockstep: bool, *, follow: bool, speedup: float) -> Clock:
+    """The GCS's clock, on the event loop's time (the wall clock, or simulated time on a
+    virtual-time loop): in lockstep that time itself; with an emulator of its own speed-up in
+    another process, that emulator's time stamps; else the loop's time at `speedup`."""
+    loop_time = asyncio.get_running_loop().time
+    if lockstep:
+        return ScaledClock(1.0, monotonic=loop_time)
+    if follow:
+        return FollowedClock(speedup, monotonic=loop_time)
+    return ScaledClock(speedup, monotonic=loop_time)
+
+
 async def _fly_on_links(missions: Sequence[Mission], out_dir: Path, urls: dict[int, str] | None,
-                        speedup: float, backend: Backend, *, follow: bool, own_emulator: bool,
+                        clock: Clock, backend: Backend, *, own_emulator: bool,
                         say: Callable[[str], None] | None, source_check: SourceCheck | None,
                         progress: ProgressFn | None, plots: bool, handle_signals: bool,
                         on_runner: Callable[[MissionRunner], None] | None,
                         ) -> FlightOutcome:  # fmt: skip
     plans = plan_vehicles(missions, urls)
-    clock: Clock = FollowedClock(speedup) if follow else ScaledClock(speedup)
     with open_tlog(out_dir) as tlog:
         try:
             async with _open_backend(backend, missions, plans, clock, tlog,

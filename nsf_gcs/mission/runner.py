@@ -22,6 +22,7 @@ import enum
 import gc
 import logging
 import math
+import time
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +39,7 @@ from nsf_gcs.mission.model import Mission, VehicleConfig
 from nsf_gcs.mission.results import summarize
 from nsf_gcs.mission.setup import PreparedMission, build_controller, prepare_mission, robot_names
 from nsf_gcs.runtime.backend import VehicleBackend
-from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.clock import Clock, answer_wait_s
 from nsf_gcs.runtime.control_loop import (
     ControlLoop,
     FormationSlot,
@@ -246,8 +247,8 @@ class MissionRunner:
         task = asyncio.ensure_future(aw)
         stopper = asyncio.ensure_future(self.stop_requested.wait())
         try:
-            done, _ = await asyncio.wait({task, stopper}, timeout=self.clock.real_duration(
-                timeout_s), return_when=asyncio.FIRST_COMPLETED)  # fmt: skip
+            done, _ = await asyncio.wait({task, stopper}, timeout=answer_wait_s(
+                self.clock, timeout_s), return_when=asyncio.FIRST_COMPLETED)  # fmt: skip
             if task in done:
                 return task.result()
             if stopper in done:
@@ -311,12 +312,18 @@ class MissionRunner:
         # timeout would otherwise feel.
         gc.collect()
         gc.freeze()
+        wall_start, clock_start = time.monotonic(), self.clock.now()
         try:
             outcome = await self._fly(prepared, recorder)
         finally:
             gc.unfreeze()  # back under the collector (a process may fly again)
             recorder.close()
+        wall_s, clock_s = time.monotonic() - wall_start, self.clock.now() - clock_start
         outcome.summary = self._summary(outcome, recorder)
+        # The one section measured on the wall clock: everything else is on the flight's
+        # clock, so that a lockstep flight's summary is the same on every run.
+        outcome.summary["wall"] = {"flight_s": wall_s,
+                                   "clock_per_wall_s": clock_s / wall_s if wall_s > 0 else None}
         return outcome
 
     async def _fly(self, prepared: list[Any], recorder: FlightRecorder) -> FlightOutcome:
@@ -675,7 +682,7 @@ class MissionRunner:
 
         # Not interruptible by a stop request: landing is what a stop request wants.
         await _bounded(self._all_unstoppable(rt.land_timeout_s + 2.0, land),
-                       clock.real_duration(rt.land_timeout_s + 3.0))  # fmt: skip
+                       answer_wait_s(clock, rt.land_timeout_s + 3.0))  # fmt: skip
         for slot in slots:
             loop.stop(slot)
 
@@ -695,13 +702,13 @@ class MissionRunner:
                     await v.wait_until(lambda t: not t.armed, 2.0, "disarmed")
 
         await _bounded(self._all_unstoppable(rt.land_timeout_s + 12.0, settle_and_disarm),
-                       clock.real_duration(rt.land_timeout_s + 13.0))  # fmt: skip
+                       answer_wait_s(clock, rt.land_timeout_s + 13.0))  # fmt: skip
         still = [s for s, v in self.vehicles.items() if v.telemetry.armed]
         self._note("landed and disarmed" if not still else f"still armed: {still}")
 
     async def _all_unstoppable(self, timeout_s: float,
                                make: Callable[[int, VehicleBackend], Awaitable[Any]]) -> None:
-        async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+        async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
             await asyncio.gather(*(make(s, v) for s, v in self.vehicles.items()),
                                  return_exceptions=True)  # fmt: skip
 

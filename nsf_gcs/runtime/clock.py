@@ -4,6 +4,15 @@
 GCS runs on the time of an emulator that runs five times faster than real time, and every
 timeout, retry interval and loop period expressed in sim seconds shrinks with it. The
 conversion to real seconds (what asyncio waits on) is `real_duration`. Wall time is for logs only.
+
+Waits for a peer's answer (an ACK, a mode change, a phase of the mission) are the exception:
+`answer_wait_s` converts them as if the clock ran at most `ANSWER_SPEEDUP_CAP` times faster
+than real time. On a loaded machine a peer answers tens of milliseconds late in wall time
+whatever the speed-up (an emulator catching up on its physics, a process not scheduled), and
+at 40x a whole command timeout (0.5 s) is 12 ms of wall time: every command would time out
+while the vehicle is answering. Capped, nested waits keep their order (a phase's timeout
+still covers the retries of the commands inside it) and nothing changes up to the cap or in
+lockstep, where the clock is the loop's own simulated time.
 """
 
 from __future__ import annotations
@@ -14,7 +23,9 @@ import time
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
-__all__ = ["Clock", "ScaledClock"]
+__all__ = ["ANSWER_SPEEDUP_CAP", "Clock", "ScaledClock", "answer_wait_s"]
+
+ANSWER_SPEEDUP_CAP = 5.0
 
 
 @runtime_checkable
@@ -77,3 +88,9 @@ class ScaledClock:
             if remaining <= 0.0:
                 return
             await asyncio.sleep(self.real_duration(remaining))
+
+
+def answer_wait_s(clock: Clock, clock_s: float) -> float:
+    """Real seconds to wait for an answer due within `clock_s` clock seconds (see the module
+    docstring: never shorter than at `ANSWER_SPEEDUP_CAP` x real time)."""
+    return max(0.0, clock_s) / min(clock.speedup, ANSWER_SPEEDUP_CAP)

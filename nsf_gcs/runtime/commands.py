@@ -21,7 +21,7 @@ from typing import Any
 
 from nsf_gcs.mavlink.decoders import CommandAck, CommandResult
 from nsf_gcs.mavlink.messages import CommandSpec, command_long
-from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.clock import Clock, answer_wait_s
 from nsf_gcs.runtime.link import MessageQueue
 
 __all__ = [
@@ -155,7 +155,7 @@ class CommandChannel:
             wait_s = timeout_s
             while True:
                 try:
-                    ack: CommandAck = await acks.get(self._clock.real_duration(wait_s))
+                    ack: CommandAck = await acks.get(answer_wait_s(self._clock, wait_s))
                 except TimeoutError:
                     break  # resend
                 if ack.result == CommandResult.IN_PROGRESS:

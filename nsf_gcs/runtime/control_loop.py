@@ -58,7 +58,6 @@ import contextlib
 import enum
 import functools
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -207,7 +206,9 @@ class TickSample:
     x (3, 3) positions [m ENU]; q, q_ref, error (9,); velocity (3, 3) commanded [m/s];
     compute_ms: real ms from the tick's snapshot to this formation's last setpoint sent;
     age_ms: real ms between the newest position used and the send; missed: ticks skipped
-    before this one."""
+    before this one. Both durations are read off the loop's clock (divided by its speed-up),
+    so in lockstep, where the clock is simulated time that stands still while the GCS
+    computes, they are 0 and the recorded flight does not depend on the CPU."""
 
     formation: str
     phase: Phase
@@ -500,7 +501,9 @@ class ControlLoop:
         grid_t None: grid semantics (dt = the nominal period times 1 + missed, reference at
         the grid row). grid_t given (data alignment): dt = now - the previous tick's time, and
         the reference is taken at the mission time shifted by now - grid_t."""
-        t0 = time.perf_counter()
+        clock = self.clock
+        k = clock.speedup
+        t0 = clock.now()
         if grid_t is None:
             offset, dt = 0.0, self.period_s * (1 + missed)
         else:
@@ -534,7 +537,6 @@ class ControlLoop:
         if findings:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
-        k = self.clock.speedup
         before = [vh.last_setpoint_sent_at for vh in self._vehicles]
         for index, slot in enumerate(self.formations):
             if slot.phase is Phase.IDLE:
@@ -555,7 +557,7 @@ class ControlLoop:
                 continue
             sample = self._step(slot, xs, now, missed, dt, offset)
             if sample is not None and self.on_sample is not None:
-                sample.compute_ms = (time.perf_counter() - t0) * 1e3
+                sample.compute_ms = (clock.now() - t0) / k * 1e3
                 sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
                 self.on_sample(sample)
         # The geometric checks run after the setpoints went out (the latency the GCS adds
@@ -571,7 +573,7 @@ class ControlLoop:
                     self._send_hold(slot, [vh.sysid not in lost for vh in slot.vehicles])
         for i, vehicle in enumerate(self._vehicles):
             self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
-        elapsed_ms = (time.perf_counter() - t0) * 1e3
+        elapsed_ms = (clock.now() - t0) / k * 1e3
         self.stats.ticks += 1
         self.stats.compute_ms.append(elapsed_ms)
         if elapsed_ms > self.stats.max_compute_ms:

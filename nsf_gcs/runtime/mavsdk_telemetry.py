@@ -21,7 +21,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from nsf_gcs.mavlink import frames
 from nsf_gcs.mavlink.decoders import Battery
 from nsf_gcs.runtime import mavsdk_records as rec
-from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.clock import Clock, answer_wait_s
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleStateError
 
@@ -175,7 +175,7 @@ class MavsdkTelemetryFeed:
         entry = (predicate, fut)
         self._waiters.append(entry)
         try:
-            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+            async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
                 await fut
         except TimeoutError:
             raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "

@@ -21,7 +21,7 @@ from nsf_gcs.mavlink import messages
 from nsf_gcs.mavlink.decoders import CommandAck, Heartbeat, decode
 from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, intent_of_mode, mode_request
 from nsf_gcs.mavlink.tlog import TlogWriter
-from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.clock import Clock, ScaledClock, answer_wait_s
 from nsf_gcs.runtime.commands import CommandChannel
 from nsf_gcs.runtime.link import MavlinkLink
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
@@ -121,7 +121,7 @@ class VehicleProxy:
         entry = (predicate, fut)
         self._waiters.append(entry)
         try:
-            async with asyncio.timeout(self.clock.real_duration(timeout_s)):
+            async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
                 await fut
         except TimeoutError:
             raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "

@@ -1,6 +1,7 @@
-"""The house rules of architecture.md, enforced: dependencies point one way
-(formation <- mavlink <- runtime <- mission <- cli), the formation math is pure, nothing headless
-loads textual, and nsf_gcs never imports the emulator (it starts it as a separate process)."""
+"""The house rules, enforced: dependencies point one way (formation <- mavlink <- runtime <-
+mission <- cli), the formation math is pure, nothing headless loads textual, the emulator is
+imported by one module only (the launcher, and only when it runs it in lockstep; otherwise it is
+a separate process), and `lockstep` is plain asyncio that knows neither side."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[2] / "nsf_gcs"
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = ROOT / "nsf_gcs"
+#: The one module that may import the emulator (to run it on the GCS's virtual-time loop).
+EMULATOR_LAUNCHER = PACKAGE / "mission" / "emulator.py"
 LAYERS = ["formation", "mavlink", "runtime", "mission"]
 #: Modules the pure formation core may use: no I/O, no asyncio, no MAVLink.
 PURE_ALLOWED = {"__future__", "collections", "dataclasses", "enum", "math", "numpy", "types",
@@ -39,8 +43,16 @@ def test_layers_only_import_downwards(layer: str) -> None:
             parts = name.split(".")
             if parts[0] == "nsf_gcs" and len(parts) > 1 and parts[1] in above:
                 offenders.append(f"{path.name}:{line} imports {name}")
-            if parts[0] in ("sitl", "textual"):
+            if parts[0] == "textual" or (parts[0] == "sitl" and path != EMULATOR_LAUNCHER):
                 offenders.append(f"{path.name}:{line} imports {name}")
+    assert offenders == []
+
+
+def test_lockstep_knows_neither_the_gcs_nor_the_emulator() -> None:
+    offenders = [f"{path.name}:{line} imports {name}"
+                 for path in sorted((ROOT / "lockstep").rglob("*.py"))
+                 for line, name in imports_of(path)
+                 if name.split(".")[0] in ("nsf_gcs", "sitl", "numpy", "pymavlink")]
     assert offenders == []
 
 
