@@ -1,5 +1,10 @@
 """Shared helpers for in-the-loop emulator tests: free ports, a vehicle set on them, and a small
-pymavlink GCS client over a real asyncio UDP socket (no mocks)."""
+pymavlink GCS client over asyncio UDP (no mocks).
+
+The async tests here run in lockstep, on a `lockstep.VirtualTimeLoop`: the emulator on the
+loop's clock and its in-memory UDP, so what a test sees does not depend on the machine's load.
+Tests marked `realtime` (on the test function or the module) get an ordinary loop, real sockets
+and the wall clock at a speed-up: those about the real-time machinery itself."""
 
 from __future__ import annotations
 
@@ -9,16 +14,25 @@ import math
 import random
 import socket
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Mapping
 from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import common
 
+import lockstep
 from sitl.config import VehicleSetConfig, validate_vehicle_set
-from sitl.runner import Simulation, run_vehicles
+from sitl.runner import Simulation, run_vehicles, run_vehicles_on_loop
 
 HOST = "127.0.0.1"
+
+
+def pytest_asyncio_loop_factories(
+    config: pytest.Config, item: pytest.Item
+) -> Mapping[str, Callable[[], asyncio.AbstractEventLoop]]:
+    if item.get_closest_marker("realtime") is not None:
+        return {"realtime": asyncio.new_event_loop}
+    return {"lockstep": lockstep.VirtualTimeLoop}
 
 
 def free_port_block(n: int, tries: int = 50) -> int:
@@ -156,9 +170,14 @@ async def sim_with_client(
     vehicles: list[dict[str, Any]], *, speedup: float = 10.0, seed: int = 0,
     client_kwargs: dict[str, Any] | None = None, **top: Any,
 ) -> AsyncIterator[tuple[Simulation, MavClient]]:
-    """Vehicles on free ports and a client on vehicle 0's remote port."""
+    """Vehicles on free ports and a client on vehicle 0's remote port: in lockstep on a
+    virtual-time loop (`speedup` does not apply there), else at `speedup` x real time."""
     config = vehicle_set(vehicles, **top)
-    async with run_vehicles(config, speedup=speedup, seed=seed) as sim:
+    if isinstance(asyncio.get_running_loop(), lockstep.VirtualTimeLoop):
+        running = run_vehicles_on_loop(config, seed=seed)
+    else:
+        running = run_vehicles(config, speedup=speedup, seed=seed)
+    async with running as sim:
         ports = sim.vehicles[0]
         async with mav_client(ports.bind_port, bind_port=ports.remote_port,
                               **(client_kwargs or {})) as client:

@@ -62,7 +62,7 @@ async def test_gcs_heartbeat_loss_lands(sitl: Any) -> None:
         async with sitl.periodic(client.heartbeat, sim, 2.0):
             await sitl.arm_and_take_off(client, sim)
         t_silent = sim.sim_time()
-        hb = await client.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND, 5.0)
+        hb = await client.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND, 15.0)
         assert hb is not None
         elapsed = sim.sim_time() - t_silent
         assert 8.0 < elapsed < 14.0, elapsed  # COM_DL_LOSS_T = 10 s

@@ -140,10 +140,11 @@ async def test_parameter_protocol_list_read_set(sitl: Any) -> None:
         echo = await client.wait_for("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT")
         assert echo.param_value == pytest.approx(4.0)
         assert sim.autopilots[0].params.get("MIS_TAKEOFF_ALT") == pytest.approx(4.0)
+        mark = len(client.messages)  # the warning comes with the echo: look from here on
         client.send(common.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", -50.0, 9))
         echo = await client.wait_for("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT")
         assert echo.param_value == pytest.approx(4.0)  # refused: unchanged value echoed
-        await client.wait_for("STATUSTEXT", lambda m: "MIS_TAKEOFF_ALT" in m.text)
+        await client.wait_for("STATUSTEXT", lambda m: "MIS_TAKEOFF_ALT" in m.text, since=mark)
         sysid = next(m for m in values if m.param_id == "SYSID_THISMAV")
         assert struct.unpack("<i", struct.pack("<f", sysid.param_value))[0] == 1
 
@@ -201,7 +202,7 @@ async def test_command_int_takeoff_relative_frame_and_request_message(sitl: Any)
             assert ack.result == ACCEPTED
             await sitl.wait_until(
                 lambda: (m := sitl.latest(client, "LOCAL_POSITION_NED")) is not None
-                and -m.z > 3.7, 5.0, "4 m take-off")
+                and -m.z > 3.7, 15.0, "4 m take-off")
             await sitl.sim_sleep(sim, 3.0)
             assert -sitl.latest(client, "LOCAL_POSITION_NED").z == pytest.approx(4.0, abs=0.3)
 

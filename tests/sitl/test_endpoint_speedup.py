@@ -1,12 +1,17 @@
-"""A flight at K = 20 behaves like the same flight at K = 1 (within noise): the speed-up only
-changes how fast sim time passes, not what happens in it."""
+"""A real-time flight at K = 20 behaves like the same flight in lockstep (within the real
+time's scheduling noise): the speed-up only changes how fast sim time passes, not what happens
+in it, and lockstep is the same emulator with the wall clock taken out."""
 
 from __future__ import annotations
 
+import asyncio
 import math
 from typing import Any
 
+import pytest
 from pymavlink.dialects.v20 import common
+
+import lockstep
 
 
 async def _takeoff_profile(sitl: Any, speedup: float) -> list[float]:
@@ -31,9 +36,11 @@ async def _takeoff_profile(sitl: Any, speedup: float) -> list[float]:
     return [alt_at(liftoff + dt) for dt in (1.0, 2.0, 3.0, 4.0)]
 
 
-async def test_takeoff_at_speedup_20_matches_speedup_1(sitl: Any) -> None:
-    slow = await _takeoff_profile(sitl, 1.0)
+@pytest.mark.realtime
+async def test_takeoff_at_speedup_20_matches_lockstep(sitl: Any) -> None:
+    # The lockstep flight on a virtual-time loop of its own, in a thread of its own.
+    reference = await asyncio.to_thread(lockstep.run, _takeoff_profile(sitl, 1.0))
     fast = await _takeoff_profile(sitl, 20.0)
-    assert slow[-1] > 2.0  # it did climb to the take-off altitude
-    for a, b in zip(slow, fast, strict=True):
-        assert abs(a - b) < 0.15, (slow, fast)
+    assert reference[-1] > 2.0  # it did climb to the take-off altitude
+    for a, b in zip(reference, fast, strict=True):
+        assert abs(a - b) < 0.15, (reference, fast)

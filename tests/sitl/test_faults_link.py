@@ -45,7 +45,7 @@ async def test_dead_vehicle_stops_sending_and_falls(sitl: Any) -> None:
             await sitl.arm_and_take_off(client, sim)
             assert sim.sim_time() < 11.5, "take-off too slow for this test's death time"
             assert sim.autopilots[0].snapshot().position[2] > 2.0  # hovering before death
-            await sitl.wait_until(lambda: sim.endpoints[0].dead, 5.0, "death")
+            await sitl.wait_until(lambda: sim.endpoints[0].dead, 15.0, "death")
             died_at = sim.sim_time()
             silent_from = len(client.messages)
             # Falling, not landing: from 2.5 m a powered landing (< 1.5 m/s) would still be

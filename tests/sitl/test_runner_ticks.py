@@ -10,6 +10,8 @@ import pytest
 
 from sitl.runner import Simulation, run_vehicles
 
+pytestmark = pytest.mark.realtime  # how the physics loop keeps up with the wall clock
+
 
 async def test_loop_wakes_no_more_often_than_the_physics_steps(sitl: Any) -> None:
     config = sitl.vehicle_set([{"kind": "quad"}, {"kind": "rover"}])

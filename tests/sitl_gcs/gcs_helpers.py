@@ -1,4 +1,6 @@
-"""Helpers for the GCS-in-the-loop tests: the real emulator (a subprocess) over real UDP."""
+"""Helpers for the GCS-in-the-loop tests: the real emulator and the GCS exchanging MAVLink over
+UDP, in lockstep (both on the test's virtual-time loop, see conftest.py) or, for the tests
+marked `realtime`, with the emulator as its own process on the wall clock."""
 
 from __future__ import annotations
 
@@ -11,17 +13,24 @@ from typing import Any
 import numpy as np
 
 from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode
-from nsf_gcs.mission.fly import Backend
+from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
+from nsf_gcs.mission.runner import FlightOutcome
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
-SPEEDUP = 3.0  # fast enough for the suite; at 4x a 2-core VM's scheduling hiccups (7-13 ms)
-# exceed a control period (8.3 ms wall) often enough to cost the tighter criteria
-# The vehicle backends the in-the-loop tests run on ([runtime] backend / fly(backend=...)).
-BACKENDS: tuple[Backend, ...] = ("mavlink", "mavsdk")
+#: The emulator's speed-up in the `realtime` tests: fast enough for the suite; at 4x a 2-core
+#: VM's scheduling hiccups (7-13 ms) exceed a control period (8.3 ms wall) too often.
+REALTIME_SPEEDUP = 3.0
+
+
+async def fly_lockstep(missions: Sequence[Mission], out_dir: Path, **options: Any) -> FlightOutcome:
+    """`fly` on the built-in emulator in lockstep on the running (virtual-time) loop; no plots
+    unless asked for."""
+    options.setdefault("plots", False)
+    return await fly(missions, out_dir, sitl=True, lockstep=True, **options)
 
 
 def mission_text(name: str, *replacements: tuple[str, str], append: str = "") -> str:
@@ -45,13 +54,15 @@ def read_timeseries(path: Path) -> tuple[list[str], np.ndarray]:
     return rows[0], np.array(rows[1:], dtype=float)
 
 
-async def observe(urls: Sequence[tuple[str, int]], seconds: float) -> dict[int, dict[str, Any]]:
-    """Listen to the vehicles at `urls` [(url, sysid)] for `seconds` real seconds (no commands)
-    and report, per sysid, whether it was armed, its mode and its last position."""
+async def observe(urls: Sequence[tuple[str, int]], seconds: float,
+                  speedup: float = 1.0) -> dict[int, dict[str, Any]]:  # fmt: skip
+    """Listen to the vehicles at `urls` [(url, sysid)] for `seconds` of the loop's time (no
+    commands; `speedup`: the emulator's) and report, per sysid, whether it was armed, its mode
+    and its last position."""
     out: dict[int, dict[str, Any]] = {}
     endpoints = [VehicleEndpoint(url, sysid) for url, sysid in urls]
-    async with open_vehicles(endpoints, clock=ScaledClock(SPEEDUP),
-                             heartbeat_rate_hz=0.0) as proxies:  # fmt: skip
+    clock = ScaledClock(speedup, monotonic=asyncio.get_running_loop().time)
+    async with open_vehicles(endpoints, clock=clock, heartbeat_rate_hz=0.0) as proxies:
         await asyncio.sleep(seconds)
         for sysid, proxy in proxies.items():
             t = proxy.telemetry
@@ -63,6 +74,5 @@ async def observe(urls: Sequence[tuple[str, int]], seconds: float) -> dict[int, 
     return out
 
 
-__all__ = ["BACKENDS", "MISSIONS", "SPEEDUP", "ModeIntent", "mission_text", "observe",
-           "read_timeseries",
-           "write_mission"]
+__all__ = ["MISSIONS", "REALTIME_SPEEDUP", "ModeIntent", "fly_lockstep", "mission_text",
+           "observe", "read_timeseries", "write_mission"]

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from gcs_helpers import SPEEDUP, mission_text, write_mission
+from gcs_helpers import REALTIME_SPEEDUP, mission_text, write_mission
 from textual.pilot import Pilot
 from textual.widgets import DataTable
 
@@ -19,7 +19,8 @@ from nsf_gcs.mission.runner import ExitCode
 from nsf_gcs.tui.console import FormationConsole
 from nsf_gcs.tui.rows import VEHICLE_COLUMNS
 
-pytestmark = pytest.mark.timeout(150)
+# The console shares Textual's event loop with the flight: real time (see conftest.py).
+pytestmark = [pytest.mark.timeout(150), pytest.mark.realtime]
 SIZE = (160, 40)
 
 
@@ -48,7 +49,7 @@ async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
 
 def console(tmp_path: Path, append: str = "") -> FormationConsole:
     mission = write_mission(tmp_path, mission_text("table1_3uav", append=append))
-    return FormationConsole([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP,
+    return FormationConsole([mission], tmp_path / "out", sitl=True, speedup=REALTIME_SPEEDUP,
                             plots=False)  # fmt: skip
 
 
@@ -145,8 +146,8 @@ async def test_a_bad_flight_plan_is_refused_with_exit_2_and_nothing_flies(
 ) -> None:
     mission = write_mission(tmp_path, mission_text("table1_3uav"))
     # The same formation twice: its vehicles' sysids and its name collide.
-    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True, speedup=SPEEDUP,
-                           plots=False)  # fmt: skip
+    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True,
+                           speedup=REALTIME_SPEEDUP, plots=False)  # fmt: skip
     async with app.run_test(size=SIZE) as pilot:
         await until(pilot, lambda: app.outcome is not None, 30.0, "the refusal")
         assert app.outcome is not None and app.outcome.code is ExitCode.BAD_CONFIG

@@ -1,5 +1,6 @@
-"""The built-in emulator process dies mid-flight: the GCS notices at once (the process's exit),
-says why, and exits 3 instead of waiting out its hold and landing timeouts."""
+"""The built-in emulator process dies mid-flight (real-time mode, where it is a process of its
+own): the GCS notices at once (the process's exit), says why, and exits 3 instead of waiting
+out its hold and landing timeouts."""
 
 from __future__ import annotations
 
@@ -10,13 +11,13 @@ import time
 from pathlib import Path
 
 import pytest
-from gcs_helpers import MISSIONS, SPEEDUP
+from gcs_helpers import MISSIONS, REALTIME_SPEEDUP
 
 from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.runner import ExitCode
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.timeout(120), pytest.mark.realtime]
 
 
 def _emulator_pid(out_dir: Path) -> int:
@@ -44,8 +45,8 @@ async def test_dead_emulator_is_a_vehicle_failure(tmp_path: Path) -> None:
         if text == "tracking the reference":
             tracking.set()
 
-    flight = asyncio.create_task(fly([mission], out, sitl=True, speedup=SPEEDUP, plots=False,
-                                     say=say))
+    flight = asyncio.create_task(fly([mission], out, sitl=True, speedup=REALTIME_SPEEDUP,
+                                     plots=False, say=say))
     async with asyncio.timeout(60.0):
         await tracking.wait()
     os.kill(_emulator_pid(out), signal.SIGKILL)

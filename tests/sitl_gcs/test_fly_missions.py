@@ -1,8 +1,7 @@
-"""The paper's three missions flown end to end: GCS -> real UDP -> the emulator (subprocess),
-with the AR.Drone-like quads (tilt-limited, lagging) and unicycle rovers; pass criteria from the
-missions' [flight_criteria], on both vehicle backends (our MAVLink stack, MAVSDK). Also: the CSV
-agrees with itself, and (our stack, the one that records frames) the tlog parses with
-pymavlink."""
+"""The paper's three missions flown end to end in lockstep: GCS -> MAVLink over UDP -> the
+emulator, with the AR.Drone-like quads (tilt-limited, lagging) and unicycle rovers; pass
+criteria from the missions' [flight_criteria]. Also: the CSV agrees with itself, and the tlog
+parses with pymavlink. (The same flights through MAVSDK, in real time: tests/interop.)"""
 
 from __future__ import annotations
 
@@ -11,25 +10,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, mission_text, read_timeseries, write_mission
+from gcs_helpers import MISSIONS, fly_lockstep, mission_text, read_timeseries, write_mission
 from pymavlink import mavutil
 
 from nsf_gcs.formation.kinematics import Q_NAMES, forward, wrap_angle
-from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.results import timeseries_columns
 from nsf_gcs.mission.runner import ExitCode
 
-pytestmark = pytest.mark.timeout(180)
 
-
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ["table1_3uav", "table2_2uav_1ugv", "table3_1uav_2ugv"])
-async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_path: Path) -> None:
+async def test_mission_flies_within_criteria(name: str, tmp_path: Path) -> None:
     mission = load_mission(MISSIONS / f"{name}.toml")
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path, say=notes.append)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
     assert summary["passed"] is True
@@ -39,10 +33,8 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
     assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
     assert max(summary["rms_error"][n] for n in Q_NAMES[5:]) <= criteria.max_rms_angle_rad
     assert summary["min_separation_flight_m"] >= mission.safety.min_separation_m
-    # No hold on either backend: nothing stalls the telemetry (the runner tabulates the
-    # references before connecting; a 0.14 s stall there once made MAVSDK's feed look lost).
     assert summary["holds"] == 0, summary["events"]
-    assert summary["loop_latency_ms"]["p50"] is not None
+    assert summary["missed_cycles"] == 0  # lockstep: the loop is never late
     for sysid in ("1", "2", "3"):
         assert summary["links"][sysid]["received"] > 1000
     assert notes[-1] == "landed and disarmed"
@@ -53,9 +45,7 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
     assert columns[: len(timeseries_columns())] == timeseries_columns()
     assert {"t_clock", "compute_ms", "position_age_ms", "missed_cycles"} <= set(columns)
     t = table[:, 0]
-    # MAVSDK's clock feed (ATTITUDE stamps through its callback thread) may put the first
-    # tracking tick a fraction of a control period after the start.
-    assert t[0] == (0.0 if backend == "mavlink" else pytest.approx(0.0, abs=1.5 / 30.0))
+    assert t[0] == 0.0
     assert t[-1] == pytest.approx(mission.mission.duration_s, abs=0.1)
     x = table[:, 1:10].reshape(-1, 3, 3)
     q = table[:, 10:19]
@@ -65,8 +55,6 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
         diff[5:] = wrap_angle(diff[5:])
         assert np.max(np.abs(diff)) < 1e-6, (k, q[k], expected)
 
-    if backend == "mavsdk":
-        return  # MAVSDK has no frame hook: nothing is recorded in the tlog
     # The tlog: standard format, both directions, readable by pymavlink.
     log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     counts: dict[tuple[int, str], int] = {}
@@ -80,16 +68,12 @@ async def test_mission_flies_within_criteria(name: str, backend: Backend, tmp_pa
     assert counts.get((255, "COMMAND_LONG"), 0) >= 9  # arm, takeoff, mode, land, ...
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_position_velocity_setpoints_fly_table2_within_criteria(
-    backend: Backend, tmp_path: Path
-) -> None:
+async def test_position_velocity_setpoints_fly_table2_within_criteria(tmp_path: Path) -> None:
     """[runtime] setpoint = "position_velocity": the integrated position reference with its
     velocity, on the fastest mission (the centroid moves at up to 2.2 m/s, a fast rover at R1)."""
     text = mission_text("table2_2uav_1ugv", append='\n[runtime]\nsetpoint = "position_velocity"\n')
     mission = write_mission(tmp_path, text)
-    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        say=lambda _: None, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path / "out", say=lambda _: None)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, summary.get("criteria"))
     criteria = mission.criteria_for_flight

@@ -1,6 +1,7 @@
 """The GCS process is killed (SIGKILL) mid-flight: every vehicle falls back to hold within the
 offboard-loss time (COM_OF_LOSS_T = 1 s) instead of following its last setpoint. The emulator
-is started by the test, so it outlives the killed `nsf-gcs run`. On both vehicle backends."""
+is started by the test, so it outlives the killed `nsf-gcs run`: real time. On both vehicle
+backends (MAVSDK's server is a process of its own that must not keep streaming)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ from pathlib import Path
 
 import pytest
 from gcs_helpers import (
-    BACKENDS,
     MISSIONS,
-    SPEEDUP,
+    REALTIME_SPEEDUP,
     ModeIntent,
     mission_text,
     observe,
@@ -23,7 +23,9 @@ from gcs_helpers import (
 from nsf_gcs.mission.emulator import run_emulator
 from nsf_gcs.mission.loader import load_mission
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.realtime]
+BACKENDS = ("mavlink", "mavsdk")
+SPEEDUP = REALTIME_SPEEDUP
 
 OFFBOARD_LOSS_S = 1.0  # the emulator's COM_OF_LOSS_T default
 HEARTBEAT_PERIOD_S = 1.0
@@ -67,7 +69,7 @@ async def test_killed_gcs_leaves_vehicles_holding(tmp_path: Path, backend: str) 
                 await gcs.wait()
         # Listen only (no GCS heartbeat, no command) for offboard-loss + one heartbeat + margin.
         seen = await observe([(e.gcs_url, e.sysid) for e in emulated],
-                             (OFFBOARD_LOSS_S + HEARTBEAT_PERIOD_S + 0.5) / SPEEDUP)
+                             (OFFBOARD_LOSS_S + HEARTBEAT_PERIOD_S + 0.5) / SPEEDUP, SPEEDUP)
         for sysid, state in seen.items():
             assert state["heartbeat"], sysid
             assert state["armed"], (sysid, state)

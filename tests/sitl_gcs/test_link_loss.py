@@ -1,23 +1,18 @@
 """A vehicle's link drops for 2 s mid-mission (the emulator's outage window, both directions):
 detected within 0.5 s, every vehicle holds (the lost one gets nothing, the others position
-holds), then the mission resumes (policy "hold") or everything lands (policy "land"). The
-hold-and-resume runs on both vehicle backends (the tlog check on our MAVLink stack only: MAVSDK
-records no frames)."""
+holds), then the mission resumes (policy "hold") or everything lands (policy "land").
+In lockstep; the hold-and-resume through MAVSDK is in tests/interop."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import pytest
-from gcs_helpers import BACKENDS, SPEEDUP, mission_text, write_mission
+from gcs_helpers import fly_lockstep, mission_text, write_mission
 from pymavlink import mavutil
 
 from nsf_gcs.mavlink.messages import decode_type_mask
-from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.runner import ExitCode
-
-pytestmark = pytest.mark.timeout(180)
 
 OUTAGE = (20.0, 22.0)  # sim s since the emulator started: inside tracking (~9 s .. ~39 s)
 LOST_INDEX = 1  # vehicle index in the file; sysid 2
@@ -29,12 +24,10 @@ def _events(summary: dict, kind: str) -> list[dict]:
     return [e for e in summary["events"] if e.get("event") == kind]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_link_drop_holds_then_resumes(tmp_path: Path, backend: Backend) -> None:
+async def test_link_drop_holds_then_resumes(tmp_path: Path) -> None:
     mission = write_mission(tmp_path, mission_text("table1_3uav"))
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        faults=FAULTS, say=notes.append, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path / "out", faults=FAULTS, say=notes.append)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     lost = _events(summary, "link_lost")
     assert [e["message"].split(":")[0] for e in lost] == ["vehicle 2"], notes
@@ -51,8 +44,7 @@ async def test_link_drop_holds_then_resumes(tmp_path: Path, backend: Backend) ->
     assert summary["exit_reason"].startswith("mission completed")
     assert outcome.code in (ExitCode.OK, ExitCode.CRITERIA)
     assert notes[-1] == "landed and disarmed"
-    if backend == "mavlink":
-        _check_hold_setpoints(tmp_path / "out" / "flight.tlog", lost[0]["t_clock"])
+    _check_hold_setpoints(tmp_path / "out" / "flight.tlog", lost[0]["t_clock"])
 
 
 def _check_hold_setpoints(tlog: Path, t_lost: float) -> None:
@@ -87,8 +79,7 @@ async def test_link_drop_with_land_policy_lands_everything(tmp_path: Path) -> No
     text = mission_text("table1_3uav", append='\n[runtime]\nlink_loss = "land"\n')
     mission = write_mission(tmp_path, text)
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        faults=FAULTS, say=notes.append)
+    outcome = await fly_lockstep([mission], tmp_path / "out", faults=FAULTS, say=notes.append)
     assert outcome.code is ExitCode.VEHICLE_FAILURE, (outcome.reason, notes)
     assert "link-loss policy: land" in outcome.reason
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

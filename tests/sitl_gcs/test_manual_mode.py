@@ -1,40 +1,32 @@
 """The paper's Fig. 2 structure: the GCS runs each AR.Drone's dynamic compensator itself and
 sends normalised commands as MANUAL_CONTROL (the emulator in MANUAL mode applies them to the
-tilt-limited quad directly). Table 1 must still fly within its flight criteria."""
+tilt-limited quad directly). Table 1 must still fly within its flight criteria (lockstep)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import pytest
-from gcs_helpers import BACKENDS, SPEEDUP, mission_text, write_mission
+from gcs_helpers import fly_lockstep, mission_text, write_mission
 from pymavlink import mavutil
 
-from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.runner import ExitCode
 
-pytestmark = pytest.mark.timeout(180)
 
-
-@pytest.mark.parametrize("backend", BACKENDS)
 async def test_table1_flies_on_gcs_side_compensators_through_manual_control(
-    tmp_path: Path, backend: Backend,
+    tmp_path: Path,
 ) -> None:
     manual = '[runtime]\nsetpoint = "manual"\n\n[criteria]'
     text = mission_text("table1_3uav", ("[criteria]", manual))
     mission = write_mission(tmp_path, text)
     assert mission.runtime.setpoint == "manual"
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path, say=notes.append)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
     criteria = mission.criteria_for_flight
     assert max(summary["rms_error"][n] for n in ("xF", "yF", "zF")) <= criteria.max_rms_centroid_m
     assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
-    if backend == "mavsdk":
-        return  # MAVSDK has no frame hook: the tlog below is our stack's
     # What went out during tracking was MANUAL_CONTROL, not position targets.
     log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     sent: dict[str, int] = {}

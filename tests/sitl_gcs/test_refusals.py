@@ -1,22 +1,42 @@
 """Refusals: a bad config, an unknown vehicle, an infeasible reference give exit 2 with a
 message and nothing armed (checked on the emulator's own heartbeats); nothing answering
-gives exit 3. The flights' refusals run on both vehicle backends."""
+gives exit 3. The flights' refusals run on both vehicle backends: ours in lockstep (the
+emulator on the test's virtual-time loop), MAVSDK in real time."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
-from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, mission_text, observe, write_mission
+from gcs_helpers import MISSIONS, REALTIME_SPEEDUP, mission_text, observe, write_mission
 
 from nsf_gcs.cli import EXIT_BAD_CONFIG, main
-from nsf_gcs.mission.emulator import free_port_block, run_emulator
+from nsf_gcs.mission.emulator import (
+    EmulatorRun,
+    free_port_block,
+    run_emulator,
+    run_emulator_in_loop,
+)
 from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.model import VehicleConfig
 from nsf_gcs.mission.runner import ExitCode
 
 pytestmark = pytest.mark.timeout(120)
+
+
+def _speedup(backend: Backend) -> float:
+    return 1.0 if backend == "mavlink" else REALTIME_SPEEDUP
+
+
+def _emulator(backend: Backend, vehicles: Sequence[VehicleConfig],
+              workdir: Path) -> contextlib.AbstractAsyncContextManager[EmulatorRun]:  # fmt: skip
+    if backend == "mavlink":
+        return run_emulator_in_loop(vehicles, workdir)
+    return run_emulator(vehicles, workdir, speedup=REALTIME_SPEEDUP)
 
 PRINTED_TABLE2 = ('preset = "table2"', 'preset = "table2"\nvariables = { thetaF = "-pi/3" }')
 
@@ -58,35 +78,52 @@ def test_cli_bad_config_unknown_vehicle_infeasible(tmp_path: Path,
     assert not (tmp_path / "o4").exists()  # refused before anything started
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_nothing_armed_on_refusal(tmp_path: Path, backend: Backend) -> None:
+async def test_nothing_armed_on_refusal(tmp_path: Path) -> None:
+    await _nothing_armed_on_refusal(tmp_path, "mavlink")
+
+
+@pytest.mark.realtime  # MAVSDK's server is a process of its own on the wall clock
+async def test_nothing_armed_on_refusal_through_mavsdk(tmp_path: Path) -> None:
+    await _nothing_armed_on_refusal(tmp_path, "mavsdk")
+
+
+async def _nothing_armed_on_refusal(tmp_path: Path, backend: Backend) -> None:
     """A running emulator (Table 2's rover + 2 quads): an infeasible reference and a vehicle of
     the wrong kind are refused with exit 2, and no vehicle ever armed."""
     vehicles = load_mission(MISSIONS / "table2_2uav_1ugv.toml").vehicles
-    async with run_emulator(vehicles, tmp_path / "emu", speedup=SPEEDUP) as emulated:
+    speedup = _speedup(backend)
+    async with _emulator(backend, vehicles, tmp_path / "emu") as emulated:
         urls = [e.gcs_url for e in emulated]
         infeasible = write_mission(tmp_path, _linked("table2_2uav_1ugv", urls, PRINTED_TABLE2),
                                    "infeasible.toml")  # fmt: skip
-        outcome = await fly([infeasible], tmp_path / "o1", speedup=SPEEDUP, backend=backend)
+        outcome = await fly([infeasible], tmp_path / "o1", speedup=speedup, backend=backend)
         assert outcome.code is ExitCode.BAD_CONFIG
         assert "R2 (uav1): altitude -2.311 m" in outcome.reason
         # Table 1's three quads on Table 2's vehicles: vehicle 1 is a rover.
         wrong = write_mission(tmp_path, _linked("table1_3uav", urls), "wrong_kind.toml")
-        outcome = await fly([wrong], tmp_path / "o2", speedup=SPEEDUP, backend=backend)
+        outcome = await fly([wrong], tmp_path / "o2", speedup=speedup, backend=backend)
         assert outcome.code is ExitCode.BAD_CONFIG, outcome.reason
         assert "vehicle 1 (uav1) is configured as a quad but reports MAV_TYPE 10" in outcome.reason
         summary = json.loads((tmp_path / "o2" / "summary.json").read_text())
         assert summary["exit_code"] == 2
-        seen = await observe([(e.gcs_url, e.sysid) for e in emulated], 2.5 / SPEEDUP)
+        seen = await observe([(e.gcs_url, e.sysid) for e in emulated], 2.5 / speedup, speedup)
         assert all(s["heartbeat"] and not s["armed"] for s in seen.values()), seen
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_no_vehicle_answering_is_exit_3(tmp_path: Path, backend: Backend) -> None:
+async def test_no_vehicle_answering_is_exit_3(tmp_path: Path) -> None:
+    await _no_vehicle_answering_is_exit_3(tmp_path, "mavlink")
+
+
+@pytest.mark.realtime
+async def test_no_vehicle_answering_is_exit_3_through_mavsdk(tmp_path: Path) -> None:
+    await _no_vehicle_answering_is_exit_3(tmp_path, "mavsdk")
+
+
+async def _no_vehicle_answering_is_exit_3(tmp_path: Path, backend: Backend) -> None:
     base = free_port_block(3)
     urls = [f"udpin://127.0.0.1:{base + i}" for i in range(3)]
     mission = write_mission(tmp_path, _linked("table1_3uav", urls) +
                             "\n[runtime]\nconnect_timeout_s = 2.0\n")  # fmt: skip
-    outcome = await fly([mission], tmp_path / "o", speedup=SPEEDUP, backend=backend)
+    outcome = await fly([mission], tmp_path / "o", speedup=_speedup(backend), backend=backend)
     assert outcome.code is ExitCode.VEHICLE_FAILURE
     assert "heartbeat not reached within 2 s" in outcome.reason

@@ -7,23 +7,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-from gcs_helpers import BACKENDS, SPEEDUP, mission_text, write_mission
+from gcs_helpers import fly_lockstep, mission_text, write_mission
 
-from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.runner import ExitCode
 
-pytestmark = pytest.mark.timeout(120)
 
-
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_geofence_breach_aborts_and_lands(tmp_path: Path, backend: Backend) -> None:
+async def test_geofence_breach_aborts_and_lands(tmp_path: Path) -> None:
     text = mission_text("table1_3uav", ("min_separation_m = 1.0", "min_separation_m = 1.0\n"
                                         "geofence_max_m = [5.0, 100.0, 10.0]"))  # fmt: skip
     mission = write_mission(tmp_path, text)
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path / "out", say=notes.append)
     assert outcome.code is ExitCode.CRITERIA, (outcome.reason, notes)
     assert "outside the geofence" in outcome.reason
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())

@@ -1,5 +1,6 @@
 """SIGTERM / SIGINT to `nsf-gcs run --sitl` mid-flight: the vehicles are landed and disarmed,
-the logs are complete, and the exit code is the distinct 4."""
+the logs are complete, and the exit code is the distinct 4. Our MAVLink backend flies in
+lockstep (the default, paced here so that the signal lands mid-flight), MAVSDK in real time."""
 
 from __future__ import annotations
 
@@ -10,11 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from gcs_helpers import MISSIONS, SPEEDUP
+from gcs_helpers import MISSIONS, REALTIME_SPEEDUP
 
 from nsf_gcs.cli import EXIT_INTERRUPTED
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.timeout(120), pytest.mark.realtime]  # the test's loop: a subprocess
 
 
 @pytest.mark.parametrize(("sig", "backend"), [(signal.SIGTERM, "mavlink"),
@@ -25,7 +26,7 @@ async def test_signal_lands_and_exits_4(tmp_path: Path, sig: signal.Signals,
     out = tmp_path / "out"
     gcs = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "nsf_gcs.cli", "run", str(MISSIONS / "table1_3uav.toml"),
-        "--sitl", "--speedup", str(SPEEDUP), "--out", str(out), "--no-plots",
+        "--sitl", "--speedup", str(REALTIME_SPEEDUP), "--out", str(out), "--no-plots",
         "--backend", backend,
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT)
     lines: list[str] = []
@@ -52,4 +53,5 @@ async def test_signal_lands_and_exits_4(tmp_path: Path, sig: signal.Signals,
     assert summary["exit_code"] == EXIT_INTERRUPTED
     assert summary["exit_reason"] == f"interrupted: {sig.name}"
     assert (out / "timeseries.csv").stat().st_size > 1000
-    assert "stopped at sim time" in (out / "emulator.log").read_text()  # the emulator too
+    if backend == "mavsdk":  # real time: the emulator was a process of its own, stopped too
+        assert "stopped at sim time" in (out / "emulator.log").read_text()

@@ -8,14 +8,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-from gcs_helpers import BACKENDS, MISSIONS, SPEEDUP, mission_text, write_mission
+from gcs_helpers import MISSIONS, fly_lockstep, mission_text, write_mission
 
-from nsf_gcs.mission.fly import Backend, fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.runner import ExitCode, plan_vehicles
-
-pytestmark = pytest.mark.timeout(180)
 
 
 def _formation_file(index: int, east_m: float) -> str:
@@ -34,12 +30,10 @@ def _formation_file(index: int, east_m: float) -> str:
     return text
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-async def test_two_formations_one_file_one_gcs(tmp_path: Path, backend: Backend) -> None:
+async def test_two_formations_one_file_one_gcs(tmp_path: Path) -> None:
     mission = load_mission(MISSIONS / "two_formations.toml")
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append, backend=backend)
+    outcome = await fly_lockstep([mission], tmp_path / "out", say=notes.append)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, notes)
     assert [f["mission"] for f in summary["formations"]] == ["west", "east"]
@@ -69,7 +63,7 @@ def test_two_files_plan_the_same_vehicles_as_one_file(tmp_path: Path) -> None:
 async def test_formations_too_close_are_refused(tmp_path: Path) -> None:
     text = (MISSIONS / "two_formations.toml").read_text(encoding="utf-8")
     close = write_mission(tmp_path, text.replace('xF = "4*t/15 + 15"', 'xF = "4*t/15 + 0.5"'))
-    outcome = await fly([close], tmp_path / "out", sitl=True, speedup=SPEEDUP, plots=False)
+    outcome = await fly_lockstep([close], tmp_path / "out")
     assert outcome.code is ExitCode.BAD_CONFIG
     assert "formations west and east" in outcome.reason
     assert "safety.min_separation_m = 1" in outcome.reason

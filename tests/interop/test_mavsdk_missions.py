@@ -1,0 +1,61 @@
+"""Whole missions through the MAVSDK backend (`[runtime] backend = "mavsdk"`): MAVSDK's server
+is a process of its own on the wall clock, so these flights run in real time, at a low
+speed-up, with the emulator as a separate process: a quad mission, a mission of rovers, and a
+link drop held and resumed. (Our own MAVLink stack flies the same and more in lockstep:
+tests/sitl_gcs.)"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from nsf_gcs.formation.kinematics import Q_NAMES
+from nsf_gcs.mission.fly import fly
+from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.runner import ExitCode
+
+pytestmark = pytest.mark.timeout(180)
+MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
+#: At 4x a 2-core VM's scheduling hiccups (7-13 ms) exceed a control period (8.3 ms wall).
+SPEEDUP = 3.0
+
+
+@pytest.mark.parametrize("name", ["table1_3uav", "table3_1uav_2ugv"])
+async def test_mission_flies_within_criteria_through_mavsdk(name: str, tmp_path: Path) -> None:
+    mission = load_mission(MISSIONS / f"{name}.toml")
+    notes: list[str] = []
+    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
+                        say=notes.append, backend="mavsdk")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
+    criteria = mission.criteria_for_flight
+    assert max(summary["rms_error"][n] for n in ("xF", "yF", "zF")) <= criteria.max_rms_centroid_m
+    assert max(summary["rms_error"][n] for n in ("pF", "qF")) <= criteria.max_rms_shape_m
+    assert max(summary["rms_error"][n] for n in Q_NAMES[5:]) <= criteria.max_rms_angle_rad
+    # No hold: nothing stalls the telemetry (the runner tabulates the references before
+    # connecting; a 0.14 s stall there once made MAVSDK's feed look lost).
+    assert summary["holds"] == 0, summary["events"]
+    for sysid in ("1", "2", "3"):
+        assert summary["links"][sysid]["received"] > 1000
+    assert notes[-1] == "landed and disarmed"
+
+
+async def test_link_drop_holds_then_resumes_through_mavsdk(tmp_path: Path) -> None:
+    outage = (20.0, 22.0)  # sim s since the emulator started: inside tracking
+    faults = {1: {"uplink": {"outages_s": [list(outage)]},
+                  "downlink": {"outages_s": [list(outage)]}}}  # fmt: skip
+    mission = load_mission(MISSIONS / "table1_3uav.toml")
+    notes: list[str] = []
+    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
+                        faults=faults, say=notes.append, backend="mavsdk")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    lost = [e for e in summary["events"] if e.get("event") == "link_lost"]
+    assert [e["message"].split(":")[0] for e in lost] == ["vehicle 2"], notes
+    assert outage[0] <= lost[0]["t_clock"] <= outage[0] + 0.5, lost
+    assert any(n.startswith("resumed after holding") for n in notes), notes
+    assert summary["holds"] == 1
+    assert "reference completed" in notes
+    assert outcome.code in (ExitCode.OK, ExitCode.CRITERIA)
+    assert notes[-1] == "landed and disarmed"
