@@ -220,10 +220,12 @@ class _Timing:
     speedup: float | None
 
 
-def _timing(args: argparse.Namespace, missions: Sequence[Any]) -> _Timing:
+def _timing(args: argparse.Namespace, missions: Sequence[Any],
+            lockstep_pace: float | None = None) -> _Timing:  # fmt: skip
     """--lockstep / --realtime / --speedup, with the defaults: lockstep with --sitl on our
-    MAVLink backend (reproducible and fast), real time otherwise (MAVSDK's server and real
-    vehicles live on the wall clock)."""
+    MAVLink backend (reproducible and fast; paced at `lockstep_pace` unless --speedup says
+    otherwise), real time otherwise (MAVSDK's server and real vehicles live on the wall
+    clock)."""
     backend = args.backend or missions[0].runtime.backend
     mode = args.timing
     if mode == "lockstep" and not args.sitl:
@@ -237,7 +239,7 @@ def _timing(args: argparse.Namespace, missions: Sequence[Any]) -> _Timing:
         raise ConfigError(f"--speedup must be in (0, {_MAX_SPEEDUP[mode]:g}] in {mode} mode, "
                           f"got {args.speedup}")  # fmt: skip
     if mode == "lockstep":
-        return _Timing(True, args.speedup)
+        return _Timing(True, args.speedup if args.speedup is not None else lockstep_pace)
     return _Timing(False, args.speedup if args.speedup is not None else args.realtime_speedup)
 
 
@@ -274,19 +276,21 @@ def _console(mission_paths: Sequence[Path], out_dir: Path | None,
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
     missions = [load_mission(p) for p in mission_paths]
-    if args.timing == "lockstep":
-        raise ConfigError("the console flies in real time for now (it shares the flight's "
-                          "event loop); `nsf-gcs run --lockstep` is the lockstep flight")
-    args.timing = "realtime"
-    timing = _timing(args, missions)
+    # An operator watches: lockstep is paced at real time unless --speedup says otherwise.
+    timing = _timing(args, missions, lockstep_pace=1.0)
     out = out_dir or _default_out(missions)
     # Imported here: nothing headless loads Textual.
     from nsf_gcs.tui.console import FormationConsole
 
-    app = FormationConsole(missions, out, sitl=args.sitl, speedup=timing.speedup or 1.0,
-                           seed=args.seed or 0, backend=args.backend,
-                           plots=not args.no_plots)  # fmt: skip
-    code = app.run()
+    app = FormationConsole(missions, out, sitl=args.sitl, lockstep=timing.lockstep,
+                           speedup=timing.speedup or 1.0, seed=args.seed or 0,
+                           backend=args.backend, plots=not args.no_plots)  # fmt: skip
+    if timing.lockstep:
+        import lockstep
+
+        code = app.run(loop=lockstep.VirtualTimeLoop(max_speedup=timing.speedup))
+    else:
+        code = app.run()
     outcome = app.outcome
     if outcome is None:  # closed before anything was flown
         print("nsf-gcs console: closed before the flight started", file=sys.stderr)

@@ -1,9 +1,10 @@
 """`nsf-gcs console`: the operator console, a Textual app around the same flight as `nsf-gcs run`.
 
 It flies the missions exactly as the headless runner does (`nsf_gcs.mission.fly`, in the app's
-event loop) and shows, four times a second, the phase and the current formation errors, one
-row per vehicle (mode, armed, landed state, position, speed, battery, position age, frames
-received), and the runner's notes and every warning logged meanwhile.
+event loop: in lockstep, a virtual-time loop paced for an operator) and shows, four times a
+second, the phase and the current formation errors, one row per vehicle (mode, armed, landed
+state, position, speed, battery, position age, frames received), and the runner's notes and
+every warning logged meanwhile.
 
 Keys: `h` holds every formation where it is and `r` resumes it (the reference continues
 where it paused; a hold longer than `[runtime] operator_hold_max_s` lands everything); `l`
@@ -75,13 +76,14 @@ class FormationConsole(App[int]):
     ]
 
     def __init__(self, missions: Sequence[Mission], out_dir: Path, *, sitl: bool = False,
-                 speedup: float = 1.0, seed: int = 0, backend: Backend | None = None,
-                 plots: bool = True, fly_fn: FlyFn = fly) -> None:  # fmt: skip
+                 lockstep: bool = False, speedup: float = 1.0, seed: int = 0,
+                 backend: Backend | None = None, plots: bool = True,
+                 fly_fn: FlyFn = fly) -> None:  # fmt: skip
         super().__init__()
         self.missions = list(missions)
         self.out_dir = out_dir
-        self._fly_args: dict[str, Any] = {"sitl": sitl, "speedup": speedup, "seed": seed,
-                                          "backend": backend, "plots": plots}  # fmt: skip
+        self._fly_args: dict[str, Any] = {"sitl": sitl, "lockstep": lockstep, "speedup": speedup,
+                                          "seed": seed, "backend": backend, "plots": plots}
         self._fly_fn = fly_fn
         self.runner: MissionRunner | None = None
         self.outcome: FlightOutcome | None = None

@@ -1,7 +1,8 @@
 """The operator console (`nsf-gcs console`) driven headless through Textual's pilot, flying the
-real emulator over UDP: it shows the vehicles and the notes, `l` lands everything mid-flight,
-`q` mid-flight lands first and closes only when everything is down, and a finished flight's
-exit code is the console's return value."""
+real emulator over UDP in lockstep (Textual runs on the virtual-time loop too): it shows the
+vehicles and the notes, `l` lands everything mid-flight, `q` mid-flight lands first and closes
+only when everything is down, and a finished flight's exit code is the console's return
+value."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from gcs_helpers import REALTIME_SPEEDUP, mission_text, write_mission
+from gcs_helpers import mission_text, write_mission
 from textual.pilot import Pilot
 from textual.widgets import DataTable
 
@@ -19,8 +20,7 @@ from nsf_gcs.mission.runner import ExitCode
 from nsf_gcs.tui.console import FormationConsole
 from nsf_gcs.tui.rows import VEHICLE_COLUMNS
 
-# The console shares Textual's event loop with the flight: real time (see conftest.py).
-pytestmark = [pytest.mark.timeout(150), pytest.mark.realtime]
+pytestmark = pytest.mark.timeout(150)
 SIZE = (160, 40)
 
 
@@ -49,8 +49,7 @@ async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
 
 def console(tmp_path: Path, append: str = "") -> FormationConsole:
     mission = write_mission(tmp_path, mission_text("table1_3uav", append=append))
-    return FormationConsole([mission], tmp_path / "out", sitl=True, speedup=REALTIME_SPEEDUP,
-                            plots=False)  # fmt: skip
+    return FormationConsole([mission], tmp_path / "out", sitl=True, lockstep=True, plots=False)
 
 
 def table_rows(app: FormationConsole) -> list[list[str]]:
@@ -92,7 +91,7 @@ async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> N
         await until(pilot, lambda: any("until the operator resumes" in n for n in app.notes),
                     10.0, "the hold")  # fmt: skip
         assert all(s.phase.name == "HOLD" for s in runner.loop.formations)
-        await pilot.pause(1.0)  # 4 s of sim time: the vehicles have stopped where they were
+        await pilot.pause(4.0)  # the vehicles have stopped where they were
         speed = VEHICLE_COLUMNS.index("speed m/s")
         assert all(float(r[speed]) < 0.2 for r in table_rows(app)), table_rows(app)
         await pilot.press("r")
@@ -146,8 +145,8 @@ async def test_a_bad_flight_plan_is_refused_with_exit_2_and_nothing_flies(
 ) -> None:
     mission = write_mission(tmp_path, mission_text("table1_3uav"))
     # The same formation twice: its vehicles' sysids and its name collide.
-    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True,
-                           speedup=REALTIME_SPEEDUP, plots=False)  # fmt: skip
+    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True, lockstep=True,
+                           plots=False)  # fmt: skip
     async with app.run_test(size=SIZE) as pilot:
         await until(pilot, lambda: app.outcome is not None, 30.0, "the refusal")
         assert app.outcome is not None and app.outcome.code is ExitCode.BAD_CONFIG
