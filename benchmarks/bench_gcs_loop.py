@@ -41,8 +41,8 @@ from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.control_loop import (
     ControlLoop,
     FormationSlot,
-    Phase,
     ReferenceTable,
+    SlotPhase,
     TickAlignment,
     TickSample,
 )
@@ -69,7 +69,7 @@ def _slot(name: str, vehicles: list, duration_s: float) -> FormationSlot:  # typ
     prepared = prepare_mission(mission)
     table = ReferenceTable.build(prepared.reference, duration_s, 1.0 / RATE_HZ)
     slot = FormationSlot(name, vehicles, mission.ground, build_controller(mission), table)
-    slot.phase = Phase.TRACK  # drive it from the first tick
+    slot.phase = SlotPhase.TRACK  # drive it from the first tick
     return slot
 
 

@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import lockstep
+from nsf_gcs.mission.flight import build_flight
 from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
@@ -72,7 +73,8 @@ def one_flight(missions: Sequence[Mission], out: Path) -> dict[str, float]:
             if text.startswith(mark) and mark not in marks:
                 marks[mark] = time.perf_counter()
 
-    outcome = lockstep.run(fly(missions, out, sitl=True, lockstep=True, plots=False, say=say))
+    outcome = lockstep.run(fly(build_flight(missions), out, sitl=True, lockstep=True,
+                               plots=False, say=say))
     end = time.perf_counter()
     if int(outcome.code) != 0 or len(marks) != len(MARKS):
         raise RuntimeError(f"flight failed: {outcome.reason}")

@@ -6,10 +6,10 @@
     nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
 
-Exit codes: 0 flown (or simulated) within the pass criteria; 1 flown but outside them (or
-aborted by the safety supervisor); 2 bad configuration or infeasible reference (the message is
-on stderr, nothing armed); 3 link or vehicle failure; 4 interrupted (SIGINT / SIGTERM: the
-vehicles were commanded to land first).
+Exit codes (`nsf_gcs.mission.outcome.ExitCode`): 0 flown (or simulated) within the pass
+criteria; 1 flown but outside them (or aborted by the safety supervisor); 2 bad configuration or
+infeasible reference (the message is on stderr, nothing armed); 3 link or vehicle failure; 4
+interrupted (SIGINT / SIGTERM / SIGHUP: the vehicles were commanded to land first).
 """
 
 from __future__ import annotations
@@ -21,27 +21,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from nsf_gcs.formation.constraints import InfeasibleReference
 from nsf_gcs.formation.references import ReferenceDefinitionError
+from nsf_gcs.mission.flight import Flight, load_flight
 from nsf_gcs.mission.loader import ConfigError, load_mission
-from nsf_gcs.mission.results import RunSummary
+from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.report import flight_report, simulation_report
 
-__all__ = [
-    "EXIT_BAD_CONFIG",
-    "EXIT_FAILED_CRITERIA",
-    "EXIT_INTERRUPTED",
-    "EXIT_OK",
-    "EXIT_VEHICLE_FAILURE",
-    "main",
-]
-
-EXIT_OK = 0
-EXIT_FAILED_CRITERIA = 1
-EXIT_BAD_CONFIG = 2
-EXIT_VEHICLE_FAILURE = 3
-EXIT_INTERRUPTED = 4
+__all__ = ["main"]
 
 DEMO_MISSION = Path(__file__).resolve().parent.parent / "configs" / "missions" / "table1_3uav.toml"
 DEMO_REALTIME_SPEEDUP = 4.0
@@ -122,21 +110,6 @@ def _simulation_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
-def _print_summary(summary: RunSummary, out_dir: Path) -> None:
-    print(f"mission {summary.mission}: {summary.duration_s:g} s simulated, tracking phase "
-          f"t >= {summary.transient_s:g} s")
-    print(f"{'variable':>8} {'rms error':>11} {'max error':>11}")
-    for name, rms in summary.rms_error.items():
-        print(f"{name:>8} {rms:11.3e} {summary.max_error[name]:11.3e}")
-    settling = "never" if summary.settling_time_s is None else f"{summary.settling_time_s:.2f} s"
-    print(f"settling time: {settling}; min separation {summary.min_separation_m:.3f} m")
-    for c in summary.criteria:
-        value = "n/a" if c.value is None else f"{c.value:.4g}"
-        print(f"  [{'PASS' if c.passed else 'FAIL'}] {c.name}: {value} (limit {c.limit:g} "
-              f"{c.unit})")
-    print(f"result: {'PASS' if summary.passed else 'FAIL'}; files in {out_dir}")
-
-
 def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
     # Imported here so that `nsf-gcs --help` does not pay for matplotlib.
     from nsf_gcs.mission.offline import run_offline
@@ -152,9 +125,9 @@ def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
             part, out, duration_s=args.duration, initial=args.initial, seed=args.seed,
             plots=not args.no_plots,
         )
-        _print_summary(summary, out)
+        print(simulation_report(summary, out))
         passed &= summary.passed
-    return EXIT_OK if passed else EXIT_FAILED_CRITERIA
+    return ExitCode.OK if passed else ExitCode.CRITERIA
 
 
 class _Display:
@@ -191,27 +164,6 @@ class _Display:
             print("\r" + " " * self._width + "\r", end="")
 
 
-def _print_flight(summary: dict[str, Any], code: int, reason: str, out_dir: Path) -> None:
-    formations = summary.get("formations") or [summary]
-    for entry in formations:
-        if not isinstance(entry, dict) or "rms_error" not in entry:
-            continue
-        print(f"mission {entry['mission']}: flown, tracking phase t >= {entry['transient_s']:g} s")
-        print(f"{'variable':>8} {'rms error':>11} {'max error':>11}")
-        for name, rms in entry["rms_error"].items():
-            print(f"{name:>8} {rms:11.3e} {entry['max_error'][name]:11.3e}")
-        for c in entry["criteria"]:
-            value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
-            print(f"  [{'PASS' if c['passed'] else 'FAIL'}] {c['name']}: {value} (limit "
-                  f"{c['limit']:g} {c['unit']})")
-    latency = summary.get("loop_latency_ms") or {}
-    if isinstance(latency, dict) and latency.get("p50") is not None:
-        print(f"loop: {summary.get('loop_ticks')} ticks, {summary.get('missed_cycles')} missed; "
-              f"compute p50 {latency['p50']:.3f} ms, p99 {latency['p99']:.3f} ms")
-    verdict = "PASS" if code == EXIT_OK else "FAIL"
-    print(f"result: {verdict} ({reason}); exit {code}; files in {out_dir}")
-
-
 @dataclass(frozen=True)
 class _Timing:
     """How a flight's time runs: lockstep (paced at `speedup`, None: unpaced) or real time."""
@@ -220,13 +172,13 @@ class _Timing:
     speedup: float | None
 
 
-def _timing(args: argparse.Namespace, missions: Sequence[Any],
+def _timing(args: argparse.Namespace, flight: Flight,
             lockstep_pace: float | None = None) -> _Timing:  # fmt: skip
     """--lockstep / --realtime / --speedup, with the defaults: lockstep with --sitl on our
     MAVLink backend (reproducible and fast; paced at `lockstep_pace` unless --speedup says
     otherwise), real time otherwise (MAVSDK's server and real vehicles live on the wall
     clock)."""
-    backend = args.backend or missions[0].runtime.backend
+    backend = args.backend or flight.runtime.backend
     mode = args.timing
     if mode == "lockstep" and not args.sitl:
         raise ConfigError("--lockstep needs --sitl: real vehicles live on the wall clock")
@@ -246,43 +198,44 @@ def _timing(args: argparse.Namespace, missions: Sequence[Any],
 def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Namespace) -> int:
     from nsf_gcs.mission.fly import fly
 
-    missions = [load_mission(p) for p in mission_paths]
-    timing = _timing(args, missions)
-    out = out_dir or _default_out(missions)
+    flight = load_flight(mission_paths)
+    timing = _timing(args, flight)
+    out = out_dir or _default_out(flight)
     display = _Display()
-    flight = fly(
-        missions, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
+    flying = fly(
+        flight, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
         seed=args.seed or 0, say=display.say, progress=display.progress,
         plots=not args.no_plots, handle_signals=True, backend=args.backend)
     if timing.lockstep:
         import lockstep
 
-        outcome = lockstep.run(flight, max_speedup=timing.speedup)
+        outcome = lockstep.run(flying, max_speedup=timing.speedup)
     else:
-        outcome = asyncio.run(flight)
+        outcome = asyncio.run(flying)
     display.say("done")
-    if outcome.code == EXIT_BAD_CONFIG:
+    if outcome.code is ExitCode.BAD_CONFIG:
         print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
-    _print_flight(outcome.summary, int(outcome.code), outcome.reason, out)
+    assert outcome.summary is not None  # fly() always returns one
+    print(flight_report(outcome.summary, out))
     return int(outcome.code)
 
 
-def _default_out(missions: Sequence[Any]) -> Path:
-    return Path("runs") / "+".join(m.mission.name for m in missions)
+def _default_out(flight: Flight) -> Path:
+    return Path("runs") / flight.name
 
 
 def _console(mission_paths: Sequence[Path], out_dir: Path | None,
              args: argparse.Namespace) -> int:  # fmt: skip
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
-    missions = [load_mission(p) for p in mission_paths]
+    flight = load_flight(mission_paths)
     # An operator watches: lockstep is paced at real time unless --speedup says otherwise.
-    timing = _timing(args, missions, lockstep_pace=1.0)
-    out = out_dir or _default_out(missions)
+    timing = _timing(args, flight, lockstep_pace=1.0)
+    out = out_dir or _default_out(flight)
     # Imported here: nothing headless loads Textual.
     from nsf_gcs.tui.console import FormationConsole
 
-    app = FormationConsole(missions, out, sitl=args.sitl, lockstep=timing.lockstep,
+    app = FormationConsole(flight, out, sitl=args.sitl, lockstep=timing.lockstep,
                            speedup=timing.speedup or 1.0, seed=args.seed or 0,
                            backend=args.backend, plots=not args.no_plots)  # fmt: skip
     if timing.lockstep:
@@ -292,12 +245,12 @@ def _console(mission_paths: Sequence[Path], out_dir: Path | None,
     else:
         code = app.run()
     outcome = app.outcome
-    if outcome is None:  # closed before anything was flown
+    if outcome is None or outcome.summary is None:  # closed before anything was flown
         print("nsf-gcs console: closed before the flight started", file=sys.stderr)
-        return EXIT_INTERRUPTED if code is None else code
-    if outcome.code == EXIT_BAD_CONFIG:
+        return ExitCode.INTERRUPTED if code is None else code
+    if outcome.code is ExitCode.BAD_CONFIG:
         print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
-    _print_flight(outcome.summary, int(outcome.code), outcome.reason, out)
+    print(flight_report(outcome.summary, out))
     return int(outcome.code)
 
 
@@ -316,10 +269,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, ReferenceDefinitionError, InfeasibleReference) as exc:
         kind = "infeasible reference" if isinstance(exc, InfeasibleReference) else "error"
         print(f"nsf-gcs: {kind}: {exc}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return ExitCode.BAD_CONFIG
     except OSError as exc:
         print(f"nsf-gcs: cannot write results: {exc}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return ExitCode.BAD_CONFIG
 
 
 if __name__ == "__main__":  # pragma: no cover

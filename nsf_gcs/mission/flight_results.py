@@ -23,7 +23,7 @@ import numpy as np
 
 from nsf_gcs.mission.results import timeseries_columns
 from nsf_gcs.mission.simulate import SimulationResult
-from nsf_gcs.runtime.control_loop import Phase, TickSample
+from nsf_gcs.runtime.control_loop import SlotPhase, TickSample
 
 __all__ = ["LOOP_COLUMNS", "FlightRecorder", "FormationInfo", "percentiles_ms"]
 
@@ -77,7 +77,7 @@ class FlightRecorder:
 
     def record(self, sample: TickSample) -> None:
         series = self._series[sample.formation]
-        if sample.phase is Phase.FORMUP:
+        if sample.phase is SlotPhase.FORMUP:
             series.formup_samples += 1
             if series.formup_started_clock is None:
                 series.formup_started_clock = sample.t_clock

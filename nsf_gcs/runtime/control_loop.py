@@ -53,7 +53,6 @@ evaluation, a table lookup nothing), which keeps a tick of 30 formations within 
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import enum
 import functools
@@ -70,18 +69,20 @@ from nsf_gcs.formation.kinematics import WRAPPED_ROWS
 from nsf_gcs.formation.references import FormationReference
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
-from nsf_gcs.runtime.supervisor import Finding, SafetySupervisor, Severity
+from nsf_gcs.runtime.queues import BoundedQueue
+from nsf_gcs.runtime.supervisor import Finding, FindingKind, SafetySupervisor, Severity
 
 __all__ = [
     "Compensator",
     "ControlLoop",
-    "EventQueue",
+    "EventSink",
     "FormationSlot",
     "LoopEvent",
     "LoopStats",
-    "Phase",
+    "Progress",
     "ReferenceTable",
     "SetpointKind",
+    "SlotPhase",
     "TickAlignment",
     "TickSample",
 ]
@@ -92,7 +93,9 @@ _ANGLE_ROWS = np.zeros(9, dtype=bool)
 _ANGLE_ROWS[list(WRAPPED_ROWS)] = True
 
 
-class Phase(enum.Enum):
+class SlotPhase(enum.Enum):
+    """What the loop does with one formation (the mission runner's phases are its own)."""
+
     IDLE = "idle"
     HOLD = "hold"
     FORMUP = "formup"
@@ -159,12 +162,19 @@ class ReferenceTable:
                 (1.0 - w) * self.q_ref_dot[i] + w * self.q_ref_dot[i + 1])  # fmt: skip
 
 
+class Progress(enum.Enum):
+    """A formation's own milestones (the other loop events are the supervisor's findings)."""
+
+    TRACK_STARTED = "track_started"
+    TRACK_DONE = "track_done"
+
+
 @dataclass(frozen=True, slots=True)
 class LoopEvent:
-    """What the loop tells the mission runner. kind: a supervisor finding's kind value, or
-    "track_started", "track_done"."""
+    """What the loop tells the mission runner: a supervisor finding, or a formation's
+    milestone."""
 
-    kind: str
+    kind: FindingKind | Progress
     severity: Severity
     formation: str | None
     sysids: tuple[int, ...]
@@ -172,30 +182,10 @@ class LoopEvent:
     message: str
 
 
-class EventQueue:
-    """Bounded FIFO of LoopEvents (when full the oldest is dropped and counted)."""
+class EventSink(Protocol):
+    """Where the loop reports to the mission runner (its inbox)."""
 
-    def __init__(self, maxsize: int = 256) -> None:
-        self._items: collections.deque[LoopEvent] = collections.deque(maxlen=maxsize)
-        self._event = asyncio.Event()
-        self.dropped = 0
-
-    def put(self, item: LoopEvent) -> None:
-        if len(self._items) == self._items.maxlen:
-            self.dropped += 1
-        self._items.append(item)
-        self._event.set()
-
-    def get_nowait(self) -> LoopEvent | None:
-        return self._items.popleft() if self._items else None
-
-    async def get(self, timeout_s: float) -> LoopEvent:
-        """Oldest event; TimeoutError after timeout_s REAL seconds with none."""
-        async with asyncio.timeout(timeout_s):
-            while not self._items:
-                self._event.clear()
-                await self._event.wait()
-        return self._items.popleft()
+    def put_nowait(self, item: LoopEvent) -> None: ...
 
 
 @dataclass(slots=True)
@@ -211,7 +201,7 @@ class TickSample:
     computes, they are 0 and the recorded flight does not depend on the CPU."""
 
     formation: str
-    phase: Phase
+    phase: SlotPhase
     t_mission: float
     t_clock: float
     x: FloatArray
@@ -249,7 +239,7 @@ class FormationSlot:
         self.table = table
         self.tolerance = np.where(_ANGLE_ROWS, formup_tolerance_rad, formup_tolerance_m)
         self.settle_s = settle_s
-        self.phase = Phase.IDLE
+        self.phase = SlotPhase.IDLE
         self.k = 0  # grid index of the reference during TRACK
         # Data alignment: the tick's offset from its grid time when tracking (re)started, so
         # the reference starts (and resumes) exactly at its row k and then follows real time.
@@ -257,7 +247,7 @@ class FormationSlot:
         self.hold_points: FloatArray = np.zeros((3, 3))
         self.hold_reason = ""
         self.hold_stale = [False, False, False]  # no fresh position since the hold began
-        self.resume_phase: Phase | None = None
+        self.resume_phase: SlotPhase | None = None
         self._formup_ok_since: float | None = None
         # Acceleration feed-forward: derivative of the commanded velocities, low-passed.
         self.prev_velocity: FloatArray | None = None
@@ -305,6 +295,7 @@ class ControlLoop:
         max_position_lead_m: float = 2.0,
         alignment: TickAlignment | str = TickAlignment.DATA,
         deadline_fraction: float = 0.5,
+        events: EventSink | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
             raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
@@ -337,7 +328,7 @@ class ControlLoop:
         self.accel_filter_s = accel_filter_s
         self.max_accel_m_s2 = max_accel_m_s2
         self.max_position_lead_m = max_position_lead_m
-        self.events = EventQueue()
+        self.events: EventSink = events if events is not None else BoundedQueue[LoopEvent]()
         self.stats = LoopStats()
         self._vehicles = [v for f in formations for v in f.vehicles]
         self._sysids = tuple(v.sysid for v in self._vehicles)
@@ -360,7 +351,7 @@ class ControlLoop:
 
     # --- commands from the runner (synchronous: take effect at the next tick) ----------------
     def formup(self, slot: FormationSlot) -> None:
-        slot.phase = Phase.FORMUP
+        slot.phase = SlotPhase.FORMUP
         slot._formup_ok_since = None
         slot.prev_velocity = None
         slot.position_ref = None
@@ -368,23 +359,23 @@ class ControlLoop:
 
     def hold(self, slot: FormationSlot, reason: str) -> None:
         """Hold at the current positions (the phase to resume is remembered)."""
-        if slot.phase in (Phase.FORMUP, Phase.TRACK):
+        if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK):
             slot.resume_phase = slot.phase
-        if slot.phase is not Phase.HOLD:
+        if slot.phase is not SlotPhase.HOLD:
             slot.hold_points = self._positions(slot)
             slot.hold_stale = [False, False, False]
-        slot.phase = Phase.HOLD
+        slot.phase = SlotPhase.HOLD
         slot.hold_reason = reason
 
     def hold_all(self, reason: str) -> None:
         for slot in self.formations:
-            if slot.phase is not Phase.IDLE:
+            if slot.phase is not SlotPhase.IDLE:
                 self.hold(slot, reason)
 
     def resume(self, slot: FormationSlot) -> None:
         """Back to the phase the hold interrupted; the reference continues where it paused."""
         phase = slot.resume_phase
-        if phase is None or slot.phase is not Phase.HOLD:
+        if phase is None or slot.phase is not SlotPhase.HOLD:
             return
         slot.resume_phase = None
         slot.prev_velocity = None
@@ -396,7 +387,7 @@ class ControlLoop:
 
     def stop(self, slot: FormationSlot) -> None:
         """Send nothing more to this formation (e.g. once landing was commanded)."""
-        slot.phase = Phase.IDLE
+        slot.phase = SlotPhase.IDLE
 
     @staticmethod
     def _positions(slot: FormationSlot) -> FloatArray:
@@ -462,7 +453,7 @@ class ControlLoop:
         pending: set[int] = set()
         driven = False
         for i, vehicle in enumerate(self._vehicles):
-            if self._slot_of_vehicle[i].phase is Phase.IDLE or vehicle.sysid in lost:
+            if self._slot_of_vehicle[i].phase is SlotPhase.IDLE or vehicle.sysid in lost:
                 continue  # not waited for: it gets no setpoint from this data anyway
             driven = True
             tel = vehicle.telemetry
@@ -530,23 +521,23 @@ class ControlLoop:
                 newest[i] = stamp
             phase = self._slot_of_vehicle[i].phase
             sent_at = vehicle.last_setpoint_sent_at
-            if self._driven[i] and phase is not Phase.IDLE and sent_at is not None:
+            if self._driven[i] and phase is not SlotPhase.IDLE and sent_at is not None:
                 sp_age[i] = now - sent_at
-            airborne[i] = phase in (Phase.FORMUP, Phase.TRACK)
+            airborne[i] = phase in (SlotPhase.FORMUP, SlotPhase.TRACK)
         findings, fresh_mask = self.supervisor.check_links(self._sysids, age, sp_age)
         if findings:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
         before = [vh.last_setpoint_sent_at for vh in self._vehicles]
         for index, slot in enumerate(self.formations):
-            if slot.phase is Phase.IDLE:
+            if slot.phase is SlotPhase.IDLE:
                 continue
             rows = slice(3 * index, 3 * index + 3)
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
-            if slot.phase in (Phase.FORMUP, Phase.TRACK) and not all(fresh):
+            if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
-            if slot.phase in (Phase.HOLD, Phase.DONE):
+            if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
                 for i in range(3):
                     if not fresh[i]:
                         slot.hold_stale[i] = True
@@ -566,10 +557,10 @@ class ControlLoop:
         findings = self.supervisor.check_state(self._sysids, x, v, fresh_mask, self._aerial,
                                                airborne, self._max_speed)  # fmt: skip
         if findings:
-            was_holding = [slot.phase is Phase.HOLD for slot in self.formations]
+            was_holding = [slot.phase is SlotPhase.HOLD for slot in self.formations]
             self._react(findings, now)
             for slot, held in zip(self.formations, was_holding, strict=True):
-                if slot.phase is Phase.HOLD and not held:
+                if slot.phase is SlotPhase.HOLD and not held:
                     self._send_hold(slot, [vh.sysid not in lost for vh in slot.vehicles])
         for i, vehicle in enumerate(self._vehicles):
             self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
@@ -589,14 +580,14 @@ class ControlLoop:
                 self.hold_all(f.kind.value)
                 if f.severity is Severity.ABORT:
                     self.aborted = True
-            self.events.put(LoopEvent(f.kind.value, f.severity, name, f.sysids, now, f.message))
+            self.events.put_nowait(LoopEvent(f.kind, f.severity, name, f.sysids, now, f.message))
 
     def _step(self, slot: FormationSlot, x: FloatArray, now: float, missed: int, dt: float,
               offset: float) -> TickSample | None:  # fmt: skip
         """One FORMUP / TRACK step; dt [s] since the previous tick, offset [s] of this tick
         from its grid time (0 on the grid: the table row itself)."""
         table = slot.table
-        if slot.phase is Phase.FORMUP:
+        if slot.phase is SlotPhase.FORMUP:
             q_ref = table.q_ref[0]
             out = slot.controller.step(x, q_ref, np.zeros(9), dt)
             t_mission = 0.0
@@ -607,25 +598,27 @@ class ControlLoop:
                 slot._formup_ok_since = now
             elif now - slot._formup_ok_since >= slot.settle_s:
                 self._send(slot, out.velocity, x, dt)
-                slot.phase = Phase.TRACK
+                slot.phase = SlotPhase.TRACK
                 slot.k = 0
                 slot.track_offset = None
                 slot.controller.reset(x)
                 slot.prev_velocity = None
                 slot.position_ref = None
-                self.events.put(LoopEvent("track_started", Severity.INFO, slot.name,
-                                          tuple(vh.sysid for vh in slot.vehicles), now,
-                                          f"formation {slot.name}: formed up, tracking"))
+                self.events.put_nowait(LoopEvent(
+                    Progress.TRACK_STARTED, Severity.INFO, slot.name,
+                    tuple(vh.sysid for vh in slot.vehicles), now,
+                    f"formation {slot.name}: formed up, tracking"))
                 return None
         else:
             kk = slot.k
             if kk > table.steps:
-                slot.phase = Phase.DONE
+                slot.phase = SlotPhase.DONE
                 slot.hold_points = x.copy()
                 self._send_hold(slot, [True, True, True])
-                self.events.put(LoopEvent("track_done", Severity.INFO, slot.name,
-                                          tuple(vh.sysid for vh in slot.vehicles), now,
-                                          f"formation {slot.name}: reference completed"))
+                self.events.put_nowait(LoopEvent(
+                    Progress.TRACK_DONE, Severity.INFO, slot.name,
+                    tuple(vh.sysid for vh in slot.vehicles), now,
+                    f"formation {slot.name}: reference completed"))
                 return None
             if slot.track_offset is None:
                 slot.track_offset = offset

@@ -20,7 +20,7 @@ import asyncio
 import logging
 import threading
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -29,9 +29,10 @@ from textual.binding import Binding, BindingType
 from textual.widgets import DataTable, Footer, Header, RichLog, Static
 from textual.worker import Worker
 
+from nsf_gcs.mission.flight import Flight
 from nsf_gcs.mission.fly import Backend, fly
-from nsf_gcs.mission.model import Mission
-from nsf_gcs.mission.runner import ExitCode, FlightOutcome, MissionRunner
+from nsf_gcs.mission.outcome import ExitCode, FlightOutcome
+from nsf_gcs.mission.runner import FlightRunner, OperatorChannel
 from nsf_gcs.tui.rows import VEHICLE_COLUMNS, status_line, vehicle_row
 
 __all__ = ["FormationConsole"]
@@ -59,7 +60,8 @@ class _ToConsole(logging.Handler):
 
 
 class FormationConsole(App[int]):
-    """Flies `missions` like `nsf-gcs run` and shows it; returns the exit code."""
+    """Flies `flight` like `nsf-gcs run` and shows it; returns the exit code. It reads the
+    runner's status snapshots and acts through the operator channel, as a signal does."""
 
     TITLE = "nsf_gcs console"
     CSS = """
@@ -75,17 +77,18 @@ class FormationConsole(App[int]):
         Binding("ctrl+c", "quit", "Quit", show=False, priority=True),
     ]
 
-    def __init__(self, missions: Sequence[Mission], out_dir: Path, *, sitl: bool = False,
+    def __init__(self, flight: Flight, out_dir: Path, *, sitl: bool = False,
                  lockstep: bool = False, speedup: float = 1.0, seed: int = 0,
                  backend: Backend | None = None, plots: bool = True,
                  fly_fn: FlyFn = fly) -> None:  # fmt: skip
         super().__init__()
-        self.missions = list(missions)
+        self.flight = flight
         self.out_dir = out_dir
+        self.operator = OperatorChannel()
         self._fly_args: dict[str, Any] = {"sitl": sitl, "lockstep": lockstep, "speedup": speedup,
                                           "seed": seed, "backend": backend, "plots": plots}
         self._fly_fn = fly_fn
-        self.runner: MissionRunner | None = None
+        self.runner: FlightRunner | None = None
         self.outcome: FlightOutcome | None = None
         self.notes: list[str] = []  # everything the event log showed, for tests and the end
         self._quit_when_done = False
@@ -103,7 +106,7 @@ class FormationConsole(App[int]):
         yield Footer()
 
     def on_mount(self) -> None:
-        self.sub_title = " + ".join(m.mission.name for m in self.missions)
+        self.sub_title = " + ".join(f.name for f in self.flight.formations)
         self.query_one(DataTable).add_columns(*VEHICLE_COLUMNS)
         self._handler = _ToConsole(self.say, asyncio.get_running_loop())
         logging.getLogger().addHandler(self._handler)
@@ -119,8 +122,9 @@ class FormationConsole(App[int]):
     async def _fly(self) -> None:
         self.say(f"flying {self.sub_title}; results in {self.out_dir}")
         try:
-            outcome = await self._fly_fn(self.missions, self.out_dir, say=self.say,
+            outcome = await self._fly_fn(self.flight, self.out_dir, say=self.say,
                                          progress=self._progress, on_runner=self._bind,
+                                         operator=self.operator,
                                          **self._fly_args)  # fmt: skip
         except Exception as exc:  # the runner lands what it armed before this surfaces
             log.exception("flight failed")
@@ -135,7 +139,7 @@ class FormationConsole(App[int]):
         else:
             self.say("press q to close")
 
-    def _bind(self, runner: MissionRunner) -> None:
+    def _bind(self, runner: FlightRunner) -> None:
         self.runner = runner
 
     def _progress(self, phase: str, clock_s: float, errors: dict[str, float]) -> None:
@@ -149,35 +153,37 @@ class FormationConsole(App[int]):
             self.query_one(RichLog).write(line)
 
     def refresh_view(self) -> None:
-        runner = self.runner
-        phase = "done" if self.outcome is not None else (runner.phase if runner else "start")
-        clock_s = runner.clock.now() if runner is not None else 0.0
-        status = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
+        status = self.runner.status() if self.runner is not None else None
+        if self.outcome is not None:
+            phase = "done"
+        else:
+            phase = status.phase.value if status is not None else "start"
+        clock_s = status.clock_s if status is not None else 0.0
+        line = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
         keys = "q: close" if self.outcome is not None else \
             "h: hold all   r: resume   l: land all now   q: land, then quit"  # fmt: skip
-        self.query_one("#status", Static).update(f"{status}\n{keys}")
-        if runner is None:
+        self.query_one("#status", Static).update(f"{line}\n{keys}")
+        if status is None:
             return
         table = self.query_one(DataTable)
         table.clear()
-        now = runner.clock.now()
-        for plan in runner.plans:
-            vehicle = runner.vehicles.get(plan.sysid)
-            if vehicle is not None:
-                table.add_row(*vehicle_row(plan.sysid, plan.config.name, plan.config.kind,
-                                           vehicle.telemetry, now))  # fmt: skip
+        for vehicle in status.vehicles:
+            plan = vehicle.plan
+            table.add_row(*vehicle_row(plan.sysid, plan.config.name, plan.config.kind,
+                                       vehicle.telemetry, status.clock_s))  # fmt: skip
 
     # --- operator actions -----------------------------------------------------------------
     def action_hold(self) -> None:
-        if self.runner is not None and self.outcome is None and self.runner.request_hold():
+        refused = self.operator.hold()
+        if refused is None:
             self.say("operator: hold everything where it is (r resumes)")
         else:
-            self.say("nothing to hold: no formation is being driven")
+            self.say(f"nothing to hold: {refused}")
 
     def action_resume(self) -> None:
-        if self.runner is not None and self.runner.request_resume():
-            return  # the runner notes the resume once the vehicles are driven again
-        self.say("nothing to resume: no operator hold is on")
+        refused = self.operator.resume()
+        if refused is not None:  # else the runner notes the resume once driving again
+            self.say(f"nothing to resume: {refused}")
 
     def action_land(self) -> None:
         if self.outcome is not None:
@@ -186,7 +192,7 @@ class FormationConsole(App[int]):
             self.say("nothing is flying yet: q closes the console")
             return
         self.say("operator: land everything now")
-        self.runner.request_stop("operator: land")
+        self.operator.land("operator: land")
 
     async def action_quit(self) -> None:
         if self.outcome is not None:
@@ -202,4 +208,4 @@ class FormationConsole(App[int]):
             return
         self._quit_when_done = True
         self.say("operator: quit; landing everything first")
-        self.runner.request_stop("operator: quit")
+        self.operator.land("operator: quit")

@@ -12,9 +12,10 @@ from pathlib import Path
 import pytest
 
 from nsf_gcs.formation.kinematics import Q_NAMES
+from nsf_gcs.mission.flight import build_flight
 from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 pytestmark = pytest.mark.timeout(180)
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
@@ -26,8 +27,8 @@ SPEEDUP = 3.0
 async def test_mission_flies_within_criteria_through_mavsdk(name: str, tmp_path: Path) -> None:
     mission = load_mission(MISSIONS / f"{name}.toml")
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
-                        say=notes.append, backend="mavsdk")
+    outcome = await fly(build_flight([mission]), tmp_path, sitl=True, speedup=SPEEDUP,
+                        plots=False, say=notes.append, backend="mavsdk")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
     criteria = mission.criteria_for_flight
@@ -48,8 +49,8 @@ async def test_link_drop_holds_then_resumes_through_mavsdk(tmp_path: Path) -> No
                   "downlink": {"outages_s": [list(outage)]}}}  # fmt: skip
     mission = load_mission(MISSIONS / "table1_3uav.toml")
     notes: list[str] = []
-    outcome = await fly([mission], tmp_path, sitl=True, speedup=SPEEDUP, plots=False,
-                        faults=faults, say=notes.append, backend="mavsdk")
+    outcome = await fly(build_flight([mission]), tmp_path, sitl=True, speedup=SPEEDUP,
+                        plots=False, faults=faults, say=notes.append, backend="mavsdk")
     summary = json.loads((tmp_path / "summary.json").read_text())
     lost = [e for e in summary["events"] if e.get("event") == "link_lost"]
     assert [e["message"].split(":")[0] for e in lost] == ["vehicle 2"], notes

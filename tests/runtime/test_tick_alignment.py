@@ -24,8 +24,8 @@ from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.control_loop import (
     ControlLoop,
     FormationSlot,
-    Phase,
     ReferenceTable,
+    SlotPhase,
     TickAlignment,
     TickSample,
 )
@@ -49,7 +49,7 @@ def _track_slot(proxies: list[VehicleProxy]) -> FormationSlot:
     mission = load_mission(MISSION)
     table = ReferenceTable.build(prepare_mission(mission).reference, 60.0, PERIOD)
     slot = FormationSlot("f", proxies, mission.ground, build_controller(mission), table)
-    slot.phase = Phase.TRACK
+    slot.phase = SlotPhase.TRACK
     return slot
 
 

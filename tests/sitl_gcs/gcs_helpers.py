@@ -13,10 +13,11 @@ from typing import Any
 import numpy as np
 
 from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode
+from nsf_gcs.mission.flight import build_flight
 from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
-from nsf_gcs.mission.runner import FlightOutcome
+from nsf_gcs.mission.outcome import FlightOutcome
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 
@@ -27,10 +28,10 @@ REALTIME_SPEEDUP = 3.0
 
 
 async def fly_lockstep(missions: Sequence[Mission], out_dir: Path, **options: Any) -> FlightOutcome:
-    """`fly` on the built-in emulator in lockstep on the running (virtual-time) loop; no plots
-    unless asked for."""
+    """The flight of `missions` on the built-in emulator in lockstep on the running
+    (virtual-time) loop; no plots unless asked for."""
     options.setdefault("plots", False)
-    return await fly(missions, out_dir, sitl=True, lockstep=True, **options)
+    return await fly(build_flight(missions), out_dir, sitl=True, lockstep=True, **options)
 
 
 def mission_text(name: str, *replacements: tuple[str, str], append: str = "") -> str:

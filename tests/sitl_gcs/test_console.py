@@ -16,7 +16,9 @@ from gcs_helpers import mission_text, write_mission
 from textual.pilot import Pilot
 from textual.widgets import DataTable
 
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.flight import build_flight
+from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.runner import FlightPhase
 from nsf_gcs.tui.console import FormationConsole
 from nsf_gcs.tui.rows import VEHICLE_COLUMNS
 
@@ -33,8 +35,8 @@ async def until(pilot: Pilot[int], condition: Callable[[], bool], timeout_s: flo
 
 
 async def until_tracking(pilot: Pilot[int], app: FormationConsole) -> None:
-    await until(pilot, lambda: app.runner is not None and app.runner.phase == "track", 60.0,
-                "tracking")  # fmt: skip
+    await until(pilot, lambda: app.runner is not None and app.runner.phase is FlightPhase.TRACK,
+                60.0, "tracking")  # fmt: skip
 
 
 async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
@@ -49,7 +51,8 @@ async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
 
 def console(tmp_path: Path, append: str = "") -> FormationConsole:
     mission = write_mission(tmp_path, mission_text("table1_3uav", append=append))
-    return FormationConsole([mission], tmp_path / "out", sitl=True, lockstep=True, plots=False)
+    return FormationConsole(build_flight([mission]), tmp_path / "out", sitl=True, lockstep=True,
+                            plots=False)  # fmt: skip
 
 
 def table_rows(app: FormationConsole) -> list[list[str]]:
@@ -86,18 +89,18 @@ async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> N
     async with app.run_test(size=SIZE) as pilot:
         await until_tracking(pilot, app)
         runner = app.runner
-        assert runner is not None and runner.loop is not None
+        assert runner is not None
         await pilot.press("h")
         await until(pilot, lambda: any("until the operator resumes" in n for n in app.notes),
                     10.0, "the hold")  # fmt: skip
-        assert all(s.phase.name == "HOLD" for s in runner.loop.formations)
+        assert set(runner.status().formation_phases.values()) == {"hold"}
         await pilot.pause(4.0)  # the vehicles have stopped where they were
         speed = VEHICLE_COLUMNS.index("speed m/s")
         assert all(float(r[speed]) < 0.2 for r in table_rows(app)), table_rows(app)
         await pilot.press("r")
         await until(pilot, lambda: any(n.startswith("resumed after holding") for n in app.notes),
                     20.0, "the resume")  # fmt: skip
-        assert all(s.phase.name == "TRACK" for s in runner.loop.formations)
+        assert set(runner.status().formation_phases.values()) == {"track"}
         await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
         assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
         await pilot.press("q")
@@ -143,9 +146,10 @@ async def test_q_mid_flight_lands_first_then_closes(tmp_path: Path) -> None:
 async def test_a_bad_flight_plan_is_refused_with_exit_2_and_nothing_flies(
     tmp_path: Path,
 ) -> None:
-    mission = write_mission(tmp_path, mission_text("table1_3uav"))
-    # The same formation twice: its vehicles' sysids and its name collide.
-    app = FormationConsole([mission, mission], tmp_path / "out", sitl=True, lockstep=True,
+    # The built-in emulator numbers vehicles 1..n: a sysid 7 cannot be flown on it.
+    mission = write_mission(tmp_path, mission_text(
+        "table1_3uav", ('name = "uav1"\n', 'name = "uav1"\nsysid = 7\n')))
+    app = FormationConsole(build_flight([mission]), tmp_path / "out", sitl=True, lockstep=True,
                            plots=False)  # fmt: skip
     async with app.run_test(size=SIZE) as pilot:
         await until(pilot, lambda: app.outcome is not None, 30.0, "the refusal")

@@ -22,12 +22,12 @@ import sys
 from pathlib import Path
 
 import lockstep
+from nsf_gcs.mission.flight import load_flight
 from nsf_gcs.mission.fly import fly
-from nsf_gcs.mission.loader import load_mission
 
 link = {"loss_rate": 0.05, "latency_s": 0.02, "jitter_s": 0.01}
 faults = {j: {"uplink": link, "downlink": link} for j in range(3)}
-outcome = lockstep.run(fly([load_mission(Path(sys.argv[1]))], Path(sys.argv[2]), sitl=True,
+outcome = lockstep.run(fly(load_flight([sys.argv[1]]), Path(sys.argv[2]), sitl=True,
                            lockstep=True, seed=int(sys.argv[3]), faults=faults, plots=False))
 sys.exit(int(outcome.code))
 """

@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 from gcs_helpers import MISSIONS, REALTIME_SPEEDUP
 
+from nsf_gcs.mission.flight import build_flight
 from nsf_gcs.mission.fly import fly
 from nsf_gcs.mission.loader import load_mission
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.realtime]
 
@@ -45,8 +46,8 @@ async def test_dead_emulator_is_a_vehicle_failure(tmp_path: Path) -> None:
         if text == "tracking the reference":
             tracking.set()
 
-    flight = asyncio.create_task(fly([mission], out, sitl=True, speedup=REALTIME_SPEEDUP,
-                                     plots=False, say=say))
+    flight = asyncio.create_task(fly(build_flight([mission]), out, sitl=True,
+                                     speedup=REALTIME_SPEEDUP, plots=False, say=say))
     async with asyncio.timeout(60.0):
         await tracking.wait()
     os.kill(_emulator_pid(out), signal.SIGKILL)

@@ -15,8 +15,8 @@ from pymavlink import mavutil
 
 from nsf_gcs.formation.kinematics import Q_NAMES, forward, wrap_angle
 from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.results import timeseries_columns
-from nsf_gcs.mission.runner import ExitCode
 
 
 @pytest.mark.parametrize("name", ["table1_3uav", "table2_2uav_1ugv", "table3_1uav_2ugv"])

@@ -12,7 +12,7 @@ from gcs_helpers import fly_lockstep, mission_text, write_mission
 from pymavlink import mavutil
 
 from nsf_gcs.mavlink.messages import decode_type_mask
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 OUTAGE = (20.0, 22.0)  # sim s since the emulator started: inside tracking (~9 s .. ~39 s)
 LOST_INDEX = 1  # vehicle index in the file; sysid 2

@@ -10,7 +10,7 @@ from pathlib import Path
 from gcs_helpers import fly_lockstep, mission_text, write_mission
 from pymavlink import mavutil
 
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 
 async def test_table1_flies_on_gcs_side_compensators_through_manual_control(

@@ -13,17 +13,18 @@ from pathlib import Path
 import pytest
 from gcs_helpers import MISSIONS, REALTIME_SPEEDUP, mission_text, observe, write_mission
 
-from nsf_gcs.cli import EXIT_BAD_CONFIG, main
+from nsf_gcs.cli import main
 from nsf_gcs.mission.emulator import (
     EmulatorRun,
     free_port_block,
     run_emulator,
     run_emulator_in_loop,
 )
+from nsf_gcs.mission.flight import build_flight, load_flight
 from nsf_gcs.mission.fly import Backend, fly
-from nsf_gcs.mission.loader import load_mission
+from nsf_gcs.mission.loader import ConfigError, load_mission
 from nsf_gcs.mission.model import VehicleConfig
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -53,7 +54,7 @@ def test_cli_bad_config_unknown_vehicle_infeasible(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(mission_text("table1_3uav", append="\n[runtime]\ncontrol_rate_hz = 500\n"))
-    assert main(["run", str(bad), "--sitl", "--out", str(tmp_path / "o1")]) == EXIT_BAD_CONFIG
+    assert main(["run", str(bad), "--sitl", "--out", str(tmp_path / "o1")]) == ExitCode.BAD_CONFIG
     err = capsys.readouterr().err
     assert str(bad) in err and "runtime.control_rate_hz" in err
 
@@ -94,14 +95,15 @@ async def _nothing_armed_on_refusal(tmp_path: Path, backend: Backend) -> None:
     speedup = _speedup(backend)
     async with _emulator(backend, vehicles, tmp_path / "emu") as emulated:
         urls = [e.gcs_url for e in emulated]
-        infeasible = write_mission(tmp_path, _linked("table2_2uav_1ugv", urls, PRINTED_TABLE2),
-                                   "infeasible.toml")  # fmt: skip
-        outcome = await fly([infeasible], tmp_path / "o1", speedup=speedup, backend=backend)
-        assert outcome.code is ExitCode.BAD_CONFIG
-        assert "R2 (uav1): altitude -2.311 m" in outcome.reason
+        infeasible = tmp_path / "infeasible.toml"
+        infeasible.write_text(_linked("table2_2uav_1ugv", urls, PRINTED_TABLE2))
+        with pytest.raises(ConfigError, match=r"R2 \(uav1\): altitude -2.311 m") as refused:
+            load_flight([infeasible])  # refused before any link opens
+        assert str(infeasible) in str(refused.value)
         # Table 1's three quads on Table 2's vehicles: vehicle 1 is a rover.
         wrong = write_mission(tmp_path, _linked("table1_3uav", urls), "wrong_kind.toml")
-        outcome = await fly([wrong], tmp_path / "o2", speedup=speedup, backend=backend)
+        outcome = await fly(build_flight([wrong]), tmp_path / "o2", speedup=speedup,
+                            backend=backend)
         assert outcome.code is ExitCode.BAD_CONFIG, outcome.reason
         assert "vehicle 1 (uav1) is configured as a quad but reports MAV_TYPE 10" in outcome.reason
         summary = json.loads((tmp_path / "o2" / "summary.json").read_text())
@@ -124,6 +126,7 @@ async def _no_vehicle_answering_is_exit_3(tmp_path: Path, backend: Backend) -> N
     urls = [f"udpin://127.0.0.1:{base + i}" for i in range(3)]
     mission = write_mission(tmp_path, _linked("table1_3uav", urls) +
                             "\n[runtime]\nconnect_timeout_s = 2.0\n")  # fmt: skip
-    outcome = await fly([mission], tmp_path / "o", speedup=_speedup(backend), backend=backend)
+    outcome = await fly(build_flight([mission]), tmp_path / "o", speedup=_speedup(backend),
+                        backend=backend)
     assert outcome.code is ExitCode.VEHICLE_FAILURE
     assert "heartbeat not reached within 2 s" in outcome.reason

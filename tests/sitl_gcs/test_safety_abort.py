@@ -9,7 +9,7 @@ from pathlib import Path
 
 from gcs_helpers import fly_lockstep, mission_text, write_mission
 
-from nsf_gcs.mission.runner import ExitCode
+from nsf_gcs.mission.outcome import ExitCode
 
 
 async def test_geofence_breach_aborts_and_lands(tmp_path: Path) -> None:

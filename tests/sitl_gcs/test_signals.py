@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from gcs_helpers import MISSIONS, REALTIME_SPEEDUP
 
-from nsf_gcs.cli import EXIT_INTERRUPTED
+from nsf_gcs.mission.outcome import ExitCode
 
 pytestmark = [pytest.mark.timeout(120), pytest.mark.realtime]  # the test's loop: a subprocess
 
@@ -45,12 +45,12 @@ async def test_signal_lands_and_exits_4(tmp_path: Path, sig: signal.Signals,
         if gcs.returncode is None:
             gcs.kill()
             await gcs.wait()
-    assert gcs.returncode == EXIT_INTERRUPTED, lines
+    assert gcs.returncode == ExitCode.INTERRUPTED, lines
     text = "\n".join(lines)
     assert f"interrupted ({sig.name}): landing" in text
     assert "landed and disarmed" in text
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["exit_code"] == EXIT_INTERRUPTED
+    assert summary["exit_code"] == ExitCode.INTERRUPTED
     assert summary["exit_reason"] == f"interrupted: {sig.name}"
     assert (out / "timeseries.csv").stat().st_size > 1000
     if backend == "mavsdk":  # real time: the emulator was a process of its own, stopped too

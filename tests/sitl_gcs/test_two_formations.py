@@ -8,10 +8,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from gcs_helpers import MISSIONS, fly_lockstep, mission_text, write_mission
 
-from nsf_gcs.mission.loader import load_mission
-from nsf_gcs.mission.runner import ExitCode, plan_vehicles
+from nsf_gcs.mission.flight import build_flight
+from nsf_gcs.mission.loader import ConfigError, load_mission
+from nsf_gcs.mission.outcome import ExitCode
 
 
 def _formation_file(index: int, east_m: float) -> str:
@@ -51,21 +53,21 @@ async def test_two_formations_one_file_one_gcs(tmp_path: Path) -> None:
 
 
 def test_two_files_plan_the_same_vehicles_as_one_file(tmp_path: Path) -> None:
-    one = plan_vehicles([load_mission(MISSIONS / "two_formations.toml")])
+    one = build_flight([load_mission(MISSIONS / "two_formations.toml")]).vehicles
     a = write_mission(tmp_path, _formation_file(0, 0.0), "a.toml")
     b = write_mission(tmp_path, _formation_file(1, 15.0), "b.toml")
-    two = plan_vehicles([a, b])
-    assert [(p.mission_index, p.sysid, p.config.name, p.config.initial_position_m) for p in one] \
-        == [(p.mission_index, p.sysid, p.config.name, p.config.initial_position_m)
+    two = build_flight([a, b]).vehicles
+    assert [(p.formation, p.sysid, p.config.name, p.config.initial_position_m) for p in one] \
+        == [(p.formation, p.sysid, p.config.name, p.config.initial_position_m)
             for p in two]  # fmt: skip
 
 
 async def test_formations_too_close_are_refused(tmp_path: Path) -> None:
     text = (MISSIONS / "two_formations.toml").read_text(encoding="utf-8")
     close = write_mission(tmp_path, text.replace('xF = "4*t/15 + 15"', 'xF = "4*t/15 + 0.5"'))
-    outcome = await fly_lockstep([close], tmp_path / "out")
-    assert outcome.code is ExitCode.BAD_CONFIG
-    assert "formations west and east" in outcome.reason
-    assert "safety.min_separation_m = 1" in outcome.reason
-    assert "uav1 and uav4 0.50 m apart at t = 0.00 s" in outcome.reason
-    assert not (tmp_path / "out").exists()  # refused before anything started
+    with pytest.raises(ConfigError) as refused:
+        build_flight([close])  # before anything starts: no emulator, no link, no output
+    reason = str(refused.value)
+    assert "formations west and east" in reason
+    assert "safety.min_separation_m = 1" in reason
+    assert "uav1 and uav4 0.50 m apart at t = 0.00 s" in reason

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from nsf_gcs.cli import EXIT_BAD_CONFIG, EXIT_FAILED_CRITERIA, EXIT_OK, main
+from nsf_gcs.cli import main
+from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.results import timeseries_columns
 
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
@@ -23,7 +24,7 @@ def test_simulate_writes_results_and_passes(
     out = tmp_path / "run"
     code = main(["simulate", str(TABLE2), "--out", str(out), "--initial", "perturbed",
                  "--seed", "4"])
-    assert code == EXIT_OK
+    assert code == ExitCode.OK
     printed = capsys.readouterr().out
     assert "result: PASS" in printed
     assert "thetaF" in printed
@@ -51,7 +52,7 @@ def test_outside_criteria_is_exit_1(tmp_path: Path, capsys: pytest.CaptureFixtur
     mission.write_text(text)
     code = main(["simulate", str(mission), "--out", str(tmp_path / "o"), "--no-plots",
                  "--duration", "20"])
-    assert code == EXIT_FAILED_CRITERIA
+    assert code == ExitCode.CRITERIA
     assert "[FAIL] rms_centroid" in capsys.readouterr().out
     assert not json.loads((tmp_path / "o" / "summary.json").read_text())["passed"]
 
@@ -63,7 +64,7 @@ def test_infeasible_reference_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFi
     mission = tmp_path / "printed.toml"
     mission.write_text(text)
     out = tmp_path / "o"
-    assert main(["simulate", str(mission), "--out", str(out)]) == EXIT_BAD_CONFIG
+    assert main(["simulate", str(mission), "--out", str(out)]) == ExitCode.BAD_CONFIG
     err = capsys.readouterr().err
     assert "infeasible reference" in err
     assert "R2 (uav1): altitude -2.311 m at t = 0.00 s" in err
@@ -73,12 +74,12 @@ def test_infeasible_reference_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFi
 def test_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     mission = tmp_path / "bad.toml"
     mission.write_text(TABLE2.read_text().replace("max_speed_m_s = 2.5", "max_speed_m_s = 0"))
-    assert main(["simulate", str(mission), "--out", str(tmp_path / "o")]) == EXIT_BAD_CONFIG
+    assert main(["simulate", str(mission), "--out", str(tmp_path / "o")]) == ExitCode.BAD_CONFIG
     err = capsys.readouterr().err
     assert str(mission) in err
     assert "vehicles[0].max_speed_m_s" in err
-    assert main(["simulate", str(tmp_path / "missing.toml"), "--out", "x"]) == EXIT_BAD_CONFIG
-    assert main(["simulate", str(TABLE2), "--out", "x", "--duration", "5"]) == EXIT_BAD_CONFIG
+    assert main(["simulate", str(tmp_path / "missing.toml"), "--out", "x"]) == ExitCode.BAD_CONFIG
+    assert main(["simulate", str(TABLE2), "--out", "x", "--duration", "5"]) == ExitCode.BAD_CONFIG
     assert "shorter than criteria.transient_s" in capsys.readouterr().err
 
 
@@ -89,7 +90,7 @@ def test_demo_console_script(tmp_path: Path) -> None:
         [str(script), "demo", "--out", str(tmp_path / "demo"), "--no-plots"],
         capture_output=True, text=True, timeout=60, check=False,
     )
-    assert completed.returncode == EXIT_OK, completed.stderr
+    assert completed.returncode == ExitCode.OK, completed.stderr
     assert "mission table1_3uav" in completed.stdout
     assert "result: PASS" in completed.stdout
     assert (tmp_path / "demo" / "summary.json").exists()
@@ -99,5 +100,5 @@ def test_console_without_a_terminal_is_exit_2_with_a_hint(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     mission = Path(__file__).resolve().parents[2] / "configs" / "missions" / "table1_3uav.toml"
-    assert main(["console", str(mission), "--sitl"]) == EXIT_BAD_CONFIG  # pytest has no tty
+    assert main(["console", str(mission), "--sitl"]) == ExitCode.BAD_CONFIG  # pytest has no tty
     assert "needs a terminal; use `nsf-gcs run`" in capsys.readouterr().err

@@ -1,0 +1,158 @@
+"""The phases before the formation flies: connect, preflight, arm, take-off, enter OFFBOARD.
+
+Each is one coroutine over the `FlightContext`; each wait is bounded, and a failure raises
+`MissionAborted` naming the step and the vehicle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from nsf_gcs.mavlink.decoders import LandedState
+from nsf_gcs.mavlink.modes import ModeIntent
+from nsf_gcs.mission.flight import VehiclePlan
+from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
+from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.telemetry import VehicleTelemetry
+
+__all__ = ["arm", "connect", "driving_intent", "enter_offboard", "preflight", "take_off"]
+
+#: How close to its take-off altitude a quad must be to count as airborne [m].
+_TAKEOFF_MARGIN_M = 0.15
+
+
+async def connect(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.CONNECT
+    rt = ctx.runtime
+    ctx.note(f"connecting to {len(ctx.vehicles)} vehicles (timeout {rt.connect_timeout_s:g} s)")
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        await v.wait_heartbeat(rt.connect_timeout_s)
+        hb = v.telemetry.heartbeat
+        plan = ctx.plan(sysid)
+        if hb is None or v.telemetry.flavour is None:
+            raise MissionAborted(f"vehicle {sysid} ({plan.config.name}): unsupported "
+                                 "autopilot or vehicle type", ExitCode.BAD_CONFIG)
+        is_rover = v.telemetry.flavour.vehicle_class.value == "ground"
+        if is_rover != plan.config.ground:
+            raise MissionAborted(
+                f"vehicle {sysid} ({plan.config.name}) is configured as a "
+                f"{plan.config.kind} but reports MAV_TYPE {hb.mav_type}", ExitCode.BAD_CONFIG)
+
+    await ctx.each_vehicle("connect", rt.connect_timeout_s + 1.0, one)
+
+
+async def preflight(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.PREFLIGHT
+    rt = ctx.runtime
+    now = ctx.clock.now
+
+    def ready(plan: VehiclePlan) -> Callable[[VehicleTelemetry], bool]:
+        def check(t: VehicleTelemetry) -> bool:
+            health = t.health
+            battery = t.battery
+            return (t.age_s("position", now()) < rt.telemetry_timeout_s
+                    and health is not None and health.gyro_ok and health.accel_ok
+                    and battery is not None
+                    and not (battery.remaining_frac < rt.min_battery_frac)
+                    and (plan.config.ground or t.home_alt_amsl_m is not None))  # fmt: skip
+        return check
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        plan = ctx.plan(sysid)
+        try:
+            await v.wait_until(ready(plan), 10.0, "preflight")
+        except TimeoutError:
+            raise MissionAborted(_preflight_problem(ctx, plan, v.telemetry),
+                                 ExitCode.VEHICLE_FAILURE) from None  # fmt: skip
+        if v.telemetry.armed:
+            raise MissionAborted(f"vehicle {sysid}: already armed; refusing to take over",
+                                 ExitCode.VEHICLE_FAILURE)  # fmt: skip
+
+    await ctx.each_vehicle("preflight", 12.0, one)
+    ctx.note("preflight passed: health, battery, position estimate, reference checked")
+
+
+def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetry) -> str:
+    who = f"vehicle {plan.sysid} ({plan.config.name})"
+    rt = ctx.runtime
+    if t.age_s("position", ctx.clock.now()) >= rt.telemetry_timeout_s:
+        return f"{who}: no position estimate"
+    h = t.health
+    if h is None or not (h.gyro_ok and h.accel_ok):
+        return f"{who}: sensors not healthy"
+    b = t.battery
+    if b is None:
+        return f"{who}: no battery status"
+    if b.remaining_frac < rt.min_battery_frac:
+        return f"{who}: battery {b.remaining_frac:.0%} below {rt.min_battery_frac:.0%}"
+    return f"{who}: no home position"
+
+
+async def arm(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.ARM
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        await v.arm()
+        ctx.armed.add(sysid)
+
+    await ctx.each_vehicle("arm", 10.0, one)
+    ctx.note("armed")
+
+
+def takeoff_altitude(ctx: FlightContext, plan: VehiclePlan) -> float:
+    """[runtime] takeoff_altitude_m, else the quad's configured start height (a quad that
+    starts on the ground takes off to half a metre above the minimum altitude)."""
+    configured = ctx.runtime.takeoff_altitude_m
+    if configured is not None:
+        return configured
+    z = plan.config.initial_position_m[2]
+    return z if z > 0.0 else ctx.flight.safety.min_altitude_m + 0.5
+
+
+async def take_off(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.TAKEOFF
+    rt = ctx.runtime
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        plan = ctx.plan(sysid)
+        if plan.config.ground:
+            return
+        target = takeoff_altitude(ctx, plan)
+        await v.takeoff(target)
+
+        def up(t: VehicleTelemetry) -> bool:
+            pos = t.position
+            return (pos is not None and t.landed_state is LandedState.IN_AIR
+                    and pos.position_enu[2] >= target - _TAKEOFF_MARGIN_M)  # fmt: skip
+
+        await v.wait_until(up, rt.takeoff_timeout_s, f"takeoff to {target:g} m")
+
+    ctx.note("taking off")
+    await ctx.each_vehicle("takeoff", rt.takeoff_timeout_s + 1.0, one)
+    ctx.note("airborne")
+
+
+def driving_intent(ctx: FlightContext, sysid: int) -> ModeIntent:
+    """OFFBOARD, or MANUAL for a quad flown through the GCS-side compensator."""
+    if ctx.runtime.setpoint == "manual" and not ctx.plan(sysid).config.ground:
+        return ModeIntent.MANUAL
+    return ModeIntent.OFFBOARD
+
+
+async def enter_offboard(ctx: FlightContext) -> None:
+    """Stream position holds first (PX4 refuses OFFBOARD without a setpoint stream), then
+    switch every vehicle to its driving mode."""
+    ctx.phase = FlightPhase.OFFBOARD
+    assert ctx.loop is not None
+    for slot in ctx.loop.formations:
+        ctx.loop.hold(slot, "entering offboard")  # streams position holds from now on
+    await ctx.within("setpoints", 5.0, ctx.clock.sleep(0.3))
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        intent = driving_intent(ctx, sysid)
+        await v.set_mode(intent)
+        await v.wait_mode(intent, 3.0)
+
+    await ctx.each_vehicle("offboard", 10.0, one)

@@ -1,0 +1,59 @@
+"""The phases in which the control loop drives the formations: form-up, then tracking.
+
+Both hand the formations to the loop and then handle the runner's inbox (the loop's events and
+the operator's holds) until every formation reported its milestone: formed up, then reference
+completed. The phase's timeout does not run while the formations hold.
+"""
+
+from __future__ import annotations
+
+from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
+from nsf_gcs.mission.runner.holds import handle_inbox_item
+from nsf_gcs.runtime.control_loop import LoopEvent, Progress
+
+__all__ = ["form_up", "track"]
+
+#: Tracking may take this much longer than the longest reference (clock s) before it is late.
+_TRACK_MARGIN_S = 5.0
+#: The inbox is looked at least this often (clock s) for a land request or a dead emulator.
+_POLL_S = 0.5
+
+
+async def form_up(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.FORMUP
+    assert ctx.loop is not None
+    ctx.note("form-up: converging to the reference's start")
+    for slot in ctx.loop.formations:
+        ctx.loop.formup(slot)
+    await _until_every_formation(ctx, Progress.TRACK_STARTED, ctx.runtime.formup_timeout_s)
+
+
+async def track(ctx: FlightContext) -> None:
+    ctx.phase = FlightPhase.TRACK
+    ctx.note("tracking the reference")
+    await _until_every_formation(ctx, Progress.TRACK_DONE, ctx.flight.duration_s + _TRACK_MARGIN_S)
+    ctx.note("reference completed")
+
+
+async def _until_every_formation(ctx: FlightContext, milestone: Progress,
+                                 timeout_s: float) -> None:  # fmt: skip
+    """Handle the inbox until every formation reported `milestone`; time spent holding is
+    added to the timeout."""
+    count = len(ctx.flight.formations)
+    seen = 0
+    deadline = ctx.clock.now() + timeout_s
+    while seen < count:
+        ctx.check_interrupt()
+        remaining = deadline - ctx.clock.now()
+        if remaining <= 0.0:
+            raise MissionAborted(f"{milestone.value.replace('_', ' ')} not reached within "
+                                 f"{timeout_s:g} s", ExitCode.CRITERIA)  # fmt: skip
+        try:
+            item = await ctx.inbox.get(ctx.clock.real_duration(min(remaining, _POLL_S)))
+        except TimeoutError:
+            continue
+        if isinstance(item, LoopEvent) and item.kind is milestone:
+            seen += 1
+            continue
+        deadline += await handle_inbox_item(ctx, item)

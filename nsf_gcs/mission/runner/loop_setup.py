@@ -1,0 +1,88 @@
+"""The control loop of a flight: one slot per formation (its vehicles, controller and reference
+table), the supervisor's limits from ``[safety]`` and ``[runtime]``, the GCS-side compensators
+of ``setpoint = "manual"``, and the recorder of every controlled step."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from nsf_gcs.mission.flight import Flight
+from nsf_gcs.mission.flight_results import FlightRecorder
+from nsf_gcs.mission.setup import build_controller
+from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.clock import Clock
+from nsf_gcs.runtime.compensator import ArDroneCompensator
+from nsf_gcs.runtime.control_loop import (
+    Compensator,
+    ControlLoop,
+    EventSink,
+    FormationSlot,
+    ReferenceTable,
+    SetpointKind,
+    TickSample,
+)
+from nsf_gcs.runtime.supervisor import SafetyLimits, SafetySupervisor
+
+__all__ = ["build_loop", "build_slots"]
+
+
+def build_slots(flight: Flight, vehicles: Mapping[int, VehicleBackend]) -> list[FormationSlot]:
+    """A slot per formation. Tabulating a reference takes ~0.1 s of CPU: build the slots
+    before the vehicles are heard, so that it never stalls the telemetry the loop flies on."""
+    rt = flight.runtime
+    slots = []
+    for f in flight.formations:
+        table = ReferenceTable.build(f.prepared.reference, f.duration_s, 1.0 / rt.control_rate_hz)
+        slots.append(FormationSlot(
+            f.name, [vehicles[r.sysid] for r in f.robots], f.ground, build_controller(f.mission),
+            table, formup_tolerance_m=rt.formup_tolerance_m,
+            formup_tolerance_rad=rt.formup_tolerance_rad, settle_s=rt.formup_settle_s))
+    return slots
+
+
+def build_loop(flight: Flight, clock: Clock, slots: list[FormationSlot], events: EventSink,
+               on_sample: Callable[[TickSample], None]) -> ControlLoop:  # fmt: skip
+    rt = flight.runtime
+    return ControlLoop(
+        clock, slots, SafetySupervisor(_limits(flight)), rate_hz=rt.control_rate_hz,
+        setpoint=SetpointKind(rt.setpoint),
+        max_speed_m_s={v.sysid: v.config.max_speed_m_s for v in flight.vehicles},
+        compensators=_compensators(flight), on_sample=on_sample,
+        acceleration_feedforward=rt.acceleration_feedforward, alignment=rt.tick_alignment,
+        events=events)
+
+
+def _limits(flight: Flight) -> SafetyLimits:
+    s = flight.safety
+    return SafetyLimits(
+        telemetry_timeout_s=flight.runtime.telemetry_timeout_s,
+        setpoint_max_age_s=s.setpoint_max_age_s, min_altitude_m=s.min_altitude_m,
+        min_separation_m=s.min_separation_m, abort_separation_m=s.abort_separation_m,
+        geofence_min_m=s.geofence_min_m, geofence_max_m=s.geofence_max_m,
+        speed_margin=s.speed_margin)
+
+
+def _compensators(flight: Flight) -> dict[int, Compensator] | None:
+    if flight.runtime.setpoint != "manual":
+        return None
+    return {v.sysid: ArDroneCompensator() for v in flight.vehicles if not v.config.ground}
+
+
+def recording_sampler(recorder: FlightRecorder,
+                      errors: dict[str, float]) -> Callable[[TickSample], None]:  # fmt: skip
+    """Record every sample and keep the latest errors (for the progress display) in
+    `errors`."""
+
+    def on_sample(sample: TickSample) -> None:
+        recorder.record(sample)
+        e = sample.error
+        errors.update({
+            "centroid_m": float(np.linalg.norm(e[0:3])),
+            "shape_m": float(np.max(np.abs(e[3:5]))),
+            "angles_deg": float(np.degrees(np.max(np.abs(e[5:9])))),
+            "t_mission": sample.t_mission,
+        })
+
+    return on_sample

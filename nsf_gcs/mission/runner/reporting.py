@@ -1,0 +1,89 @@
+"""The flight's `FlightSummary` from what the runner, the loop and the recorder saw, and the
+paper-style plots of each formation that tracked (written off the event loop)."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+
+from nsf_gcs.mission.flight_results import FlightRecorder
+from nsf_gcs.mission.outcome import ExitCode, FlightOutcome
+from nsf_gcs.mission.results import summarize
+from nsf_gcs.mission.runner.context import FlightContext
+from nsf_gcs.mission.simulate import SimulationResult
+from nsf_gcs.mission.summary import (
+    FlightSummary,
+    FormationSummary,
+    LinkSummary,
+    Percentiles,
+    WallTime,
+)
+
+__all__ = ["flight_summary", "write_flight_plots"]
+
+log = logging.getLogger("nsf_gcs.mission.runner")
+
+
+def _tracked(result: SimulationResult | None, transient_s: float) -> SimulationResult | None:
+    """The formation's tracking samples, if it tracked past its transient."""
+    return result if result is not None and result.t[-1] >= transient_s else None
+
+
+def formation_summaries(ctx: FlightContext,
+                        recorder: FlightRecorder) -> tuple[FormationSummary, ...]:  # fmt: skip
+    out = []
+    for f in ctx.flight.formations:
+        criteria = f.mission.criteria_for_flight
+        result = _tracked(recorder.result(f.name), criteria.transient_s)
+        if result is None:
+            out.append(FormationSummary(f.name, recorder.samples(f.name),
+                                        recorder.formup_duration_s(f.name), None))  # fmt: skip
+            continue
+        out.append(FormationSummary(
+            f.name, recorder.samples(f.name), recorder.formup_duration_s(f.name),
+            summarize(result, criteria, f.mission.safety),
+            Percentiles.of(recorder.loop_column(f.name, "compute_ms")),
+            Percentiles.of(recorder.loop_column(f.name, "position_age_ms"))))
+    return tuple(out)
+
+
+def flight_summary(ctx: FlightContext, outcome: FlightOutcome, recorder: FlightRecorder,
+                   wall: WallTime) -> FlightSummary:  # fmt: skip
+    """The summary; a completed mission outside its criteria becomes exit 1 here."""
+    formations = formation_summaries(ctx, recorder)
+    if outcome.code is ExitCode.OK and not all(f.passed for f in formations):
+        outcome.code = ExitCode.CRITERIA
+        outcome.reason = "mission completed outside its pass criteria"
+    loop = ctx.loop
+    stats = loop.stats if loop is not None else None
+    closest = loop.supervisor.min_separation_seen_m if loop is not None else math.inf
+    links = {sysid: LinkSummary(v.telemetry.link.received, v.telemetry.link.lost,
+                                v.telemetry.link.loss_fraction)
+             for sysid, v in ctx.vehicles.items()}  # fmt: skip
+    return FlightSummary(
+        exit_code=outcome.code, exit_reason=outcome.reason, formations=formations,
+        control_rate_hz=ctx.runtime.control_rate_hz, setpoint=ctx.runtime.setpoint,
+        speedup=ctx.clock.speedup, loop_ticks=stats.ticks if stats else 0,
+        missed_cycles=stats.missed_cycles if stats else 0,
+        loop_latency_ms=Percentiles.of(stats.compute_ms if stats else []),
+        min_separation_flight_m=closest if math.isfinite(closest) else None,
+        holds=ctx.holds, hold_time_s=ctx.hold_clock_s, links=links, events=tuple(ctx.events),
+        wall=wall)
+
+
+async def write_flight_plots(ctx: FlightContext, recorder: FlightRecorder) -> None:
+    """The plots of every formation that tracked, in a worker thread (matplotlib takes seconds
+    and the event loop still serves the links meanwhile); a failure is logged, never fatal."""
+    from nsf_gcs.mission.plots import write_plots  # matplotlib only when plotting
+
+    several = len(ctx.flight.formations) > 1
+    for f in ctx.flight.formations:
+        result = _tracked(recorder.result(f.name), f.mission.criteria_for_flight.transient_s)
+        if result is None:
+            continue
+        out = ctx.out_dir / f.name if several else ctx.out_dir
+        try:
+            await asyncio.to_thread(write_plots, result, out)
+        except Exception:  # the flight is over and its data written: plots are extras
+            log.exception("plots of formation %s could not be written", f.name)

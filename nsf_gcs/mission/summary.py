@@ -1,0 +1,186 @@
+"""`FlightSummary`: what a flight did, typed; written as ``summary.json`` and printed.
+
+Per formation: the samples, the form-up time and, once it tracked past its transient, the same
+`RunSummary` as an offline simulation (errors, settling, margins, criteria), with the loop's
+latency percentiles. For the flight: the exit code and reason, the loop's figures, the closest
+approach of any two vehicles, the holds, each vehicle's link statistics, the event log, and one
+section measured on the wall clock (`WallTime`): everything else is on the flight's clock, so a
+lockstep flight's summary is the same on every run.
+
+The JSON keeps the layout tools already read: a one-formation flight has its formation's
+fields at the top level; several formations are under ``formations`` with verdicts by name in
+``by_formation``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.results import RunSummary
+
+__all__ = ["FlightEvent", "FlightSummary", "FormationSummary", "LinkSummary", "Percentiles",
+           "WallTime", "json_safe", "write_json"]
+
+
+@dataclass(frozen=True)
+class Percentiles:
+    """p50 / p99 / max of a list of milliseconds (None when there were none)."""
+
+    p50: float | None
+    p99: float | None
+    max: float | None
+
+    @classmethod
+    def of(cls, values: Sequence[float] | np.ndarray) -> Percentiles:
+        arr = np.asarray(values, dtype=np.float64)
+        arr = arr[np.isfinite(arr)]
+        if arr.size == 0:
+            return cls(None, None, None)
+        p50, p99 = np.percentile(arr, [50.0, 99.0])
+        return cls(float(p50), float(p99), float(arr.max()))
+
+    def to_dict(self) -> dict[str, float | None]:
+        return {"p50": self.p50, "p99": self.p99, "max": self.max}
+
+
+@dataclass(frozen=True)
+class FlightEvent:
+    """One line of the flight's log: clock time, phase, what happened, and for the loop's
+    findings their kind and severity."""
+
+    t_clock: float
+    phase: str
+    message: str
+    kind: str | None = None
+    severity: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"t_clock": round(self.t_clock, 3), "phase": self.phase,
+                               "message": self.message}  # fmt: skip
+        if self.kind is not None:
+            out["event"] = self.kind
+        if self.severity is not None:
+            out["severity"] = self.severity
+        return out
+
+
+@dataclass(frozen=True)
+class FormationSummary:
+    name: str
+    samples: int
+    formup_time_s: float | None
+    tracking: RunSummary | None  # None: the formation did not track past its transient
+    latency_ms: Percentiles | None = None
+    position_age_ms: Percentiles | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.tracking is not None and self.tracking.passed
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"mission": self.name, "samples": self.samples,
+                               "formup_time_s": self.formup_time_s}  # fmt: skip
+        if self.tracking is None:
+            return out | {"passed": False}
+        out |= self.tracking.to_dict()
+        if self.latency_ms is not None:
+            out["latency_ms"] = self.latency_ms.to_dict()
+        if self.position_age_ms is not None:
+            out["position_age_ms"] = self.position_age_ms.to_dict()
+        return out
+
+
+@dataclass(frozen=True)
+class LinkSummary:
+    received: int
+    lost: int
+    loss_fraction: float
+
+
+@dataclass(frozen=True)
+class WallTime:
+    """The one part of the summary on the wall clock."""
+
+    flight_s: float
+    clock_s: float  # the flight's own clock over the same span
+
+    def to_dict(self) -> dict[str, float | None]:
+        ratio = self.clock_s / self.flight_s if self.flight_s > 0.0 else None
+        return {"flight_s": self.flight_s, "clock_per_wall_s": ratio}
+
+
+@dataclass(frozen=True)
+class FlightSummary:
+    exit_code: ExitCode
+    exit_reason: str
+    formations: tuple[FormationSummary, ...] = ()
+    control_rate_hz: float | None = None
+    setpoint: str | None = None
+    speedup: float | None = None
+    loop_ticks: int = 0
+    missed_cycles: int = 0
+    loop_latency_ms: Percentiles = field(default_factory=lambda: Percentiles(None, None, None))
+    min_separation_flight_m: float | None = None
+    holds: int = 0
+    hold_time_s: float = 0.0
+    links: Mapping[int, LinkSummary] = field(default_factory=dict)
+    events: tuple[FlightEvent, ...] = ()
+    wall: WallTime | None = None
+
+    @property
+    def flown(self) -> bool:
+        """False for a flight refused or failed before the control loop ran."""
+        return self.control_rate_hz is not None
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.formations) and all(f.passed for f in self.formations)
+
+    def to_dict(self) -> dict[str, Any]:
+        head: dict[str, Any] = {"exit_code": int(self.exit_code), "exit_reason": self.exit_reason}
+        if not self.flown:
+            return head
+        flight = head | {
+            "control_rate_hz": self.control_rate_hz,
+            "setpoint": self.setpoint,
+            "speedup": self.speedup,
+            "loop_ticks": self.loop_ticks,
+            "missed_cycles": self.missed_cycles,
+            "loop_latency_ms": self.loop_latency_ms.to_dict(),
+            "min_separation_flight_m": self.min_separation_flight_m,
+            "holds": self.holds,
+            "hold_time_s": self.hold_time_s,
+            "links": {str(s): vars(link) for s, link in self.links.items()},
+            "events": [e.to_dict() for e in self.events],
+        }
+        if self.wall is not None:
+            flight["wall"] = self.wall.to_dict()
+        entries = [f.to_dict() for f in self.formations]
+        if len(entries) == 1:
+            return entries[0] | flight
+        verdicts = {e["mission"]: {k: e.get(k) for k in ("passed", "samples", "formup_time_s",
+                                                          "rms_error")} for e in entries}
+        return {"formations": entries, "passed": self.passed, "by_formation": verdicts} | flight
+
+
+def json_safe(value: Any) -> Any:
+    """`value` with non-finite floats as None (JSON has no NaN or infinity)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def write_json(path: Path, data: Mapping[str, Any]) -> None:
+    path.write_text(json.dumps(json_safe(dict(data)), indent=2) + "\n", encoding="utf-8")
