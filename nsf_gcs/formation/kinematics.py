@@ -1,6 +1,6 @@
 """Forward and inverse kinematics of a three-robot formation, and its analytic Jacobian.
 
-Conventions (see shared/design/formation.md, which corrects the paper's eqs. 12 and 14):
+Conventions (docs/formation.md, which also says where the paper's eqs. 12 and 14 are corrected):
 
 * World frame: x, y horizontal, z UP (metres). ``x`` arrays are (3, 3): row i is robot R(i+1),
   columns are x, y, z. ``vec(x)`` is the row-major flattening [x1, y1, z1, x2, ..., z3].
