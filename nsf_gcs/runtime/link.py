@@ -2,8 +2,10 @@
 
 One `MavlinkLink` serves one connection URL and any number of vehicles on it, told apart by
 sysid. Inbound bytes go to one pymavlink parser per peer address (robust parsing, so junk is
-skipped and counted; a datagram may carry several frames; frames may split across TCP reads);
-each decoded message is dispatched to the subscribers of its sysid. Outbound messages are packed
+skipped and counted; a datagram may carry several frames; frames may split across TCP reads),
+fronted by a `LeanParser` that decodes the plain frames (whole, unsigned MAVLink 2 frames of
+known messages) into the very objects pymavlink would build, at a third of the cost; each
+decoded message is dispatched to the subscribers of its sysid. Outbound messages are packed
 by one encoder carrying the GCS ids and the sequence number, then written to the peer that owns
 the target sysid. For `udpin` a vehicle's address is learned from its first packet.
 
@@ -26,6 +28,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from nsf_gcs.mavlink.lean_parser import LeanParser
 from nsf_gcs.mavlink.messages import gcs_heartbeat
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
@@ -309,7 +312,7 @@ class MavlinkLink:
     def _new_peer(self, address: Address, transport: asyncio.BaseTransport | None) -> _Peer:
         parser = mavlink.MAVLink(None, self.gcs_sysid, self.gcs_compid)
         parser.robust_parsing = True
-        peer = _Peer(address, parser, transport)
+        peer = _Peer(address, LeanParser(parser), transport)
         self._peers[address] = peer
         return peer
 
@@ -379,39 +382,54 @@ class MavlinkLink:
             return
         tlog = self.tlog
         wall = time.time() if tlog is not None else 0.0
+        # Hoisted out of the per-message loop: these containers are never replaced (only
+        # mutated), so handlers that subscribe or unsubscribe mid-datagram are still seen.
+        per_sysid, routes = stats.per_sysid, self._routes
+        subscribers, any_subscribers = self._subscribers, self._any_subscribers
         for msg in msgs:
-            msg_id = msg.get_msgId()
-            if msg_id < 0:
-                self._on_bad_or_unknown(msg, msg_id, tlog, wall)
+            header = msg.get_header()
+            if header.msgId < 0:
+                self._on_bad_or_unknown(msg, header.msgId, tlog, wall)
                 continue
             if tlog is not None:
                 tlog.write(msg.get_msgbuf(), wall)
             stats.received += 1
-            header = msg.get_header()
-            sysid = header.srcSystem
-            sstats = stats.per_sysid.get(sysid) or stats.sysid(sysid)
+            sysid, compid, seq = header.srcSystem, header.srcComponent, header.seq
+            sstats = per_sysid.get(sysid) or stats.sysid(sysid)
             sstats.received += 1
-            last = sstats.last_seq.get(header.srcComponent)
+            last_seq = sstats.last_seq
+            last = last_seq.get(compid)
             if last is not None:
-                sstats.lost += (header.seq - last - 1) & 0xFF
-            sstats.last_seq[header.srcComponent] = header.seq
-            route = self._routes.get(sysid)
-            if route is None:
-                self._routes[sysid] = peer
-                log.info("link %s: sysid %d at %s", self.url, sysid, peer.address)
-            elif route is not peer:
-                stats.route_conflicts += 1
-                self._warn_once(("conflict", sysid, peer.address),
-                                "link %s: sysid %d also heard from %s (keeping %s)",
-                                self.url, sysid, peer.address, route.address)  # fmt: skip
-            for handler in self._any_subscribers:
-                self._call(handler, msg)
-            handlers = self._subscribers.get(sysid)
+                sstats.lost += (seq - last - 1) & 0xFF
+            last_seq[compid] = seq
+            if routes.get(sysid) is not peer:
+                self._on_route(sysid, peer)
+            for handler in any_subscribers:
+                try:
+                    handler(msg)
+                except Exception:
+                    self._on_handler_error(handler, msg)
+            handlers = subscribers.get(sysid)
             if handlers:
                 for handler in handlers:
-                    self._call(handler, msg)
+                    try:
+                        handler(msg)
+                    except Exception:
+                        self._on_handler_error(handler, msg)
             else:
                 sstats.dropped += 1
+
+    def _on_route(self, sysid: int, peer: _Peer) -> None:
+        """A message from `peer` for a sysid routed elsewhere or not at all yet."""
+        route = self._routes.get(sysid)
+        if route is None:
+            self._routes[sysid] = peer
+            log.info("link %s: sysid %d at %s", self.url, sysid, peer.address)
+        else:
+            self.stats.route_conflicts += 1
+            self._warn_once(("conflict", sysid, peer.address),
+                            "link %s: sysid %d also heard from %s (keeping %s)",
+                            self.url, sysid, peer.address, route.address)  # fmt: skip
 
     def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
                            wall: float) -> None:  # fmt: skip
@@ -429,16 +447,13 @@ class MavlinkLink:
             self._warn_once(("bad", msg.reason[:20]), "link %s: bad frame (%s)", self.url,
                             msg.reason)  # fmt: skip
 
-    def _call(self, handler: Handler, msg: Any) -> None:
+    def _on_handler_error(self, handler: Handler, msg: Any) -> None:
         # One failing handler must not kill the link or starve the other subscribers.
-        try:
-            handler(msg)
-        except Exception:
-            self.stats.handler_errors += 1
-            if ("handler", id(handler)) not in self._warned:
-                self._warned.add(("handler", id(handler)))
-                log.exception("link %s: handler %r failed on %s", self.url, handler,
-                              msg.get_type())  # fmt: skip
+        self.stats.handler_errors += 1
+        if ("handler", id(handler)) not in self._warned:
+            self._warned.add(("handler", id(handler)))
+            log.exception("link %s: handler %r failed on %s", self.url, handler,
+                          msg.get_type())  # fmt: skip
 
     def _warn_once(self, key: object, fmt: str, *args: object) -> None:
         if key not in self._warned:
