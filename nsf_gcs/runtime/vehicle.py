@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from nsf_gcs.mavlink import messages
-from nsf_gcs.mavlink.decoders import CommandAck, Heartbeat, decode
+from nsf_gcs.mavlink.decoders import DECODERS, CommandAck, Heartbeat
 from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, intent_of_mode, mode_request
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
@@ -84,9 +84,10 @@ class VehicleProxy:
         header = msg.get_header()
         if header.srcComponent != self.compid:
             return  # gimbals, cameras, companions: not the autopilot's state
-        record = decode(msg)
-        if record is None:
-            return
+        decoder = DECODERS.get(header.msgId)  # decoders.decode(msg), inlined: every message
+        if decoder is None:
+            return  # a type the GCS does not track
+        record = decoder(msg)
         if isinstance(record, CommandAck):
             self.commands.handle_ack(header.srcSystem, header.srcComponent, record)
             return
