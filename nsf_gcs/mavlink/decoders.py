@@ -222,28 +222,60 @@ TelemetryRecord = (
 )  # fmt: skip
 
 
+# The records are frozen slotted dataclasses, whose generated __init__ stores every field
+# through object.__setattr__ (~80 ns a field). The three decoders that run at 50 Hz per vehicle
+# (position, attitude, global position) fill a bare instance through the slots' own setters
+# instead: the very same record in about two thirds of the time.
+_new_record = object.__new__
+
+
+def _slot_setter(cls: type, field: str) -> Callable[[Any, Any], None]:
+    """The setter of slot `field` of a frozen slotted dataclass `cls`."""
+    setter: Callable[[Any, Any], None] = vars(cls)[field].__set__
+    return setter
+
+
+_set_lp_time = _slot_setter(LocalPosition, "time_boot_ms")
+_set_lp_position = _slot_setter(LocalPosition, "position_enu")
+_set_lp_velocity = _slot_setter(LocalPosition, "velocity_enu")
+
+
 def _local_position(m: Any) -> LocalPosition:
-    return LocalPosition(
-        m.time_boot_ms, frames.ned_to_enu(m.x, m.y, m.z), frames.ned_to_enu(m.vx, m.vy, m.vz)
-    )
+    record: LocalPosition = _new_record(LocalPosition)
+    _set_lp_time(record, m.time_boot_ms)
+    _set_lp_position(record, frames.ned_to_enu(m.x, m.y, m.z))
+    _set_lp_velocity(record, frames.ned_to_enu(m.vx, m.vy, m.vz))
+    return record
+
+
+_set_att_time = _slot_setter(Attitude, "time_boot_ms")
+_set_att_roll = _slot_setter(Attitude, "roll_rad")
+_set_att_pitch = _slot_setter(Attitude, "pitch_rad")
+_set_att_yaw = _slot_setter(Attitude, "yaw_rad")
+_set_att_rates = _slot_setter(Attitude, "rates_rad_s")
 
 
 def _attitude(m: Any) -> Attitude:
     roll, pitch, yaw = frames.attitude_ned_to_enu(m.roll, m.pitch, m.yaw)
     rates = frames.body_rates_ned_to_enu(m.rollspeed, m.pitchspeed, m.yawspeed)
-    return Attitude(m.time_boot_ms, roll, pitch, yaw, rates)
+    record: Attitude = _new_record(Attitude)
+    _set_att_time(record, m.time_boot_ms)
+    _set_att_roll(record, roll)
+    _set_att_pitch(record, pitch)
+    _set_att_yaw(record, yaw)
+    _set_att_rates(record, rates)
+    return record
 
 
 def _heartbeat(m: Any) -> Heartbeat:
     return Heartbeat(m.autopilot, m.type, m.base_mode, m.custom_mode, m.system_status)
 
 
+_LANDED_STATES = {int(state): state for state in LandedState}  # LandedState(v) is ~8x slower
+
+
 def _extended_state(m: Any) -> ExtendedState:
-    try:
-        landed = LandedState(m.landed_state)
-    except ValueError:
-        landed = LandedState.UNDEFINED
-    return ExtendedState(landed)
+    return ExtendedState(_LANDED_STATES.get(m.landed_state, LandedState.UNDEFINED))
 
 
 def _battery(m: Any) -> Battery:
@@ -263,14 +295,28 @@ def _sys_status(m: Any) -> SystemHealth:
     )  # fmt: skip
 
 
+_set_gp_time = _slot_setter(GlobalPosition, "time_boot_ms")
+_set_gp_lat = _slot_setter(GlobalPosition, "lat_deg")
+_set_gp_lon = _slot_setter(GlobalPosition, "lon_deg")
+_set_gp_alt = _slot_setter(GlobalPosition, "alt_amsl_m")
+_set_gp_relative_alt = _slot_setter(GlobalPosition, "relative_alt_m")
+_set_gp_velocity = _slot_setter(GlobalPosition, "velocity_enu")
+_set_gp_heading = _slot_setter(GlobalPosition, "heading_enu_rad")
+
+
 def _global_position(m: Any) -> GlobalPosition:
     heading = math.nan
     if m.hdg != _UINT16_MAX:
         heading = frames.yaw_ned_to_enu(math.radians(m.hdg / 100.0))
-    return GlobalPosition(
-        m.time_boot_ms, m.lat * 1e-7, m.lon * 1e-7, m.alt / 1000.0, m.relative_alt / 1000.0,
-        frames.ned_to_enu(m.vx / 100.0, m.vy / 100.0, m.vz / 100.0), heading,
-    )  # fmt: skip
+    record: GlobalPosition = _new_record(GlobalPosition)
+    _set_gp_time(record, m.time_boot_ms)
+    _set_gp_lat(record, m.lat * 1e-7)
+    _set_gp_lon(record, m.lon * 1e-7)
+    _set_gp_alt(record, m.alt / 1000.0)
+    _set_gp_relative_alt(record, m.relative_alt / 1000.0)
+    _set_gp_velocity(record, frames.ned_to_enu(m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))
+    _set_gp_heading(record, heading)
+    return record
 
 
 def _home_position(m: Any) -> HomePosition:

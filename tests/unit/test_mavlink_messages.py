@@ -1,5 +1,6 @@
 """Builders and decoders, round-tripped through pymavlink pack/parse (no sockets)."""
 
+import dataclasses
 import math
 from typing import Any
 
@@ -170,3 +171,23 @@ def test_decode_global_home_and_ack() -> None:
 
 def test_untracked_messages_decode_to_none() -> None:
     assert decoders.decode(vehicle_msg(mavlink.MAVLink_ping_message(0, 0, 0, 0))) is None
+
+
+def test_records_built_slot_by_slot_equal_constructed_ones() -> None:
+    """The 50 Hz decoders fill bare instances through the slots' setters: such a record must be
+    indistinguishable from the one the constructor makes of its values (every field set,
+    equal, same hash and repr, still frozen)."""
+    decoded = [decoders.decode(vehicle_msg(msg)) for msg in (
+        mavlink.MAVLink_local_position_ned_message(100, 1.0, 2.0, -3.0, 0.5, -0.5, -1.0),
+        mavlink.MAVLink_attitude_message(5, 0.25, 0.5, 1.0, 0.125, 0.25, 0.5),
+        mavlink.MAVLink_global_position_int_message(1, 473977418, 85455939, 500000, 12000, 100,
+                                                    200, -50, 9000),
+    )]  # fmt: skip
+    for record in decoded:
+        cls = type(record)
+        assert cls in (decoders.LocalPosition, decoders.Attitude, decoders.GlobalPosition)
+        constructed = cls(*(getattr(record, f.name) for f in dataclasses.fields(cls)))
+        assert record == constructed and hash(record) == hash(constructed)
+        assert repr(record) == repr(constructed)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            record.time_boot_ms = 0  # type: ignore[union-attr]
