@@ -4,8 +4,8 @@ Why: pymavlink's `parse_buffer` costs ~6 us per message (parse_char, its bytearr
 slices, a CRC object, a generic field re-ordering loop), most of the GCS's receive time. Nearly
 all traffic is the plain case: whole, unsigned MAVLink 2 frames of known messages, several per
 UDP datagram. `LeanParser` decodes those itself (one struct unpack for the header and one for
-the payload, a CRC call, the message class's own constructor) and leaves everything else to the
-pymavlink parser it wraps, so every other input behaves exactly as before.
+the payload, a CRC call, a builder per message type from `lean_builders`) and leaves everything
+else to the pymavlink parser it wraps, so every other input behaves exactly as before.
 
 Contract: `LeanParser(parser).parse_buffer(data)` returns what `parser.parse_buffer(data)` would
 (None or a list of messages; the same classes with the same attributes, header, msgbuf, payload
@@ -22,18 +22,18 @@ parser holding a partial frame, a signing key or a callback gets the whole datag
 
 pymavlink stays the source of every definition: payload layout (`unpacker`), wire order
 (`orders`), array lengths (`lengths`), `crc_extra` and the message classes come from its
-generated dialect; the per-message decode plan is built once, on first sight of the id.
+generated dialect; a message type's layout is prepared once, on first sight of its id.
 """
 
 from __future__ import annotations
 
-import operator
 import struct
-from collections.abc import Callable, Sequence
 from typing import Any
 
 from fastcrc import crc16
 from pymavlink.dialects.v20 import common as mavlink
+
+from nsf_gcs.mavlink.lean_builders import Builder, builder_of
 
 __all__ = ["LeanParser", "MessageLayout", "layout_of"]
 
@@ -46,86 +46,34 @@ _crc_of = crc16.mcrf4xx  # CRC-16/MCRF4XX is MAVLink's x25 (what pymavlink's x25
 _unpack_header = _HEADER.unpack_from
 _unpack_crc = struct.Struct("<H").unpack_from
 
-Builder = Callable[[bytearray, int], Any]  # (whole frame, payload length) -> message object
-
 
 class MessageLayout:
-    """How to decode one message type, precomputed from its pymavlink class."""
+    """How to check and decode one message type, prepared from its pymavlink class."""
 
     __slots__ = ("build", "cls", "crc_extra")
 
     def __init__(self, cls: Any) -> None:
         self.cls = cls
         self.crc_extra = bytes((cls.crc_extra,))  # appended to the CRC'd bytes
-        self.build: Builder = _builder_of(cls)
-
-
-def _builder_of(cls: Any) -> Builder:
-    """The function that makes the message object of a frame's payload, exactly as pymavlink's
-    decode does: a truncated payload padded with zeros (extra bytes ignored), the values
-    re-ordered from wire to constructor order, arrays as lists, char arrays as bytes without
-    their trailing NULs, then the class's own constructor (header fields not filled in)."""
-    size: int = cls.unpacker.size
-    unpack_from = cls.unpacker.unpack_from
-    zeros = bytes(size)
-    arguments = _arguments_of(cls)
-
-    def build(frame: bytearray, mlen: int) -> Any:
-        if mlen >= size:
-            values = unpack_from(frame, _HEADER_LEN)
-        else:
-            values = unpack_from(frame[_HEADER_LEN : _HEADER_LEN + mlen] + zeros[mlen:])
-        return cls(*values) if arguments is None else cls(*arguments(values))
-
-    return build
-
-
-def _arguments_of(cls: Any) -> Callable[[tuple[Any, ...]], Sequence[Any]] | None:
-    """Wire-order values -> constructor arguments as pymavlink's decode builds them; None when
-    they are the same (no arrays or strings, wire order = constructor order: most messages)."""
-    orders, lengths = list(cls.orders), list(cls.lengths)
-    probe = cls.unpacker.unpack(bytes(cls.unpacker.size))
-    has_strings = any(isinstance(v, bytes) for v in probe)
-    if sum(lengths) == len(lengths) and not has_strings:
-        if orders == list(range(len(orders))):
-            return None
-        pick = operator.itemgetter(*orders)
-        return pick if len(orders) > 1 else lambda t: (pick(t),)
-    # (start, length, is_string) per constructor field; pymavlink's own index arithmetic.
-    if sum(lengths) == len(lengths):
-        plan = [(order, 1, isinstance(probe[order], bytes)) for order in orders]
-    else:
-        plan = []
-        for order in orders:
-            start = sum(lengths[:order])
-            is_string = isinstance(probe[start], bytes)
-            plan.append((start, 1 if is_string else lengths[order], is_string))
-
-    def arguments(t: tuple[Any, ...]) -> list[Any]:
-        out: list[Any] = []
-        for start, length, is_string in plan:
-            if is_string:
-                out.append(t[start].rstrip(b"\x00"))
-            elif length == 1:
-                out.append(t[start])
-            else:
-                out.append(list(t[start : start + length]))
-        return out
-
-    return arguments
+        self.build: Builder = builder_of(cls)
 
 
 _layouts: dict[int, MessageLayout | None] = {}
 
 
 def layout_of(msg_id: int) -> MessageLayout | None:
-    """The decode plan of a message id of the dialect (built on first use); None if unknown."""
+    """The layout of a message id of the dialect (prepared on first use); None if unknown."""
     try:
         return _layouts[msg_id]
     except KeyError:
-        cls = mavlink.mavlink_map.get(msg_id)
-        layout = _layouts[msg_id] = None if cls is None else MessageLayout(cls)
-        return layout
+        pass
+    cls = mavlink.mavlink_map.get(msg_id)
+    try:
+        layout = None if cls is None else MessageLayout(cls)
+    except Exception:  # a class we cannot prepare (none in the common dialect): pymavlink's
+        layout = None
+    _layouts[msg_id] = layout
+    return layout
 
 
 class LeanParser:
@@ -172,7 +120,7 @@ def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
     """Append the messages of the leading plain frames of `buf` to `out`; return the offset of
     the first byte not consumed (len(buf) when every byte was a plain frame).
 
-    One loop without helper calls on purpose: it runs for every message the GCS receives."""
+    One loop, the message built by one call: it runs for every message the GCS receives."""
     pos, n = 0, len(buf)
     while n - pos >= _MIN_FRAME and buf[pos] == _MAGIC_V2 and buf[pos + 2] == 0:
         mlen = buf[pos + 1]
@@ -190,17 +138,9 @@ def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
         if crc != _unpack_crc(frame, crc_end)[0]:
             break  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
         try:
-            msg = layout.build(frame, mlen)
+            msg = layout.build(frame, mlen, crc, compat, seq, sysid, compid)
         except Exception:  # pymavlink's decode decides what this frame is
             break
-        # What pymavlink's decode sets after the constructor; the constructor already made the
-        # header (msgId set, all else 0, incompat_flags 0 as here): fill it in.
-        msg._msgbuf = frame
-        msg._payload = frame[6:-_CRC_LEN]  # sic: pymavlink slices from 6 for MAVLink 2 too
-        msg._crc = crc
-        header = msg._header
-        header.mlen, header.seq, header.compat_flags = mlen, seq, compat
-        header.srcSystem, header.srcComponent = sysid, compid
         out.append(msg)
         pos = end
     return pos

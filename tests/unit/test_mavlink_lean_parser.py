@@ -15,6 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
+from nsf_gcs.mavlink import lean_builders
 from nsf_gcs.mavlink.lean_parser import LeanParser, layout_of
 
 #: What the emulator (and PX4) streams to the GCS, plus the command replies.
@@ -240,3 +241,30 @@ def test_without_robust_parsing_junk_raises_and_a_plain_frame_clears_the_prefix_
     assert [message_state(m) for m in got] == [message_state(m) for m in expected]
     assert parser_state(lean_codec) == parser_state(reference)
     assert not lean_codec.have_prefix_error
+
+
+def test_plain_constructors_are_bypassed_and_the_others_called() -> None:
+    """The received types without char fields get the generated direct builder; one whose
+    constructor does more than store its arguments gets its constructor called."""
+    for msg_id in RECEIVED:
+        cls = mavlink.mavlink_map[msg_id]
+        has_text = "char" in cls.fieldtypes
+        assert (lean_builders._plain_attributes(cls) is None) == has_text, cls.msgname
+
+    class Tagged(mavlink.MAVLink_attitude_message):  # a fresh list per instance: not constant
+        def __init__(self, *args: Any) -> None:
+            super().__init__(*args)
+            self._tags: list[str] = []
+
+    class Scaled(mavlink.MAVLink_attitude_message):  # a field not stored as given
+        def __init__(self, time_boot_ms: int, *args: Any) -> None:
+            super().__init__(time_boot_ms * 2, *args)
+
+    assert lean_builders._plain_attributes(Tagged) is None
+    assert lean_builders._plain_attributes(Scaled) is None
+    frame = bytearray(raw_frame(mavlink.MAVLINK_MSG_ID_ATTITUDE, bytes(range(28))))
+    for cls in (Tagged, Scaled):
+        msg = lean_builders.builder_of(cls)(frame, 28, 1234, 0, 7, 3, 1)
+        assert type(msg) is cls and msg._crc == 1234 and msg.get_header().seq == 7
+    assert msg.time_boot_ms == 2 * struct.unpack_from("<I", frame, 10)[0]
+    assert vars(lean_builders.builder_of(Tagged)(frame, 28, 1, 0, 7, 3, 1))["_tags"] == []
