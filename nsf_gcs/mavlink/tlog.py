@@ -48,6 +48,8 @@ class TlogWriter:
         # Unbuffered binary file: our own bytearray is the buffer, so a flush is one write().
         self._file = open(self.path, "ab", buffering=0)  # noqa: SIM115 - closed in close()
         self._buffer = bytearray()
+        self._stamp_time: float | None = None  # wall time of the last record and its stamp
+        self._stamp = b""
         self._flush_interval_s = flush_interval_s
         self._max_buffer_bytes = max_buffer_bytes
         self._wall_time = wall_time
@@ -65,10 +67,14 @@ class TlogWriter:
         if self._file.closed:
             raise ValueError(f"tlog {self.path} is closed")
         t = self._wall_time() if wall_time_s is None else wall_time_s
-        self._buffer += _TIMESTAMP.pack(int(t * 1e6))
-        self._buffer += frame
+        if t != self._stamp_time:  # the link stamps all frames of a datagram with one time
+            self._stamp = _TIMESTAMP.pack(int(t * 1e6))
+            self._stamp_time = t
+        buffer = self._buffer  # grows in place (a bytearray)
+        buffer += self._stamp
+        buffer += frame
         self.records_written += 1
-        if len(self._buffer) >= self._max_buffer_bytes:
+        if len(buffer) >= self._max_buffer_bytes:
             self.flush()
 
     def flush_if_due(self) -> bool:

@@ -72,3 +72,16 @@ def test_big_buffer_flushes_by_size(tmp_path: Path) -> None:
         tlog.write(f)
     assert path.stat().st_size >= 100
     tlog.close()
+
+
+def test_records_of_one_wall_time_share_its_stamp_and_others_get_their_own(
+        tmp_path: Path) -> None:  # fmt: skip
+    path = tmp_path / "stamps.tlog"
+    times = [1_700_000_000.25, 1_700_000_000.25, 1_700_000_000.5, 1_700_000_000.25]
+    fs = frames(len(times))
+    with TlogWriter(path) as tlog:
+        for t, f in zip(times, fs, strict=True):
+            tlog.write(f, wall_time_s=t)
+    expected = b"".join(int(t * 1e6).to_bytes(8, "big") + f for t, f in zip(times, fs,
+                                                                             strict=True))
+    assert path.read_bytes() == expected
