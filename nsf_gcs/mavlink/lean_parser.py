@@ -9,8 +9,9 @@ else to the pymavlink parser it wraps, so every other input behaves exactly as b
 
 Contract: `LeanParser(parser).parse_buffer(data)` returns what `parser.parse_buffer(data)` would
 (None or a list of messages; the same classes with the same attributes, header, msgbuf, payload
-and crc) and leaves the parser in the state it would be in. When the parser holds no partial
-frame, the datagram's leading run of plain frames is decoded here:
+and crc) and leaves the parser in the state it would be in (counters, flags, pending bytes).
+When the parser holds no partial frame, the datagram's leading run of plain frames is decoded
+here:
 
     magic 0xFD, incompat_flags 0 (so unsigned), the whole frame present, a message id of the
     dialect, the CRC (x25 with the message's crc_extra) correct, the payload unpackable.
@@ -18,7 +19,8 @@ frame, the datagram's leading run of plain frames is decoded here:
 From the first byte that is not such a frame (MAVLink 1, a signed frame, an unknown id, a bad
 CRC, junk, a frame cut by the end of the datagram) the rest goes to pymavlink, which is then in
 exactly the state it would be in had it parsed the leading frames itself: an empty buffer. A
-parser holding a partial frame, a signing key or a callback gets the whole datagram.
+parser holding a partial frame, a signing key or a callback gets the whole datagram (so on TCP,
+where frames straddle reads, the lean path resumes when a read ends on a frame boundary).
 
 pymavlink stays the source of every definition: payload layout (`unpacker`), wire order
 (`orders`), array lengths (`lengths`), `crc_extra` and the message classes come from its

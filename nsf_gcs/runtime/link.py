@@ -4,7 +4,7 @@ One `MavlinkLink` serves one connection URL and any number of vehicles on it, to
 sysid. Inbound bytes go to one pymavlink parser per peer address (robust parsing, so junk is
 skipped and counted; a datagram may carry several frames; frames may split across TCP reads),
 fronted by a `LeanParser` that decodes the plain frames (whole, unsigned MAVLink 2 frames of
-known messages) into the very objects pymavlink would build, at a third of the cost; each
+known messages) into the very objects pymavlink would build, at a quarter of the cost; each
 decoded message is dispatched to the subscribers of its sysid. Outbound messages are packed
 by one encoder carrying the GCS ids and the sequence number, then written to the peer that owns
 the target sysid. For `udpin` a vehicle's address is learned from its first packet.
