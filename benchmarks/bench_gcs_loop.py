@@ -60,6 +60,8 @@ def _free_port() -> int:
 
 
 def _pct(values: list[float]) -> str:
+    if not values:
+        return "no figure: no tick recorded a sample"
     a = np.asarray(values)
     return f"p50 {np.percentile(a, 50):.3f} ms, p99 {np.percentile(a, 99):.3f} ms"
 
@@ -98,7 +100,8 @@ async def latency(seconds: float, alignment: TickAlignment, pinned: bool = True)
     workdir = Path("/tmp") / f"bench_gcs_loop_{time.time_ns()}"
     cpus = os.sched_getaffinity(0)
     async with run_emulator(mission.vehicles, workdir, speedup=1.0) as emulated:
-        placement = _pin_apart(emulated.process.pid) if pinned else "not pinned"
+        assert emulated.pid is not None  # a process of its own: real time
+        placement = _pin_apart(emulated.pid) if pinned else "not pinned"
         clock = ScaledClock(1.0)
         endpoints = [VehicleEndpoint(e.gcs_url, e.sysid) for e in emulated]
         async with open_vehicles(endpoints, clock=clock) as proxies:

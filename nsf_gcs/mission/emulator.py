@@ -62,10 +62,11 @@ class EmulatedVehicle:
 class EmulatorRun(list[EmulatedVehicle]):
     """The running emulator's vehicles (a list, in file order) and whether it still runs."""
 
-    def __init__(self, vehicles: list[EmulatedVehicle],
-                 exit_reason: Callable[[], str | None]) -> None:  # fmt: skip
+    def __init__(self, vehicles: list[EmulatedVehicle], exit_reason: Callable[[], str | None],
+                 pid: int | None = None) -> None:  # fmt: skip
         super().__init__(vehicles)
         self._exit_reason = exit_reason
+        self.pid = pid  # the emulator's process, when it runs as one
 
     def exit_reason(self) -> str | None:
         """None while it runs; otherwise how it ended (for the operator)."""
@@ -240,7 +241,8 @@ async def run_emulator(
         ready = await _wait_ready(proc, log_path, n, start_timeout_s)
         if ready != list(range(1, n + 1)):
             raise EmulatorError(f"the emulator numbered the vehicles {ready}, not 1..{n}")
-        yield EmulatorRun(_vehicles_at(n, base, base + n), _process_exit_reason(proc, log_path))
+        yield EmulatorRun(_vehicles_at(n, base, base + n), _process_exit_reason(proc, log_path),
+                          proc.pid)
     finally:
         await _stop(proc)
 
