@@ -1,8 +1,10 @@
 """Telemetry log (.tlog) writer: the standard MAVLink capture format.
 
-Each record is an 8-byte big-endian unsigned count of microseconds since the Unix epoch
-(wall time: logs are for people and tools, not for control), followed by the raw MAVLink
-frame bytes exactly as they crossed the wire, in both directions.
+Each record is an 8-byte big-endian unsigned count of microseconds since the Unix epoch,
+followed by the raw MAVLink frame bytes exactly as they crossed the wire, in both directions.
+The time comes from `time_source` (default: the wall clock); a flight stamps its records with
+its own clock as Unix time, so that a sped-up or lockstep flight's log has the durations the
+vehicles lived, as their time_boot_ms stamps have.
 pymavlink's `mavlink_connection(path)` / `mavlogdump.py`, MAVExplorer and QGroundControl read it.
 
 Records are buffered in memory and written to the file when the buffer grows past
@@ -28,7 +30,7 @@ _TIMESTAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
-    """Append MAVLink frames with wall-clock timestamps to a .tlog file."""
+    """Append time-stamped MAVLink frames to a .tlog file."""
 
     def __init__(
         self,
@@ -36,7 +38,7 @@ class TlogWriter:
         *,
         flush_interval_s: float = 0.5,
         max_buffer_bytes: int = 256 * 1024,
-        wall_time: Callable[[], float] = time.time,
+        time_source: Callable[[], float] = time.time,
         monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         if not 0.0 < flush_interval_s <= 1.0:
@@ -52,7 +54,7 @@ class TlogWriter:
         self._stamp = b""
         self._flush_interval_s = flush_interval_s
         self._max_buffer_bytes = max_buffer_bytes
-        self._wall_time = wall_time
+        self.time = time_source  # Unix seconds of the next record
         self._monotonic = monotonic
         self._last_flush = monotonic()
         self.records_written = 0
@@ -63,10 +65,11 @@ class TlogWriter:
         return self._file.closed
 
     def write(self, frame: bytes | bytearray, wall_time_s: float | None = None) -> None:
-        """Log one raw MAVLink frame (either direction) stamped with wall time [s]."""
+        """Log one raw MAVLink frame (either direction) stamped `wall_time_s` (Unix s; default:
+        the time source's now)."""
         if self._file.closed:
             raise ValueError(f"tlog {self.path} is closed")
-        t = self._wall_time() if wall_time_s is None else wall_time_s
+        t = self.time() if wall_time_s is None else wall_time_s
         if t != self._stamp_time:  # the link stamps all frames of a datagram with one time
             self._stamp = _TIMESTAMP.pack(int(t * 1e6))
             self._stamp_time = t

@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import signal
+import time
 from collections.abc import AsyncIterator, Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal
@@ -190,13 +191,21 @@ async def _open_backend(backend: Backend, flight: Flight, clock: Clock, tlog: Tl
         yield dict(mavsdk)
 
 
+def _unix_time_of(clock: Clock) -> Callable[[], float]:
+    """The flight's clock as Unix time (for the tlog): the wall clock's date at the start, then
+    the clock's seconds."""
+    unix0, clock0 = time.time(), clock.now()
+    return lambda: unix0 + (clock.now() - clock0)
+
+
 async def _fly_on_links(flight: Flight, out_dir: Path, clock: Clock, backend: Backend, *,
                         own_emulator: bool, operator: OperatorChannel,
                         say: Callable[[str], None] | None, source_check: SourceCheck | None,
                         progress: ProgressFn | None, plots: bool,
                         on_runner: Callable[[FlightRunner], None] | None,
                         ) -> FlightOutcome:  # fmt: skip
-    with TlogWriter(out_dir / "flight.tlog", flush_interval_s=_TLOG_FLUSH_S) as tlog:
+    with TlogWriter(out_dir / "flight.tlog", flush_interval_s=_TLOG_FLUSH_S,
+                    time_source=_unix_time_of(clock)) as tlog:
         try:
             async with _open_backend(backend, flight, clock, tlog, own_emulator) as vehicles:
                 runner = FlightRunner(flight, vehicles, clock, out_dir, operator=operator,

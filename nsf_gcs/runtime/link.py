@@ -20,7 +20,6 @@ import asyncio
 import collections
 import contextlib
 import logging
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
@@ -381,7 +380,7 @@ class MavlinkLink:
         if not msgs:
             return
         tlog = self.tlog
-        wall = time.time() if tlog is not None else 0.0
+        stamp = tlog.time() if tlog is not None else 0.0  # one per datagram
         # Hoisted out of the per-message loop: these containers are never replaced (only
         # mutated), so handlers that subscribe or unsubscribe mid-datagram are still seen.
         per_sysid, routes = stats.per_sysid, self._routes
@@ -389,10 +388,10 @@ class MavlinkLink:
         for msg in msgs:
             header = msg.get_header()
             if header.msgId < 0:
-                self._on_bad_or_unknown(msg, header.msgId, tlog, wall)
+                self._on_bad_or_unknown(msg, header.msgId, tlog, stamp)
                 continue
             if tlog is not None:
-                tlog.write(msg.get_msgbuf(), wall)
+                tlog.write(msg.get_msgbuf(), stamp)
             stats.received += 1
             sysid, compid, seq = header.srcSystem, header.srcComponent, header.seq
             sstats = per_sysid.get(sysid) or stats.sysid(sysid)
@@ -432,12 +431,12 @@ class MavlinkLink:
                             self.url, sysid, peer.address, route.address)  # fmt: skip
 
     def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
-                           wall: float) -> None:  # fmt: skip
+                           stamp: float) -> None:  # fmt: skip
         if msg_id == _MSG_ID_UNKNOWN:
             # A valid frame of a dialect we do not decode: log it, count it, warn once per type.
             self.stats.unknown_messages += 1
             if tlog is not None:
-                tlog.write(msg.get_msgbuf(), wall)
+                tlog.write(msg.get_msgbuf(), stamp)
             self._warn_once(("unknown", msg.get_type()), "link %s: ignoring unknown message %s",
                             self.url, msg.get_type())  # fmt: skip
         elif getattr(msg, "reason", "") == "Bad prefix":

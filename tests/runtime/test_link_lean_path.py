@@ -8,14 +8,12 @@ import itertools
 import struct
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from nsf_gcs.mavlink.tlog import TlogWriter
-from nsf_gcs.runtime import link as link_module
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.link import MavlinkLink
 from nsf_gcs.runtime.vehicle import VehicleProxy
@@ -35,7 +33,8 @@ class Harness:
     sysid 4 (otherwise unheard: dropped) from inside the dispatch."""
 
     def __init__(self, tlog_path: Path, lean: bool) -> None:
-        self.tlog = TlogWriter(tlog_path)
+        # One fixed time stamp: both paths' tlogs must then be byte-identical.
+        self.tlog = TlogWriter(tlog_path, time_source=lambda: 1_700_000_000.5)
         self.link = MavlinkLink("udpin://127.0.0.1:14550", heartbeat_rate_hz=0, clock=STILL,
                                 tlog=self.tlog)  # fmt: skip
         self.proxies = [VehicleProxy(self.link, sysid) for sysid in (1, 2, 3)]
@@ -143,11 +142,10 @@ def test_the_lean_path_receives_exactly_as_pymavlink_alone(
         tmp_path_factory: Any, datagrams: list[tuple[int, bytes]]) -> None:  # fmt: skip
     outcomes = []
     directory = tmp_path_factory.mktemp("tlogs")
-    with mock.patch.object(link_module.time, "time", lambda: 1_700_000_000.5):
-        for lean in (False, True):
-            harness = Harness(directory / f"lean_{lean}.tlog", lean)
-            harness.feed(datagrams)
-            outcomes.append(harness.outcome())
+    for lean in (False, True):
+        harness = Harness(directory / f"lean_{lean}.tlog", lean)
+        harness.feed(datagrams)
+        outcomes.append(harness.outcome())
     reference, lean_outcome = outcomes
     for name, expected, got in zip(("stats", "routes", "calls", "telemetry", "tlog"),
                                    reference, lean_outcome, strict=True):  # fmt: skip

@@ -58,9 +58,15 @@ async def test_mission_flies_within_criteria(name: str, tmp_path: Path) -> None:
     # The tlog: standard format, both directions, readable by pymavlink.
     log = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     counts: dict[tuple[int, str], int] = {}
+    stamps: list[float] = []
     while (msg := log.recv_match()) is not None:
         key = (msg.get_srcSystem(), msg.get_type())
         counts[key] = counts.get(key, 0) + 1
+        stamps.append(msg._timestamp)
+    # Stamped on the flight's clock: the log spans the flight as the vehicles lived it, not
+    # the second or two of wall time a lockstep flight takes.
+    assert stamps == sorted(stamps)
+    assert stamps[-1] - stamps[0] > mission.mission.duration_s
     for sysid in (1, 2, 3):
         assert counts.get((sysid, "LOCAL_POSITION_NED"), 0) > 500
         assert counts.get((sysid, "HEARTBEAT"), 0) >= 20
