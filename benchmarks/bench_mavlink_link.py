@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.link import MavlinkLink
+from nsf_gcs.runtime.setpoints import VelocitySetpoint
 from nsf_gcs.runtime.sim_clock import FollowedClock
 from nsf_gcs.runtime.vehicle import VehicleProxy
 
@@ -212,7 +213,7 @@ async def encode_send() -> None:
             n, t0 = 0, time.perf_counter()
             while time.perf_counter() - t0 < DURATION_S:
                 for p in proxies:
-                    p.send_velocity_setpoint((1.0, 0.5, 0.0), yaw=0.3)
+                    p.send(VelocitySetpoint((1.0, 0.5, 0.0), yaw_enu_rad=0.3))
                 n += len(proxies)
                 try:
                     while True:

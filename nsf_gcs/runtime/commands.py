@@ -22,7 +22,7 @@ from typing import Any
 from nsf_gcs.mavlink.decoders import CommandAck, CommandResult
 from nsf_gcs.mavlink.messages import CommandSpec, command_long
 from nsf_gcs.runtime.clock import Clock, answer_wait_s
-from nsf_gcs.runtime.link import MessageQueue
+from nsf_gcs.runtime.queues import BoundedQueue
 
 __all__ = [
     "CommandChannel",
@@ -110,7 +110,7 @@ class CommandChannel:
         self.in_progress_timeout_s = in_progress_timeout_s
         self._lock = asyncio.Lock()
         self._pending_command: int | None = None
-        self._acks: MessageQueue | None = None
+        self._acks: BoundedQueue[CommandAck] | None = None
         self.ignored_acks = 0
 
     @property
@@ -139,7 +139,7 @@ class CommandChannel:
         attempts = 1 + (self.retries if retries is None else retries)
         async with self._lock:
             self._pending_command = spec.command
-            acks = self._acks = MessageQueue(8)  # registered before the first send
+            acks = self._acks = BoundedQueue[CommandAck](8)  # registered before the first send
             try:
                 return await self._exchange(spec, timeout, attempts, acks)
             finally:
@@ -147,7 +147,7 @@ class CommandChannel:
                 self._acks = None
 
     async def _exchange(
-        self, spec: CommandSpec, timeout_s: float, attempts: int, acks: MessageQueue
+        self, spec: CommandSpec, timeout_s: float, attempts: int, acks: BoundedQueue[CommandAck]
     ) -> CommandAck:
         for attempt in range(attempts):
             self._send(command_long(spec, self.target_system, self.target_component,

@@ -70,6 +70,7 @@ from nsf_gcs.formation.references import FormationReference
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
 from nsf_gcs.runtime.queues import BoundedQueue
+from nsf_gcs.runtime.setpoints import ManualSetpoint, PositionSetpoint, VelocitySetpoint
 from nsf_gcs.runtime.supervisor import Finding, FindingKind, SafetySupervisor, Severity
 
 __all__ = [
@@ -88,7 +89,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-_ZERO3 = (0.0, 0.0, 0.0)
 _ANGLE_ROWS = np.zeros(9, dtype=bool)
 _ANGLE_ROWS[list(WRAPPED_ROWS)] = True
 
@@ -678,15 +678,12 @@ class ControlLoop:
             # Rovers ignore an acceleration feed-forward: send them none.
             acc = None if accel is None or ground else accel[i].tolist()
             if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and ground):
-                if acc is None:
-                    vehicle.send_velocity_setpoint(vel)
-                else:
-                    vehicle.send_setpoint(velocity_enu=vel, acceleration_enu=acc)
+                vehicle.send(VelocitySetpoint(vel, acc))
             elif kind is SetpointKind.POSITION_VELOCITY:
                 p = position_ref[i].tolist()
                 if ground:
                     p[2] = 0.0
-                vehicle.send_setpoint(position_enu=p, velocity_enu=vel, acceleration_enu=acc)
+                vehicle.send(PositionSetpoint(p, vel, acc))
             else:
                 self._send_manual(vehicle, x[i], position_ref[i], np.asarray(vel), dt)
 
@@ -698,7 +695,7 @@ class ControlLoop:
             return  # cannot compensate without the state: send nothing (the vehicle holds)
         sticks = self.compensators[vehicle.sysid].command(
             x, np.asarray(pos.velocity_enu), att.yaw_rad, p_ref, v_ref, dt)
-        vehicle.send_manual_control(*sticks)
+        vehicle.send(ManualSetpoint(*sticks))
 
     def _send_hold(self, slot: FormationSlot, fresh: Sequence[bool]) -> None:
         for i, vehicle in enumerate(slot.vehicles):
@@ -711,4 +708,4 @@ class ControlLoop:
                     self._send_manual(vehicle, np.asarray(pos.position_enu), p, np.zeros(3),
                                       self.period_s)  # fmt: skip
                 continue
-            vehicle.send_position_velocity_setpoint(p.tolist(), _ZERO3)
+            vehicle.send(PositionSetpoint(p.tolist()))  # zero velocity: hold there

@@ -17,7 +17,6 @@ to every known peer.
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import logging
 from collections.abc import Callable
@@ -31,6 +30,7 @@ from nsf_gcs.mavlink.lean_parser import LeanParser
 from nsf_gcs.mavlink.messages import gcs_heartbeat
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.queues import BoundedQueue
 from nsf_gcs.runtime.urls import LinkUrl, Transport, parse_link_url
 
 __all__ = [
@@ -38,7 +38,6 @@ __all__ = [
     "LinkClosedError",
     "LinkStats",
     "MavlinkLink",
-    "MessageQueue",
     "NoRouteError",
     "SysidStats",
 ]
@@ -98,34 +97,6 @@ class LinkStats:
         if s is None:
             s = self.per_sysid[sysid] = SysidStats()
         return s
-
-
-class MessageQueue:
-    """Bounded FIFO of messages; when full the oldest is dropped (latest value wins)."""
-
-    def __init__(self, maxsize: int) -> None:
-        if maxsize < 1:
-            raise ValueError(f"queue maxsize must be >= 1, got {maxsize}")
-        self._items: collections.deque[Any] = collections.deque(maxlen=maxsize)
-        self._event = asyncio.Event()
-        self.dropped = 0
-
-    def __len__(self) -> int:
-        return len(self._items)
-
-    def put_nowait(self, item: Any) -> None:
-        if len(self._items) == self._items.maxlen:
-            self.dropped += 1
-        self._items.append(item)
-        self._event.set()
-
-    async def get(self, timeout_s: float) -> Any:
-        """Oldest item; raises TimeoutError after timeout_s real seconds with nothing."""
-        async with asyncio.timeout(timeout_s):
-            while not self._items:
-                self._event.clear()
-                await self._event.wait()
-        return self._items.popleft()
 
 
 class _Peer:
@@ -361,9 +332,9 @@ class MavlinkLink:
 
     def subscribe_queue(
         self, sysid: int, maxsize: int, msg_ids: frozenset[int] | None = None
-    ) -> tuple[MessageQueue, Callable[[], None]]:
+    ) -> tuple[BoundedQueue[Any], Callable[[], None]]:
         """A bounded latest-wins queue of the sysid's messages (optionally only `msg_ids`)."""
-        queue = MessageQueue(maxsize)
+        queue: BoundedQueue[Any] = BoundedQueue(maxsize)
 
         def put(msg: Any) -> None:
             if msg_ids is None or msg.get_msgId() in msg_ids:

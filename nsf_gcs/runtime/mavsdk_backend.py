@@ -52,7 +52,7 @@ import logging
 import math
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, assert_never
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.exceptions import MavsdkError
@@ -63,7 +63,7 @@ from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 
 from nsf_gcs.mavlink import frames, messages
-from nsf_gcs.mavlink.decoders import CommandAck, Heartbeat
+from nsf_gcs.mavlink.decoders import CommandAck
 from nsf_gcs.mavlink.messages import CommandSpec, SetpointError
 from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_request
 from nsf_gcs.runtime import mavsdk_records as rec
@@ -74,9 +74,17 @@ from nsf_gcs.runtime.commands import (
     CommandTimeout,
 )
 from nsf_gcs.runtime.mavsdk_records import mavsdk_url
-from nsf_gcs.runtime.mavsdk_telemetry import MavsdkTelemetryFeed, Predicate
+from nsf_gcs.runtime.mavsdk_telemetry import MavsdkTelemetryFeed
+from nsf_gcs.runtime.setpoints import (
+    ManualSetpoint,
+    PositionSetpoint,
+    Setpoint,
+    Vec3,
+    VelocitySetpoint,
+)
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError
+from nsf_gcs.runtime.waiters import TelemetryWaiting
 
 __all__ = ["MavsdkVehicle", "SetpointPath", "mavsdk_url", "open_mavsdk_vehicles"]
 
@@ -126,7 +134,7 @@ class _Setpoint:
     direct_fields: dict[str, Any] | None = None  # SET_POSITION_TARGET_LOCAL_NED (direct path)
 
 
-class MavsdkVehicle:
+class MavsdkVehicle(TelemetryWaiting):
     """Telemetry, commands and setpoints of vehicle `sysid` through one MAVSDK System.
 
     Created unbound by `open_mavsdk_vehicles`; it binds to its System once MAVSDK discovers
@@ -161,6 +169,7 @@ class MavsdkVehicle:
         self.setpoint_path = SetpointPath(setpoint_path)
         self._feed = MavsdkTelemetryFeed(sysid, clock)
         self.telemetry: VehicleTelemetry = self._feed.telemetry
+        self.waiters = self._feed.waiters
         self.last_setpoint_sent_at: float | None = None
         self._executor = executor
         self._t_open = clock.now()
@@ -216,32 +225,6 @@ class MavsdkVehicle:
         """Stop listening; pending waits fail with VehicleStateError."""
         self._feed.close()
 
-    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
-        """Wait until predicate(telemetry) holds (checked at once and on every update).
-
-        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
-        """
-        await self._feed.wait_until(predicate, timeout_s, what)
-
-    async def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
-        """Wait for a heartbeat younger than 1.5 s (clock); returns it."""
-        def fresh(t: VehicleTelemetry) -> bool:
-            return t.age_s("heartbeat", self.clock.now()) < 1.5
-
-        await self.wait_until(fresh, timeout_s, "heartbeat")
-        hb = self.telemetry.heartbeat
-        assert hb is not None  # guaranteed by the predicate
-        return hb
-
-    async def wait_mode(self, intent: ModeIntent, timeout_s: float) -> None:
-        """Wait until the (synthesised) heartbeat reports the mode of `intent`."""
-        def in_mode(t: VehicleTelemetry) -> bool:
-            hb, flavour = t.heartbeat, t.flavour
-            return (hb is not None and flavour is not None
-                    and intent_of_mode(flavour, hb.custom_mode) is intent)  # fmt: skip
-
-        await self.wait_until(in_mode, timeout_s, f"mode {intent.value}")
-
     # --- commands (serialised per vehicle, like CommandChannel) -----------------------------
 
     def _require_bound(self, what: str) -> None:
@@ -293,16 +276,12 @@ class MavsdkVehicle:
             raise error
         return ack
 
-    async def _command(self, what: str, spec: CommandSpec, fn_name: str,
-                       *args: Any) -> CommandAck:  # fmt: skip
+    async def _command(self, what: str, spec: CommandSpec,
+                       request: Callable[[], Any]) -> CommandAck:  # fmt: skip
+        """`request` (a call of a plugin, made on the executor) once bound, serialised."""
         self._require_bound(what)
         async with self._command_lock:
-            return await self._call(spec, self._plugin_call(fn_name), *args)
-
-    def _plugin_call(self, name: str) -> Callable[..., Any]:
-        plugin_name, _, method = name.partition(".")
-        fn: Callable[..., Any] = getattr(getattr(self, f"_{plugin_name}"), method)
-        return fn
+            return await self._call(spec, request)
 
     def _end_offboard_session(self) -> None:
         """A command that leaves OFFBOARD: the stream watchdog must not turn it into HOLD."""
@@ -310,13 +289,15 @@ class MavsdkVehicle:
         self._yaw_target_enu = None
 
     async def arm(self) -> CommandAck:
-        return await self._command("arm", messages.arm_disarm(arm=True), "action.arm")
+        return await self._command("arm", messages.arm_disarm(arm=True),
+                                   lambda: self._action.arm())  # fmt: skip
 
     async def disarm(self, force: bool = False) -> CommandAck:
         """Disarm; force=True kills the motors even in the air (Action.kill)."""
         self._end_offboard_session()
+        request = (lambda: self._action.kill()) if force else (lambda: self._action.disarm())
         return await self._command("disarm", messages.arm_disarm(arm=False, force=force),
-                                   "action.kill" if force else "action.disarm")  # fmt: skip
+                                   request)  # fmt: skip
 
     async def takeoff(self, altitude_m: float | None = None) -> CommandAck:
         """Take off to altitude_m above home [m] (MIS_TAKEOFF_ALT via set_takeoff_altitude),
@@ -335,7 +316,7 @@ class MavsdkVehicle:
 
     async def land(self) -> CommandAck:
         self._end_offboard_session()
-        return await self._command("land", messages.nav_land(), "action.land")
+        return await self._command("land", messages.nav_land(), lambda: self._action.land())
 
     async def set_mode(self, intent: ModeIntent) -> CommandAck:
         """Switch to the mode of `intent` with the plugin that owns it.
@@ -364,12 +345,16 @@ class MavsdkVehicle:
         was_offboard = self._offboard_session or bool(self._offboard.is_active())
         self._end_offboard_session()
         if intent is ModeIntent.HOLD:
-            return await self._command("hold", spec,
-                                       "offboard.stop" if was_offboard else "action.hold")
-        method = {ModeIntent.LAND: "action.land", ModeIntent.TAKEOFF: "action.takeoff",
-                  ModeIntent.RTL: "action.return_to_launch",
-                  ModeIntent.POSITION: "manual.start_position_control"}[intent]  # fmt: skip
-        return await self._command(f"set_mode({intent.value})", spec, method)
+            hold = (lambda: self._offboard.stop()) if was_offboard else \
+                (lambda: self._action.hold())  # fmt: skip
+            return await self._command("hold", spec, hold)
+        requests: dict[ModeIntent, Callable[[], Any]] = {
+            ModeIntent.LAND: lambda: self._action.land(),
+            ModeIntent.TAKEOFF: lambda: self._action.takeoff(),
+            ModeIntent.RTL: lambda: self._action.return_to_launch(),
+            ModeIntent.POSITION: lambda: self._manual.start_position_control(),
+        }
+        return await self._command(f"set_mode({intent.value})", spec, requests[intent])
 
     async def _start_offboard(self, spec: CommandSpec) -> CommandAck:
         if self.setpoint_path is SetpointPath.MAVLINK_DIRECT:
@@ -440,25 +425,21 @@ class MavsdkVehicle:
         self._pending = setpoint  # latest value wins
         self._new_setpoint.set()
 
-    def send_velocity_setpoint(
-        self, v_enu: Sequence[float], yaw: float | None = None, yaw_rate: float | None = None
-    ) -> None:
-        """Velocity [m/s, world ENU]; optional yaw [rad, ENU] or yaw rate [rad/s, CCW]."""
-        self.send_setpoint(velocity_enu=v_enu, yaw=yaw, yaw_rate=yaw_rate)
+    def send(self, setpoint: Setpoint) -> None:
+        """Queue one setpoint for the pump (latest wins; never blocks)."""
+        match setpoint:
+            case VelocitySetpoint(velocity, acceleration, yaw, yaw_rate):
+                self._queue_trajectory(None, velocity, acceleration, yaw, yaw_rate)
+            case PositionSetpoint(position, velocity, acceleration, yaw, yaw_rate):
+                self._queue_trajectory(position, velocity, acceleration, yaw, yaw_rate)
+            case ManualSetpoint(forward, right, climb, yaw_cw):
+                self._queue_sticks(forward, right, climb, yaw_cw)
+            case _:
+                assert_never(setpoint)
 
-    def send_position_velocity_setpoint(
-        self, p_enu: Sequence[float], v_enu: Sequence[float], yaw: float | None = None,
-        yaw_rate: float | None = None,
-    ) -> None:  # fmt: skip
-        """Position [m] + feed-forward velocity [m/s], world ENU; optional yaw / yaw rate."""
-        self.send_setpoint(position_enu=p_enu, velocity_enu=v_enu, yaw=yaw, yaw_rate=yaw_rate)
-
-    def send_setpoint(
-        self, *, position_enu: Sequence[float] | None = None,
-        velocity_enu: Sequence[float] | None = None,
-        acceleration_enu: Sequence[float] | None = None, yaw: float | None = None,
-        yaw_rate: float | None = None,
-    ) -> None:  # fmt: skip
+    def _queue_trajectory(self, position_enu: Vec3 | None, velocity_enu: Vec3 | None,
+                          acceleration_enu: Vec3 | None, yaw: float | None,
+                          yaw_rate: float | None) -> None:  # fmt: skip
         """Any combination of position [m], velocity [m/s] and acceleration feed-forward
         [m/s^2], world ENU (None = not commanded); optional yaw [rad ENU] or yaw rate.
 
@@ -489,8 +470,7 @@ class MavsdkVehicle:
         self._queue(_Setpoint(_Kind.OFFBOARD, now, p, v, a,
                               self._yaw_ned_deg(yaw, yaw_rate, now)))  # fmt: skip
 
-    def send_manual_control(self, forward: float, right: float, climb: float,
-                            yaw_cw: float) -> None:  # fmt: skip
+    def _queue_sticks(self, forward: float, right: float, climb: float, yaw_cw: float) -> None:
         """Normalized [-1, 1] sticks, sent with ManualControl (MAVSDK z = 0.5 + 0.5 climb)."""
         for name, value in (("forward", forward), ("right", right), ("climb", climb),
                             ("yaw_cw", yaw_cw)):  # fmt: skip

@@ -21,13 +21,12 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from nsf_gcs.mavlink import frames
 from nsf_gcs.mavlink.decoders import Battery
 from nsf_gcs.runtime import mavsdk_records as rec
-from nsf_gcs.runtime.clock import Clock, answer_wait_s
+from nsf_gcs.runtime.clock import Clock
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleStateError
+from nsf_gcs.runtime.waiters import TelemetryWaiters
 
-__all__ = ["MavsdkTelemetryFeed", "Predicate"]
-
-Predicate = Callable[[VehicleTelemetry], bool]
+__all__ = ["MavsdkTelemetryFeed"]
 
 # Telemetry plugin streams subscribed, each subscribe_<name> / unsubscribe_<name>. Every
 # callback costs a GIL hand-over on MAVSDK's thread: with the emulator sped up, a 50 Hz stream
@@ -68,7 +67,7 @@ class _Inbox:
 
 
 class MavsdkTelemetryFeed:
-    """Subscriptions of one vehicle, the `VehicleTelemetry` they fill and waits on it."""
+    """Subscriptions of one vehicle, the `VehicleTelemetry` they fill and its waiters."""
 
     def __init__(self, sysid: int, clock: Clock) -> None:
         self.sysid = sysid
@@ -77,7 +76,7 @@ class MavsdkTelemetryFeed:
         self._system: Any = None
         self._plugin: Any = None
         self._subscriptions: list[tuple[Callable[[Any], None], Any]] = []
-        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
+        self.waiters = TelemetryWaiters(self.telemetry, clock, sysid)
         self._boot_time_observer: Callable[[float], None] | None = None
         # Latest raw MAVSDK values the synthesised records are built from.
         self._armed = False
@@ -108,10 +107,7 @@ class MavsdkTelemetryFeed:
             with contextlib.suppress(Exception):
                 unsubscribe(handle)
         self._subscriptions.clear()
-        for _, fut in self._waiters:
-            if not fut.done():
-                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} backend closed"))
-        self._waiters.clear()
+        self.waiters.fail_all(VehicleStateError(f"vehicle {self.sysid} backend closed"))
 
     def _on_items(self, items: dict[str, Any]) -> None:
         now = self.clock.now()
@@ -145,41 +141,5 @@ class MavsdkTelemetryFeed:
             system = self._system
             tel.update(rec.heartbeat_record(system.autopilot_type(), system.vehicle_type(),
                                             self._armed, self._flight_mode), now)  # fmt: skip
-        if self._waiters:
-            self._check_waiters()
-
-    def _check_waiters(self) -> None:
-        remaining = []
-        for predicate, fut in self._waiters:
-            if fut.done():
-                continue
-            try:
-                ok = predicate(self.telemetry)
-            except Exception as exc:  # a broken predicate fails its own waiter only
-                fut.set_exception(exc)
-                continue
-            if ok:
-                fut.set_result(None)
-            else:
-                remaining.append((predicate, fut))
-        self._waiters = remaining
-
-    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
-        """Wait until predicate(telemetry) holds (checked at once and on every update).
-
-        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
-        """
-        if predicate(self.telemetry):
-            return
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        entry = (predicate, fut)
-        self._waiters.append(entry)
-        try:
-            async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
-                await fut
-        except TimeoutError:
-            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
-                               f"within {timeout_s:g} s") from None  # fmt: skip
-        finally:
-            with contextlib.suppress(ValueError):
-                self._waiters.remove(entry)
+        if self.waiters:
+            self.waiters.check()

@@ -10,33 +10,32 @@ The GCS heartbeat (1 Hz) is sent by each link's housekeeping task to every peer 
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import math
-from collections.abc import AsyncIterator, Callable, Sequence
+from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, assert_never
 
 from nsf_gcs.mavlink import messages
-from nsf_gcs.mavlink.decoders import DECODERS, CommandAck, Heartbeat
-from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, intent_of_mode, mode_request
+from nsf_gcs.mavlink.decoders import DECODERS, CommandAck
+from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, mode_request
 from nsf_gcs.mavlink.tlog import TlogWriter
-from nsf_gcs.runtime.clock import Clock, ScaledClock, answer_wait_s
+from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.commands import CommandChannel
 from nsf_gcs.runtime.link import MavlinkLink
+from nsf_gcs.runtime.setpoints import ManualSetpoint, PositionSetpoint, Setpoint, VelocitySetpoint
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.urls import parse_link_url
+from nsf_gcs.runtime.waiters import TelemetryWaiters, TelemetryWaiting
 
 __all__ = ["VehicleEndpoint", "VehicleProxy", "VehicleStateError", "open_vehicles"]
-
-Predicate = Callable[[VehicleTelemetry], bool]
 
 
 class VehicleStateError(RuntimeError):
     """The vehicle's known state does not allow the request (e.g. no heartbeat yet)."""
 
 
-class VehicleProxy:
+class VehicleProxy(TelemetryWaiting):
     """Telemetry, commands and setpoints for vehicle `sysid` (component `compid`) on `link`."""
 
     def __init__(
@@ -63,17 +62,14 @@ class VehicleProxy:
             retries=command_retries,
         )  # fmt: skip
         self._t_boot = self.clock.now()
-        self._waiters: list[tuple[Predicate, asyncio.Future[None]]] = []
+        self.waiters = TelemetryWaiters(self.telemetry, self.clock, sysid)
         self.last_setpoint_sent_at: float | None = None
         self._unsubscribe = link.subscribe(sysid, self._on_message)
 
     def close(self) -> None:
         """Stop listening; pending waits fail with VehicleStateError."""
         self._unsubscribe()
-        for _, fut in self._waiters:
-            if not fut.done():
-                fut.set_exception(VehicleStateError(f"vehicle {self.sysid} proxy closed"))
-        self._waiters.clear()
+        self.waiters.fail_all(VehicleStateError(f"vehicle {self.sysid} proxy closed"))
 
     def __repr__(self) -> str:
         return f"VehicleProxy(sysid={self.sysid}, compid={self.compid}, link={self.link.url})"
@@ -92,63 +88,8 @@ class VehicleProxy:
             self.commands.handle_ack(header.srcSystem, header.srcComponent, record)
             return
         self.telemetry.update(record, self.clock.now())
-        if self._waiters:
-            self._check_waiters()
-
-    def _check_waiters(self) -> None:
-        remaining = []
-        for predicate, fut in self._waiters:
-            if fut.done():
-                continue
-            try:
-                ok = predicate(self.telemetry)
-            except Exception as exc:  # a broken predicate fails its own waiter, not the link
-                fut.set_exception(exc)
-                continue
-            if ok:
-                fut.set_result(None)
-            else:
-                remaining.append((predicate, fut))
-        self._waiters = remaining
-
-    async def wait_until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
-        """Wait until predicate(telemetry) holds (checked at once and on every update).
-
-        timeout_s is in clock seconds; raises TimeoutError naming the vehicle and `what`.
-        """
-        if predicate(self.telemetry):
-            return
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        entry = (predicate, fut)
-        self._waiters.append(entry)
-        try:
-            async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
-                await fut
-        except TimeoutError:
-            raise TimeoutError(f"vehicle {self.sysid}: {what or 'condition'} not reached "
-                               f"within {timeout_s:g} s") from None  # fmt: skip
-        finally:
-            with contextlib.suppress(ValueError):
-                self._waiters.remove(entry)
-
-    async def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
-        """Wait for a heartbeat younger than 1.5 s (clock); returns it."""
-        def fresh(t: VehicleTelemetry) -> bool:
-            return t.age_s("heartbeat", self.clock.now()) < 1.5
-
-        await self.wait_until(fresh, timeout_s, "heartbeat")
-        hb = self.telemetry.heartbeat
-        assert hb is not None  # guaranteed by the predicate
-        return hb
-
-    async def wait_mode(self, intent: ModeIntent, timeout_s: float) -> None:
-        """Wait until the heartbeat reports the mode of `intent`."""
-        def in_mode(t: VehicleTelemetry) -> bool:
-            hb, flavour = t.heartbeat, t.flavour
-            return (hb is not None and flavour is not None
-                    and intent_of_mode(flavour, hb.custom_mode) is intent)  # fmt: skip
-
-        await self.wait_until(in_mode, timeout_s, f"mode {intent.value}")
+        if self.waiters:
+            self.waiters.check()
 
     # --- commands ---------------------------------------------------------------------------
 
@@ -215,44 +156,25 @@ class VehicleProxy:
     def _time_boot_ms(self) -> int:
         return int((self.clock.now() - self._t_boot) * 1000.0) & 0xFFFFFFFF
 
-    def send_velocity_setpoint(
-        self, v_enu: Sequence[float], yaw: float | None = None, yaw_rate: float | None = None
-    ) -> None:
-        """Velocity [m/s, world ENU]; optional yaw [rad, ENU: 0 = east, CCW] or yaw rate."""
-        self.link.send(messages.velocity_setpoint(
-            self.sysid, self.compid, v_enu, time_boot_ms=self._time_boot_ms(),
-            yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
-        self.last_setpoint_sent_at = self.clock.now()
-
-    def send_position_velocity_setpoint(
-        self, p_enu: Sequence[float], v_enu: Sequence[float], yaw: float | None = None,
-        yaw_rate: float | None = None,
-    ) -> None:  # fmt: skip
-        """Position [m] + feed-forward velocity [m/s], world ENU; optional yaw / yaw rate."""
-        self.link.send(messages.position_velocity_setpoint(
-            self.sysid, self.compid, p_enu, v_enu, time_boot_ms=self._time_boot_ms(),
-            yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
-        self.last_setpoint_sent_at = self.clock.now()
-
-    def send_setpoint(
-        self, *, position_enu: Sequence[float] | None = None,
-        velocity_enu: Sequence[float] | None = None,
-        acceleration_enu: Sequence[float] | None = None, yaw: float | None = None,
-        yaw_rate: float | None = None,
-    ) -> None:  # fmt: skip
-        """Any combination of position [m], velocity [m/s] and acceleration feed-forward
-        [m/s^2], world ENU (None = not commanded); optional yaw [rad ENU] or yaw rate."""
-        self.link.send(messages.position_target_local_ned(
-            self.sysid, self.compid, time_boot_ms=self._time_boot_ms(), position_enu=position_enu,
-            velocity_enu=velocity_enu, acceleration_enu=acceleration_enu, yaw_enu_rad=yaw,
-            yaw_rate_enu_rad_s=yaw_rate), self.sysid)  # fmt: skip
-        self.last_setpoint_sent_at = self.clock.now()
-
-    def send_manual_control(self, forward: float, right: float, climb: float,
-                            yaw_cw: float) -> None:  # fmt: skip
-        """Normalized [-1, 1] stick commands (see messages.manual_control for the mapping)."""
-        self.link.send(messages.manual_control(
-            self.sysid, forward=forward, right=right, climb=climb, yaw_cw=yaw_cw), self.sysid)
+    def send(self, setpoint: Setpoint) -> None:
+        """One setpoint now: SET_POSITION_TARGET_LOCAL_NED, or MANUAL_CONTROL for sticks."""
+        match setpoint:
+            case VelocitySetpoint(velocity, acceleration, yaw, yaw_rate):
+                msg = messages.position_target_local_ned(
+                    self.sysid, self.compid, time_boot_ms=self._time_boot_ms(),
+                    velocity_enu=velocity, acceleration_enu=acceleration, yaw_enu_rad=yaw,
+                    yaw_rate_enu_rad_s=yaw_rate)
+            case PositionSetpoint(position, velocity, acceleration, yaw, yaw_rate):
+                msg = messages.position_target_local_ned(
+                    self.sysid, self.compid, time_boot_ms=self._time_boot_ms(),
+                    position_enu=position, velocity_enu=velocity, acceleration_enu=acceleration,
+                    yaw_enu_rad=yaw, yaw_rate_enu_rad_s=yaw_rate)
+            case ManualSetpoint(forward, right, climb, yaw_cw):
+                msg = messages.manual_control(self.sysid, forward=forward, right=right,
+                                              climb=climb, yaw_cw=yaw_cw)  # fmt: skip
+            case _:
+                assert_never(setpoint)
+        self.link.send(msg, self.sysid)
         self.last_setpoint_sent_at = self.clock.now()
 
 

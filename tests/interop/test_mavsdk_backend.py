@@ -36,6 +36,7 @@ from nsf_gcs.runtime.mavsdk_backend import (
     mavsdk_url,
     open_mavsdk_vehicles,
 )
+from nsf_gcs.runtime.setpoints import ManualSetpoint, PositionSetpoint, VelocitySetpoint
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError, open_vehicles
 from sitl.config import validate_vehicle_set
@@ -174,7 +175,7 @@ async def fly_quad(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle,
     await v.wait_mode(ModeIntent.HOLD, 10.0)
 
     # Offboard velocity, world ENU: 1 m/s north.
-    async with streaming(v, clock, lambda b: b.send_velocity_setpoint((0.0, 1.0, 0.0))):
+    async with streaming(v, clock, lambda b: b.send(VelocitySetpoint((0.0, 1.0, 0.0)))):
         await v.set_mode(ModeIntent.OFFBOARD)
         await v.wait_mode(ModeIntent.OFFBOARD, 3.0)
         await clock.sleep(4.0)
@@ -186,9 +187,9 @@ async def fly_quad(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle,
     goal = (start[0], start[1], here[2] + 0.5)
     def hold_goal(b: VehicleBackend) -> None:
         if feedforward:  # the control loop's shape: position + velocity + acceleration
-            b.send_setpoint(position_enu=goal, velocity_enu=(0, 0, 0), acceleration_enu=(0, 0, 0))
+            b.send(PositionSetpoint(goal, (0, 0, 0), (0, 0, 0)))
         else:
-            b.send_position_velocity_setpoint(goal, (0, 0, 0))
+            b.send(PositionSetpoint(goal, (0, 0, 0)))
 
     async with streaming(v, clock, hold_goal):
         def at_goal(t: VehicleTelemetry) -> bool:
@@ -219,7 +220,7 @@ async def fly_quad(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle,
 async def drive_rover(sim: Simulation, clock: ScaledClock, v: MavsdkVehicle) -> None:
     await v.wait_until(ready, 10.0, "ready")
     await v.arm()
-    async with streaming(v, clock, lambda b: b.send_velocity_setpoint((0.0, 1.0, 0.0))):
+    async with streaming(v, clock, lambda b: b.send(VelocitySetpoint((0.0, 1.0, 0.0)))):
         await v.set_mode(ModeIntent.OFFBOARD)
         await v.wait_mode(ModeIntent.OFFBOARD, 3.0)
         await clock.sleep(5.0)
@@ -253,7 +254,7 @@ async def test_a_stopped_stream_is_not_resent_and_the_vehicle_holds(fleet: Any) 
     counters = sim.endpoints[2].counters
     await rover.wait_until(ready, 10.0, "ready")
     await rover.arm()
-    async with streaming(rover, clock, lambda b: b.send_velocity_setpoint((1.0, 0.0, 0.0))):
+    async with streaming(rover, clock, lambda b: b.send(VelocitySetpoint((1.0, 0.0, 0.0)))):
         await rover.set_mode(ModeIntent.OFFBOARD)
         await rover.wait_mode(ModeIntent.OFFBOARD, 3.0)
         await clock.sleep(2.0)
@@ -277,7 +278,7 @@ async def test_manual_control_drives_the_rover_in_manual_and_position_modes(flee
     await rover.wait_until(ready, 10.0, "ready")
     await rover.arm()
     for intent in (ModeIntent.MANUAL, ModeIntent.POSITION):
-        async with streaming(rover, clock, lambda b: b.send_manual_control(0.5, 0.0, 0.0, 0.0)):
+        async with streaming(rover, clock, lambda b: b.send(ManualSetpoint(0.5, 0.0, 0.0, 0.0))):
             await rover.set_mode(intent)
             await rover.wait_mode(intent, 3.0)
             await clock.sleep(3.0)
@@ -305,8 +306,8 @@ async def test_the_mavlink_direct_path_sends_exact_setpoints_and_never_resends(
     await quad.wait_mode(ModeIntent.HOLD, 10.0)
     with pytest.raises(CommandTemporarilyRejected, match="TEMPORARILY_REJECTED"):
         await quad.set_mode(ModeIntent.OFFBOARD)  # the vehicle's own refusal: no setpoints yet
-    async with streaming(quad, clock, lambda b: b.send_setpoint(
-            velocity_enu=(0.8, 0.0, 0.0), acceleration_enu=(0.0, 0.0, 0.0))):
+    async with streaming(quad, clock, lambda b: b.send(VelocitySetpoint(
+            (0.8, 0.0, 0.0), (0.0, 0.0, 0.0)))):
         await quad.set_mode(ModeIntent.OFFBOARD)
         await quad.wait_mode(ModeIntent.OFFBOARD, 3.0)
         await clock.sleep(4.0)
@@ -345,20 +346,18 @@ async def test_refused_requests_raise_the_gcs_typed_errors(fleet: Any) -> None:
         await rover.set_mode(ModeIntent.MANUAL)  # armed without stick input: PX4 refuses
     await rover.disarm()
     with pytest.raises(SetpointError, match="velocity_enu must be finite"):
-        quad.send_velocity_setpoint((math.nan, 0.0, 0.0))
+        quad.send(VelocitySetpoint((math.nan, 0.0, 0.0)))
     with pytest.raises(SetpointError, match="position_enu must have 3"):
-        quad.send_position_velocity_setpoint((0.0, 0.0), (0.0, 0.0, 0.0))
-    with pytest.raises(SetpointError, match="at least one"):
-        quad.send_setpoint(yaw=0.0)
+        quad.send(PositionSetpoint((0.0, 0.0), (0.0, 0.0, 0.0)))
     # MAVSDK has no velocity + acceleration setpoint: the feed-forward is dropped, counted.
-    quad.send_setpoint(velocity_enu=(0.0, 0.0, 0.0), acceleration_enu=(0.1, 0.0, 0.0))
+    quad.send(VelocitySetpoint((0.0, 0.0, 0.0), (0.1, 0.0, 0.0)))
     assert quad.feedforward_dropped == 1
     with pytest.raises(SetpointError, match="climb"):
-        quad.send_manual_control(0.0, 0.0, 1.5, 0.0)
+        quad.send(ManualSetpoint(0.0, 0.0, 1.5, 0.0))
     with pytest.raises(ValueError, match="altitude_m"):
         await quad.takeoff(-1.0)
     # A setpoint queued long ago is dropped, never sent late.
-    quad.send_velocity_setpoint((0.0, 0.0, 0.0))
+    quad.send(VelocitySetpoint((0.0, 0.0, 0.0)))
     before = quad.setpoints_pushed + quad.setpoints_dropped_stale
     await clock.sleep(0.2)
     assert quad.setpoints_pushed + quad.setpoints_dropped_stale == before + 1
@@ -431,7 +430,7 @@ async def scenario(vehicles: Backends, clock: ScaledClock) -> dict[str, Any]:
         record["modes"][1].append(quad.telemetry.mode_name)
         goal = (STARTS[0][0] + 1.0, STARTS[0][1] + 1.0, 2.5)
         async with streaming(quad, clock,
-                             lambda b: b.send_position_velocity_setpoint(goal, (0, 0, 0))):
+                             lambda b: b.send(PositionSetpoint(goal, (0, 0, 0)))):
             await quad.set_mode(ModeIntent.OFFBOARD)
             await quad.wait_mode(ModeIntent.OFFBOARD, 3.0)
             record["modes"][1].append(quad.telemetry.mode_name)
@@ -444,7 +443,7 @@ async def scenario(vehicles: Backends, clock: ScaledClock) -> dict[str, Any]:
 
     async def rover_part() -> None:
         await rover.arm()
-        async with streaming(rover, clock, lambda b: b.send_velocity_setpoint((0.0, 0.5, 0.0))):
+        async with streaming(rover, clock, lambda b: b.send(VelocitySetpoint((0.0, 0.5, 0.0)))):
             await rover.set_mode(ModeIntent.OFFBOARD)
             await rover.wait_mode(ModeIntent.OFFBOARD, 3.0)
             record["modes"][3].append(rover.telemetry.mode_name)

@@ -13,7 +13,8 @@ from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_g
 from nsf_gcs.mavlink.messages import velocity_setpoint
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import ScaledClock
-from nsf_gcs.runtime.link import LinkClosedError, MavlinkLink, MessageQueue, NoRouteError
+from nsf_gcs.runtime.link import LinkClosedError, MavlinkLink, NoRouteError
+from nsf_gcs.runtime.queues import BoundedQueue
 
 FAST = ScaledClock(speedup=10.0)  # GCS heartbeat every 0.1 s real
 
@@ -103,7 +104,7 @@ async def test_a_failing_handler_does_not_stop_dispatch() -> None:
 async def test_udpout_sends_first_and_hears_replies() -> None:
     async with vehicle_group() as vs:
         vs.append(v := await start_vehicle(5))
-        q_holder: list[MessageQueue] = []
+        q_holder: list[BoundedQueue[Any]] = []
         async with MavlinkLink(f"udpout://127.0.0.1:{v.port}", clock=FAST) as link:
             q, _ = link.subscribe_queue(5, maxsize=2)
             q_holder.append(q)

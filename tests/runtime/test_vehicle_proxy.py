@@ -19,6 +19,7 @@ from nsf_gcs.mavlink.messages import decode_type_mask
 from nsf_gcs.mavlink.modes import Autopilot, ModeIntent, ModeNotAvailable
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.commands import CommandTemporarilyRejected
+from nsf_gcs.runtime.setpoints import ManualSetpoint, PositionSetpoint, VelocitySetpoint
 from nsf_gcs.runtime.vehicle import VehicleEndpoint, VehicleStateError, open_vehicles
 
 SPEEDUP = 5.0
@@ -100,8 +101,8 @@ async def test_commands_setpoints_and_no_repeat_of_stale_setpoints() -> None:
             await proxy.set_mode(ModeIntent.OFFBOARD)
 
         # Setpoints in ENU arrive in NED with the right type_mask; none is ever repeated.
-        proxy.send_velocity_setpoint((1.0, 2.0, 0.5), yaw=0.0)
-        proxy.send_position_velocity_setpoint((10.0, 20.0, 3.0), (0.0, 0.0, 0.0))
+        proxy.send(VelocitySetpoint((1.0, 2.0, 0.5), yaw_enu_rad=0.0))
+        proxy.send(PositionSetpoint((10.0, 20.0, 3.0), (0.0, 0.0, 0.0)))
         await eventually(lambda: len(setpoints(v)) == 2)
         vel, pos = setpoints(v)
         assert (vel.vx, vel.vy, vel.vz) == (2.0, 1.0, -0.5)
@@ -110,7 +111,7 @@ async def test_commands_setpoints_and_no_repeat_of_stale_setpoints() -> None:
         assert not decode_type_mask(vel.type_mask).position
         assert (pos.x, pos.y, pos.z) == (20.0, 10.0, -3.0)
         assert decode_type_mask(pos.type_mask).position
-        proxy.send_manual_control(0.5, 0.0, 0.0, -0.2)
+        proxy.send(ManualSetpoint(0.5, 0.0, 0.0, -0.2))
         await eventually(lambda: any(m.get_type() == "MANUAL_CONTROL" for m in v.received))
         await asyncio.sleep(0.3)  # > 1 clock-second: the GCS must not re-send by itself
         assert len(setpoints(v)) == 2
