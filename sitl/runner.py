@@ -185,7 +185,7 @@ class Simulation:
                 return
             try:
                 sleep_s = self._tick()
-            except Exception as exc:  # the physics failed: run() raises it
+            except Exception as exc:  # noqa: BLE001 - the physics failed: run() raises it
                 finished.set_exception(exc)
                 return
             # `stop` is seen within one physics step of wall time (or MIN_SLEEP_WALL_S).

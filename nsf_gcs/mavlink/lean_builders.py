@@ -111,7 +111,7 @@ def _plain_attributes(cls: Any) -> dict[str, Any] | None:
         args = [object() for _ in cls.fieldnames]
         try:
             state = vars(cls(*args))
-        except Exception:  # e.g. a char field's text decoding: not a plain constructor
+        except Exception:  # noqa: BLE001 - e.g. a char field's text decoding: not plain
             return None
         if any(state.get(name) is not arg for name, arg in zip(cls.fieldnames, args,
                                                                 strict=True)):  # fmt: skip

@@ -72,7 +72,9 @@ def layout_of(msg_id: int) -> MessageLayout | None:
     cls = mavlink.mavlink_map.get(msg_id)
     try:
         layout = None if cls is None else MessageLayout(cls)
-    except Exception:  # a class we cannot prepare (none in the common dialect): pymavlink's
+    # A class we cannot prepare (none in the common dialect) is left to pymavlink's parser,
+    # which decodes it as it always did: nothing is lost.
+    except Exception:  # noqa: BLE001
         layout = None
     _layouts[msg_id] = layout
     return layout
@@ -141,7 +143,7 @@ def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
             break  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
         try:
             msg = layout.build(frame, mlen, crc, compat, seq, sysid, compid)
-        except Exception:  # pymavlink's decode decides what this frame is
+        except Exception:  # noqa: BLE001 - pymavlink's decode decides what this frame is
             break
         out.append(msg)
         pos = end

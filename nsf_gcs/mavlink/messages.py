@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from nsf_gcs.mavlink import frames
+from nsf_gcs.mavlink.errors import MavlinkError
 from nsf_gcs.mavlink.modes import ModeRequest
 
 __all__ = [
@@ -75,7 +76,7 @@ _ACCEL_BITS = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 _INT16_RANGE = 1000  # MANUAL_CONTROL axes are scaled to [-1000, 1000]
 
 
-class SetpointError(ValueError):
+class SetpointError(MavlinkError):
     """A setpoint or command argument is missing, non-finite or out of its allowed range."""
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from nsf_gcs.mavlink.errors import MavlinkError
+
 __all__ = [
     "COPTER_MODES",
     "MAV_AUTOPILOT_ARDUPILOTMEGA",
@@ -80,11 +82,11 @@ class ModeIntent(enum.Enum):
     MANUAL = "manual"
 
 
-class UnsupportedVehicle(ValueError):
+class UnsupportedVehicle(MavlinkError):
     """The heartbeat names an autopilot or vehicle type this GCS cannot command."""
 
 
-class ModeNotAvailable(ValueError):
+class ModeNotAvailable(MavlinkError):
     """The intent has no mode on this flavour (e.g. LAND on a ground rover)."""
 
 

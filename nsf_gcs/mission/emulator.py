@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from nsf_gcs.mission.loader import ConfigError
+from nsf_gcs.mission.errors import ConfigError, EmulatorError
 from nsf_gcs.mission.model import VehicleConfig
 
 __all__ = ["EmulatedVehicle", "EmulatorError", "EmulatorRun", "run_emulator",
@@ -45,10 +45,6 @@ PX4_REMOTE_PORT = 14540
 PROFILES_DIR = Path(__file__).resolve().parent.parent.parent / "configs" / "vehicles"
 _READY_LINE = re.compile(r"^vehicle (\d+) sysid (\d+) ")
 _PR_SET_PDEATHSIG = 1
-
-
-class EmulatorError(RuntimeError):
-    """The emulator could not be started (or stopped); the message includes its output."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,7 +202,9 @@ def _read_log(path: Path) -> str:
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    with contextlib.suppress(Exception):
+    # Best effort, in the forked child before exec (no logging there): without glibc the
+    # child simply does not get the signal.
+    with contextlib.suppress(OSError):
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 

@@ -14,15 +14,12 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from nsf_gcs.mission.errors import ConfigError
 from nsf_gcs.mission.model import Mission
 
 __all__ = ["ConfigError", "load_mission", "mission_from_mapping"]
 
 MAX_FILE_BYTES = 1_000_000  # a mission file is a few kB; refuse to parse anything huge
-
-
-class ConfigError(ValueError):
-    """A mission file cannot be read or does not describe a valid mission."""
 
 
 def _field_path(loc: tuple[int | str, ...]) -> str:

@@ -22,6 +22,7 @@ from typing import Any
 from nsf_gcs.mavlink.decoders import CommandAck, CommandResult
 from nsf_gcs.mavlink.messages import CommandSpec, command_long
 from nsf_gcs.runtime.clock import Clock, answer_wait_s
+from nsf_gcs.runtime.errors import GcsRuntimeError
 from nsf_gcs.runtime.queues import BoundedQueue
 
 __all__ = [
@@ -34,7 +35,7 @@ __all__ = [
 ]
 
 
-class CommandError(Exception):
+class CommandError(GcsRuntimeError):
     """A command that did not succeed; names the command and the vehicle."""
 
     def __init__(self, message: str, spec: CommandSpec, target_system: int) -> None:

@@ -30,6 +30,7 @@ from nsf_gcs.mavlink.lean_parser import LeanParser
 from nsf_gcs.mavlink.messages import gcs_heartbeat
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
+from nsf_gcs.runtime.errors import GcsRuntimeError
 from nsf_gcs.runtime.queues import BoundedQueue
 from nsf_gcs.runtime.urls import LinkUrl, Transport, parse_link_url
 
@@ -52,11 +53,11 @@ _MSG_ID_UNKNOWN = -2
 _HOUSEKEEPING_PERIOD_S = 0.25  # real seconds: tlog flushes well inside the 1 s budget
 
 
-class NoRouteError(RuntimeError):
+class NoRouteError(GcsRuntimeError):
     """No peer address is known for the target sysid (nothing heard from it yet)."""
 
 
-class LinkClosedError(RuntimeError):
+class LinkClosedError(GcsRuntimeError):
     """The link is not open (never opened, closed, or its TCP connection was lost)."""
 
 
@@ -377,14 +378,14 @@ class MavlinkLink:
             for handler in any_subscribers:
                 try:
                     handler(msg)
-                except Exception:
+                except Exception:  # noqa: BLE001 - counted and logged by _on_handler_error
                     self._on_handler_error(handler, msg)
             handlers = subscribers.get(sysid)
             if handlers:
                 for handler in handlers:
                     try:
                         handler(msg)
-                    except Exception:
+                    except Exception:  # noqa: BLE001 - counted and logged by _on_handler_error
                         self._on_handler_error(handler, msg)
             else:
                 sstats.dropped += 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import math
 import threading
 from collections.abc import Callable
@@ -27,6 +28,8 @@ from nsf_gcs.runtime.vehicle import VehicleStateError
 from nsf_gcs.runtime.waiters import TelemetryWaiters
 
 __all__ = ["MavsdkTelemetryFeed"]
+
+log = logging.getLogger("nsf_gcs.mavsdk")
 
 # Telemetry plugin streams subscribed, each subscribe_<name> / unsubscribe_<name>. Every
 # callback costs a GIL hand-over on MAVSDK's thread: with the emulator sped up, a 50 Hz stream
@@ -104,8 +107,10 @@ class MavsdkTelemetryFeed:
     def close(self) -> None:
         """Unsubscribe; pending waits fail with VehicleStateError."""
         for unsubscribe, handle in self._subscriptions:
-            with contextlib.suppress(Exception):
+            try:
                 unsubscribe(handle)
+            except Exception:  # closing anyway: note it, go on with the others
+                log.warning("vehicle %d: MAVSDK unsubscribe failed", self.sysid, exc_info=True)
         self._subscriptions.clear()
         self.waiters.fail_all(VehicleStateError(f"vehicle {self.sysid} backend closed"))
 

@@ -14,6 +14,8 @@ import ipaddress
 import re
 from dataclasses import dataclass
 
+from nsf_gcs.runtime.errors import GcsRuntimeError
+
 __all__ = ["LinkUrl", "LinkUrlError", "Transport", "parse_link_url"]
 
 _ALLOWED = "udpin://host:port, udp://host:port, udpout://host:port, tcp://host:port, " \
@@ -22,7 +24,7 @@ _HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9]
                        r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")  # fmt: skip
 
 
-class LinkUrlError(ValueError):
+class LinkUrlError(GcsRuntimeError, ValueError):
     """A connection URL that cannot be used; the message names the URL and what is allowed."""
 
 

@@ -22,6 +22,7 @@ from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, mode_request
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.commands import CommandChannel
+from nsf_gcs.runtime.errors import GcsRuntimeError
 from nsf_gcs.runtime.link import MavlinkLink
 from nsf_gcs.runtime.setpoints import ManualSetpoint, PositionSetpoint, Setpoint, VelocitySetpoint
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
@@ -31,7 +32,7 @@ from nsf_gcs.runtime.waiters import TelemetryWaiters, TelemetryWaiting
 __all__ = ["VehicleEndpoint", "VehicleProxy", "VehicleStateError", "open_vehicles"]
 
 
-class VehicleStateError(RuntimeError):
+class VehicleStateError(GcsRuntimeError):
     """The vehicle's known state does not allow the request (e.g. no heartbeat yet)."""
 
 

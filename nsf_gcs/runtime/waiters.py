@@ -43,7 +43,7 @@ class TelemetryWaiters:
                 continue
             try:
                 ok = predicate(self.telemetry)
-            except Exception as exc:  # a broken predicate fails its own wait, not the link
+            except Exception as exc:  # noqa: BLE001 - raised in the waiting task instead
                 fut.set_exception(exc)
                 continue
             if ok:

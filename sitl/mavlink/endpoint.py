@@ -16,6 +16,7 @@ falls silent and deaf for the rest of the run.
 from __future__ import annotations
 
 import asyncio
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -53,6 +54,8 @@ from sitl.mavlink.transport import (
     open_udp,
     starts_with_complete_frame,
 )
+
+log = logging.getLogger("sitl.endpoint")
 
 COMPID_AUTOPILOT = 1
 MAV_TYPE_GCS = 6
@@ -150,6 +153,7 @@ class VehicleEndpoint:
         self._remote: Address | None = None
         self._destinations: list[Address] = []
         self._pending: set[asyncio.TimerHandle] = set()
+        self._logged: set[str] = set()  # what `_log_once` reported already
         self._handlers: dict[int, Callable[[Any], None]] = {
             common.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             common.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -339,8 +343,10 @@ class VehicleEndpoint:
             self.counters.bad_data += 1  # a truncated frame from an earlier datagram
         try:
             msgs = parser.parse_buffer(data)
-        except Exception:  # robust_parsing should prevent this; never let input kill us
+        except Exception:  # noqa: BLE001 - logged by _log_once; input must never kill us
             self.counters.bad_data += 1
+            self._log_once("parse", "vehicle %d: the MAVLink parser failed on a datagram from "
+                           "%s (counted as bad data)", self.sysid, addr)  # fmt: skip
             return
         if not msgs:
             return
@@ -384,8 +390,17 @@ class VehicleEndpoint:
             return
         try:
             handler(msg)
-        except Exception:
+        except Exception:  # noqa: BLE001 - logged by _log_once
+            # An emulator bug, not the sender's fault: never let it pass for a vehicle that
+            # ignores a command. Counted always, logged with its traceback once per type.
             c.handler_errors += 1
+            self._log_once(msg_type, "vehicle %d: handling %s failed", self.sysid, msg_type)
+
+    def _log_once(self, key: str, fmt: str, *args: object) -> None:
+        """Log the exception being handled, once per `key` (a flood must not flood the log)."""
+        if key not in self._logged:
+            self._logged.add(key)
+            log.exception(fmt, *args)
 
     # ---------------------------------------------------------------- handlers
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from nsf_gcs.mission.errors import MissionError
 from nsf_gcs.mission.flight import Flight, VehiclePlan
 from nsf_gcs.mission.model import RuntimeConfig
 from nsf_gcs.mission.outcome import ExitCode
@@ -48,7 +49,7 @@ class FlightPhase(enum.Enum):
     LAND = "land"
 
 
-class MissionAborted(Exception):
+class MissionAborted(MissionError):
     """The mission cannot go on; `code` is the exit code, the message says why."""
 
     def __init__(self, reason: str, code: ExitCode) -> None:
@@ -56,7 +57,7 @@ class MissionAborted(Exception):
         self.code = code
 
 
-class Interrupted(Exception):
+class Interrupted(MissionError):
     """The operator (or a signal) asked to land everything."""
 
 

@@ -13,7 +13,9 @@ import logging
 from nsf_gcs.mavlink.decoders import LandedState
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase
 from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.commands import CommandError
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.runtime.vehicle import VehicleStateError
 
 __all__ = ["land_and_disarm"]
 
@@ -43,9 +45,11 @@ async def land_and_disarm(ctx: FlightContext) -> None:
             try:
                 await v.land()
                 return
-            except Exception as exc:  # no ACK (link down) or refused for now: ask again
+            except (CommandError, VehicleStateError) as exc:  # no ACK (link down), refused
                 log.warning("vehicle %d: land not acknowledged (%s); retrying", sysid, exc)
-                await clock.sleep(_RETRY_S)
+            except Exception:  # a bug: say so, and keep trying to land all the same
+                log.exception("vehicle %d: land failed; retrying", sysid)
+            await clock.sleep(_RETRY_S)
         log.error("vehicle %d: land never acknowledged within %g s", sysid, rt.land_timeout_s)
 
     await ctx.each_vehicle_unstoppable(rt.land_timeout_s + 2.0, land)
@@ -71,7 +75,7 @@ async def land_and_disarm(ctx: FlightContext) -> None:
             try:
                 await v.disarm()
                 await v.wait_until(disarmed, 2.0, "disarmed")
-            except Exception as exc:  # refused (still in the air) or no ACK: try again
+            except (CommandError, VehicleStateError, TimeoutError) as exc:  # refused, no ACK
                 log.warning("vehicle %d: disarm: %s", sysid, exc)
 
     await ctx.each_vehicle_unstoppable(rt.land_timeout_s + 12.0, settle_and_disarm)
