@@ -25,13 +25,14 @@ from pathlib import Path
 from nsf_gcs.formation.constraints import InfeasibleReference
 from nsf_gcs.formation.references import ReferenceDefinitionError
 from nsf_gcs.mission.flight import Flight, load_flight
+from nsf_gcs.mission.library import mission_path
 from nsf_gcs.mission.loader import ConfigError, load_mission
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.report import flight_report, simulation_report
 
 __all__ = ["main"]
 
-DEMO_MISSION = Path(__file__).resolve().parent.parent / "configs" / "missions" / "table1_3uav.toml"
+DEMO_MISSION = "table1_3uav"  # shipped with the package (nsf_gcs.missions)
 DEMO_REALTIME_SPEEDUP = 4.0
 #: --speedup's upper bound: the emulator's real-time ladder tops out at 100x; lockstep pacing
 #: is only a limit, any value is fine.
@@ -46,18 +47,20 @@ def _parser() -> argparse.ArgumentParser:
     sim = commands.add_parser(
         "simulate", help="offline closed-loop simulation (perfect velocity tracking)"
     )
-    sim.add_argument("mission", type=Path, help="mission TOML file")
+    sim.add_argument("mission", type=mission_path,
+                     help="mission TOML file, or the name of a shipped mission")
     sim.add_argument("--out", type=Path, required=True, help="output directory")
     _simulation_options(sim)
     run = commands.add_parser("run", help="fly missions on MAVLink vehicles (or the emulator)")
-    run.add_argument("mission", type=Path, nargs="+",
+    run.add_argument("mission", type=mission_path, nargs="+",
                      help="mission TOML file(s); several files fly several formations at once")
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: runs/<mission name>)")
     _flight_options(run)
     console = commands.add_parser(
         "console", help="fly missions like `run`, in the operator console (a terminal UI)")
-    console.add_argument("mission", type=Path, nargs="+", help="mission TOML file(s)")
+    console.add_argument("mission", type=mission_path, nargs="+",
+                         help="mission TOML file(s) or shipped mission name(s)")
     console.add_argument("--out", type=Path, default=None,
                          help="output directory (default: runs/<mission name>)")
     _flight_options(console)
@@ -110,13 +113,13 @@ def _simulation_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
-def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
+def _simulate(mission_file: Path, args: argparse.Namespace) -> int:
     # Imported here so that `nsf-gcs --help` does not pay for matplotlib.
     from nsf_gcs.mission.offline import run_offline
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
-    mission = load_mission(mission_path)
+    mission = load_mission(mission_file)
     parts = mission.split()  # several [[formations]]: each simulated alone, in out/<name>
     passed = True
     for part in parts:
@@ -263,9 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _console(args.mission, args.out, args)
         if args.command == "demo" and not args.offline:
             args.sitl = True
-            return _fly([DEMO_MISSION], args.out, args)
-        mission_path = args.mission if args.command == "simulate" else DEMO_MISSION
-        return _simulate(mission_path, args)
+            return _fly([mission_path(DEMO_MISSION)], args.out, args)
+        mission_file = args.mission if args.command == "simulate" else mission_path(DEMO_MISSION)
+        return _simulate(mission_file, args)
     except (ConfigError, ReferenceDefinitionError, InfeasibleReference) as exc:
         kind = "infeasible reference" if isinstance(exc, InfeasibleReference) else "error"
         print(f"nsf-gcs: {kind}: {exc}", file=sys.stderr)

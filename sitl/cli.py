@@ -6,7 +6,8 @@ Examples::
     nsf-sitl --vehicles quad,quad,rover:fast_rover --speedup 5 --seed 7
     nsf-sitl set_2quad_1rover --loss 0.05 --latency-ms 20 --kill 2@30
 
-A bare set name is looked up in configs/vehicles/ (with or without `set_` and `.toml`).
+A bare set name is looked up among the shipped sets (the repository's configs/vehicles/, installed
+as package data), with or without `set_` and `.toml`.
 Command-line fault options apply to every vehicle and override the file's faults. Exit codes:
 0 clean stop, 2 bad configuration or arguments (message on stderr), 1 could not bind a port.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import importlib.resources
 import signal
 import sys
 from collections.abc import Sequence
@@ -31,7 +33,8 @@ from sitl.config import (
 from sitl.profiles import ProfileError
 from sitl.runner import Simulation
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "vehicles"
+#: The shipped vehicle sets and profiles (package data; the repository's configs/vehicles).
+CONFIG_DIR = Path(str(importlib.resources.files("sitl.vehicle_configs")))
 
 
 class _ArgumentParser(argparse.ArgumentParser):

@@ -42,7 +42,6 @@ HOST = "127.0.0.1"
 #: PX4 SITL's ports: vehicle j binds 14580 + j and sends to 14540 + j (in memory in lockstep).
 PX4_BIND_PORT = 14580
 PX4_REMOTE_PORT = 14540
-PROFILES_DIR = Path(__file__).resolve().parent.parent.parent / "configs" / "vehicles"
 _READY_LINE = re.compile(r"^vehicle (\d+) sysid (\d+) ")
 _PR_SET_PDEATHSIG = 1
 
@@ -136,12 +135,12 @@ def free_port_block(n: int, tries: int = 50) -> int:
 
 
 def _check_vehicles(vehicles: Sequence[VehicleConfig]) -> None:
+    from sitl.profiles import PROFILE_KINDS  # the emulator's own list of what it emulates
+
     for j, v in enumerate(vehicles):
-        if not (PROFILES_DIR / f"{v.profile}.toml").is_file():
-            known = sorted(p.stem for p in PROFILES_DIR.glob("*.toml")
-                           if not p.stem.startswith("set_"))  # fmt: skip
+        if v.profile not in PROFILE_KINDS:
             raise ConfigError(f"vehicles[{j}].profile: unknown vehicle profile {v.profile!r} "
-                              f"(the emulator knows {', '.join(known)})")  # fmt: skip
+                              f"(the emulator knows {', '.join(PROFILE_KINDS)})")  # fmt: skip
         if v.sysid is not None and v.sysid != j + 1:
             raise ConfigError(f"vehicles[{j}].sysid = {v.sysid}: the built-in emulator numbers "
                               f"vehicles 1..n in file order, so it must be {j + 1} (or absent)")
