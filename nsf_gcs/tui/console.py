@@ -157,7 +157,7 @@ class FormationConsole(App[int]):
         if self.outcome is not None:
             phase = "done"
         else:
-            phase = status.phase.value if status is not None else "start"
+            phase = status.phase if status is not None else "start"
         clock_s = status.clock_s if status is not None else 0.0
         line = status_line(phase, time.monotonic() - self._start, clock_s, self._errors)
         keys = "q: close" if self.outcome is not None else \
@@ -168,9 +168,7 @@ class FormationConsole(App[int]):
         table = self.query_one(DataTable)
         table.clear()
         for vehicle in status.vehicles:
-            plan = vehicle.plan
-            table.add_row(*vehicle_row(plan.sysid, plan.config.name, plan.config.kind,
-                                       vehicle.telemetry, status.clock_s))  # fmt: skip
+            table.add_row(*vehicle_row(vehicle))
 
     # --- operator actions -----------------------------------------------------------------
     def action_hold(self) -> None:

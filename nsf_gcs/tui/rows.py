@@ -1,7 +1,7 @@
 """What the console shows, as plain strings: one row per vehicle and the status line.
 
-Pure functions of the runner's telemetry (no Textual here), so that they are tested alone and
-the console's widgets only lay them out.
+Pure functions of the flight's status (no Textual here), so that they are tested alone and the
+console's widgets only lay them out.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.mission.status import VehicleState
 
 __all__ = ["VEHICLE_COLUMNS", "status_line", "vehicle_row"]
 
@@ -24,30 +24,24 @@ def _age(seconds: float) -> str:
     return f"{seconds * 1e3:.0f} ms" if seconds < 10.0 else f"{seconds:.0f} s"
 
 
-def vehicle_row(sysid: int, name: str, kind: str, telemetry: VehicleTelemetry,
-                now: float) -> tuple[str, ...]:  # fmt: skip
-    """The row of one vehicle at clock time `now` [s]; '-' for what it has not reported."""
-    t = telemetry
-    pos = t.position
-    if pos is None:
+def vehicle_row(v: VehicleState) -> tuple[str, ...]:
+    """The row of one vehicle; '-' for what it has not reported."""
+    if v.position is None or v.velocity is None:
         east = north = up = speed = _NONE
     else:
-        e, n, u = pos.position_enu
-        vx, vy, _ = pos.velocity_enu
+        e, n, u = v.position
+        vx, vy, _ = v.velocity
         east, north, up = f"{e:7.2f}", f"{n:7.2f}", f"{u:6.2f}"
         speed = f"{math.hypot(vx, vy):5.2f}"
-    battery = t.battery
-    charge = _NONE if battery is None or math.isnan(battery.remaining_frac) else \
-        f"{battery.remaining_frac:.0%}"  # fmt: skip
-    heard = t.heartbeat is not None
+    charge = _NONE if v.battery is None else f"{v.battery:.0%}"
     return (
-        str(sysid), name, kind,
-        t.mode_name if heard else _NONE,
-        ("yes" if t.armed else "no") if heard else _NONE,
-        t.landed_state.name.lower().replace("_", " "),
+        str(v.sysid), v.name, v.kind,
+        v.mode if v.heard else _NONE,
+        ("yes" if v.armed else "no") if v.heard else _NONE,
+        v.landed,
         east, north, up, speed, charge,
-        _age(t.age_s("position", now)),
-        str(t.link.received),
+        _age(v.position_age_s),
+        str(v.frames),
     )
 
 

@@ -93,14 +93,14 @@ async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> N
         await pilot.press("h")
         await until(pilot, lambda: any("until the operator resumes" in n for n in app.notes),
                     10.0, "the hold")  # fmt: skip
-        assert set(runner.status().formation_phases.values()) == {"hold"}
+        assert {f.phase for f in runner.status().formations} == {"hold"}
         await pilot.pause(4.0)  # the vehicles have stopped where they were
         speed = VEHICLE_COLUMNS.index("speed m/s")
         assert all(float(r[speed]) < 0.2 for r in table_rows(app)), table_rows(app)
         await pilot.press("r")
         await until(pilot, lambda: any(n.startswith("resumed after holding") for n in app.notes),
                     20.0, "the resume")  # fmt: skip
-        assert set(runner.status().formation_phases.values()) == {"track"}
+        assert {f.phase for f in runner.status().formations} == {"track"}
         await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
         assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
         await pilot.press("q")

@@ -87,6 +87,12 @@ class FlightContext:
     hold_clock_s: float = 0.0
     holding: bool = False  # a hold (of any cause) is on
     operator_holding: bool = False  # the operator's hold is on (until resumed)
+    # For the operator's display: the hold on now (why, since when, its limit), and why the
+    # flight is ending when it ends early.
+    hold_cause: str = ""
+    hold_since: float = 0.0
+    hold_limit_s: float | None = None
+    ending: str | None = None
     last_errors: dict[str, float] = field(default_factory=dict)
 
     @property

@@ -20,10 +20,9 @@ import gc
 import logging
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
-from nsf_gcs.mission.flight import Flight, VehiclePlan
+from nsf_gcs.mission.flight import Flight
 from nsf_gcs.mission.flight_results import FlightRecorder, FormationInfo
 from nsf_gcs.mission.outcome import ExitCode, FlightOutcome
 from nsf_gcs.mission.runner import departure, formation_flight
@@ -39,37 +38,19 @@ from nsf_gcs.mission.runner.landing import land_and_disarm
 from nsf_gcs.mission.runner.loop_setup import build_loop, build_slots, recording_sampler
 from nsf_gcs.mission.runner.operator import OperatorChannel
 from nsf_gcs.mission.runner.reporting import flight_summary, write_flight_plots
+from nsf_gcs.mission.runner.status_view import flight_status
 from nsf_gcs.mission.setup import robot_names
+from nsf_gcs.mission.status import FlightStatus
 from nsf_gcs.mission.summary import WallTime
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
 from nsf_gcs.runtime.control_loop import FormationSlot
-from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
-__all__ = ["FlightRunner", "FlightStatus", "VehicleStatus"]
+__all__ = ["FlightRunner"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
 _PROGRESS_PERIOD_S = 0.5
 _DRIVEN = (FlightPhase.FORMUP, FlightPhase.TRACK)
-
-
-@dataclass(frozen=True)
-class VehicleStatus:
-    plan: VehiclePlan
-    telemetry: VehicleTelemetry
-
-
-@dataclass(frozen=True)
-class FlightStatus:
-    """What an operator's display shows of a running flight (read at any time)."""
-
-    phase: FlightPhase
-    clock_s: float
-    errors: Mapping[str, float]  # the latest tracking errors (empty before tracking)
-    vehicles: tuple[VehicleStatus, ...]
-    formation_phases: Mapping[str, str]  # what the loop does with each formation
-    holding: bool
-    operator_holding: bool
 
 
 class FlightRunner:
@@ -86,6 +67,7 @@ class FlightRunner:
                                  source_check or (lambda: None))  # fmt: skip
         self.progress = progress
         self.plots = plots
+        self.outcome: FlightOutcome | None = None  # once the flight is over
         self.operator.attach(self)
 
     @property
@@ -93,14 +75,8 @@ class FlightRunner:
         return self.ctx.phase
 
     def status(self) -> FlightStatus:
-        ctx = self.ctx
-        loop = ctx.loop
-        return FlightStatus(
-            ctx.phase, ctx.clock.now(), dict(ctx.last_errors),
-            tuple(VehicleStatus(p, ctx.vehicles[p.sysid].telemetry) for p in ctx.flight.vehicles
-                  if p.sysid in ctx.vehicles),
-            {s.name: s.phase.value for s in loop.formations} if loop is not None else {},
-            ctx.holding, ctx.operator_holding)
+        """What an operator's display shows now (see `nsf_gcs.mission.status`)."""
+        return flight_status(self.ctx, self.outcome)
 
     # --- operator requests (through the OperatorChannel) -------------------------------------
     def operator_hold(self) -> str | None:
@@ -148,6 +124,7 @@ class FlightRunner:
             recorder.close()
         wall = WallTime(time.monotonic() - wall_start, ctx.clock.now() - clock_start)
         outcome.summary = flight_summary(ctx, outcome, recorder, wall)
+        self.outcome = outcome
         if self.plots:
             await write_flight_plots(ctx, recorder)
         return outcome
@@ -192,10 +169,12 @@ class FlightRunner:
             return FlightOutcome(ExitCode.OK, "mission completed")
         except Interrupted:
             reason = self.operator.land_reason
-            ctx.note(f"interrupted ({reason}): landing")
+            ctx.ending = f"interrupted ({reason}): landing"
+            ctx.note(ctx.ending)
             return FlightOutcome(ExitCode.INTERRUPTED, f"interrupted: {reason}")
         except MissionAborted as exc:
-            ctx.note(f"abort: {exc}")
+            ctx.ending = f"abort: {exc}"
+            ctx.note(ctx.ending)
             return FlightOutcome(exc.code, str(exc))
 
     async def _report_progress(self) -> None:

@@ -62,6 +62,11 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
         assert isinstance(cause, LoopEvent)
         raise MissionAborted(f"{cause.message}; link-loss policy: land", ExitCode.VEHICLE_FAILURE)
     ctx.holding = True
+    ctx.hold_since = start
+    if isinstance(cause, OperatorHold):
+        ctx.hold_cause, ctx.hold_limit_s = "operator", rt.operator_hold_max_s
+    else:
+        ctx.hold_cause, ctx.hold_limit_s = cause.message, rt.link_loss_abort_s
     try:
         if isinstance(cause, OperatorHold):
             await _operator_pause(ctx)  # then as after any hold: links, OFFBOARD, resume
