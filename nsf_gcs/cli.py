@@ -57,10 +57,16 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: runs/<mission name>)")
     _flight_options(run)
+    run.add_argument("--control", type=Path, default=None, metavar="SOCKET",
+                     help="serve the flight's status and take operator requests on this Unix "
+                          "socket (what `nsf-gcs console --attach SOCKET` connects to)")
     console = commands.add_parser(
         "console", help="fly missions like `run`, in the operator console (a terminal UI)")
-    console.add_argument("mission", type=mission_path, nargs="+",
+    console.add_argument("mission", type=mission_path, nargs="*",
                          help="mission TOML file(s) or shipped mission name(s)")
+    console.add_argument("--attach", type=Path, default=None, metavar="SOCKET",
+                         help="watch a flight already flying (`nsf-gcs run --control SOCKET`) "
+                              "instead of starting one; q detaches and leaves it alone")
     console.add_argument("--out", type=Path, default=None,
                          help="output directory (default: runs/<mission name>)")
     _flight_options(console)
@@ -208,7 +214,8 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
     flying = fly(
         flight, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
         seed=args.seed or 0, say=display.say, progress=display.progress,
-        plots=not args.no_plots, handle_signals=True, backend=args.backend)
+        plots=not args.no_plots, handle_signals=True, backend=args.backend,
+        control_socket=getattr(args, "control", None))
     if timing.lockstep:
         import lockstep
 
@@ -229,32 +236,45 @@ def _default_out(flight: Flight) -> Path:
 
 def _console(mission_paths: Sequence[Path], out_dir: Path | None,
              args: argparse.Namespace) -> int:  # fmt: skip
+    """The console around a `run` child with the same options, or attached to a flight."""
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
-    flight = load_flight(mission_paths)
+    # Imported here: nothing headless loads Textual.
+    from nsf_gcs.tui.console import FormationConsole
+    from nsf_gcs.tui.flight_source import FlightSource
+
+    if args.attach is not None:
+        if mission_paths:
+            raise ConfigError("nsf-gcs console: give missions or --attach SOCKET, not both")
+        return FormationConsole(FlightSource.attached(args.attach)).run() or 0
+    if not mission_paths:
+        raise ConfigError("nsf-gcs console: give the mission file(s) to fly, or --attach")
+    flight = load_flight(mission_paths)  # refused here, before any child starts
     # An operator watches: lockstep is paced at real time unless --speedup says otherwise.
     timing = _timing(args, flight, lockstep_pace=1.0)
     out = out_dir or _default_out(flight)
-    # Imported here: nothing headless loads Textual.
-    from nsf_gcs.tui.console import FormationConsole
+    source = FlightSource.child(_run_arguments(mission_paths, args, timing), out)
+    code = FormationConsole(source).run()
+    summary = out / "summary.json"
+    print(f"nsf-gcs console: exit {code}; results in {out}"
+          + ("" if summary.is_file() else " (no summary: the flight did not start)"))
+    return int(ExitCode.INTERRUPTED if code is None else code)
 
-    app = FormationConsole(flight, out, sitl=args.sitl, lockstep=timing.lockstep,
-                           speedup=timing.speedup or 1.0, seed=args.seed or 0,
-                           backend=args.backend, plots=not args.no_plots)  # fmt: skip
-    if timing.lockstep:
-        import lockstep
 
-        code = app.run(loop=lockstep.VirtualTimeLoop(max_speedup=timing.speedup))
-    else:
-        code = app.run()
-    outcome = app.outcome
-    if outcome is None or outcome.summary is None:  # closed before anything was flown
-        print("nsf-gcs console: closed before the flight started", file=sys.stderr)
-        return ExitCode.INTERRUPTED if code is None else code
-    if outcome.code is ExitCode.BAD_CONFIG:
-        print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
-    print(flight_report(outcome.summary, out))
-    return int(outcome.code)
+def _run_arguments(mission_paths: Sequence[Path], args: argparse.Namespace,
+                   timing: _Timing) -> list[str]:  # fmt: skip
+    """The `nsf-gcs run` options that fly what the console was asked to."""
+    out = [str(p) for p in mission_paths]
+    if args.sitl:
+        out += ["--sitl", "--lockstep" if timing.lockstep else "--realtime"]
+    if timing.speedup is not None:
+        out += ["--speedup", f"{timing.speedup:g}"]
+    out += ["--seed", str(args.seed or 0)]
+    if args.no_plots:
+        out.append("--no-plots")
+    if args.backend is not None:
+        out += ["--backend", args.backend]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

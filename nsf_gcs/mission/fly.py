@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from nsf_gcs.mavlink.tlog import TlogWriter
+from nsf_gcs.mission.control_server import ControlServer, serve_control
 from nsf_gcs.mission.emulator import EmulatorError, run_emulator, run_emulator_in_loop
 from nsf_gcs.mission.flight import Flight
 from nsf_gcs.mission.loader import ConfigError
@@ -52,6 +53,7 @@ async def fly(
     backend: Backend | None = None,
     operator: OperatorChannel | None = None,
     on_runner: Callable[[FlightRunner], None] | None = None,
+    control_socket: Path | None = None,
 ) -> FlightOutcome:
     """Fly `flight` and write the results in `out_dir`.
 
@@ -61,8 +63,9 @@ async def fly(
     `sitl` the vehicles are reached at their configured URLs (and a `speedup` other than 1
     means an external emulator at that speed-up). `backend` overrides ``[runtime] backend``.
     `operator` is the channel the console acts through (`handle_signals` puts SIGINT, SIGTERM
-    and SIGHUP on it too); `on_runner` is called with the runner once the links are open.
-    Settings that do not fit together give exit 2 before anything starts.
+    and SIGHUP on it too); `on_runner` is called with the runner once the links are open;
+    `control_socket` serves the flight's status and takes operator requests there
+    (`control_server`). Settings that do not fit together give exit 2 before anything starts.
     """
     operator = operator or OperatorChannel()
     chosen = backend or flight.runtime.backend
@@ -72,19 +75,40 @@ async def fly(
         return _written(out_dir, FlightOutcome(ExitCode.BAD_CONFIG, str(exc)), make_dir=False)
     _make_dir(out_dir)
     with _landing_signals(operator, handle_signals):
-        try:
-            async with _maybe_emulator(flight, out_dir, sitl, lockstep, speedup, seed,
-                                       faults) as (urls, source_check):  # fmt: skip
-                clock = _clock(lockstep, follow=sitl or speedup != 1.0, speedup=speedup)
-                outcome = await _fly_on_links(
-                    flight.linked(urls), out_dir, clock, chosen, own_emulator=sitl,
-                    operator=operator, say=say, source_check=source_check,
-                    progress=progress, plots=plots, on_runner=on_runner)
-        except ConfigError as exc:
-            outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
-        except EmulatorError as exc:
-            outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, f"emulator: {exc}")
-    return _written(out_dir, outcome)
+        async with _maybe_control(control_socket, operator) as control:
+
+            def runner_ready(runner: FlightRunner) -> None:
+                if control is not None:
+                    control.attach(runner)
+                if on_runner is not None:
+                    on_runner(runner)
+
+            try:
+                async with _maybe_emulator(flight, out_dir, sitl, lockstep, speedup, seed,
+                                           faults) as (urls, source_check):  # fmt: skip
+                    clock = _clock(lockstep, follow=sitl or speedup != 1.0, speedup=speedup)
+                    outcome = await _fly_on_links(
+                        flight.linked(urls), out_dir, clock, chosen, own_emulator=sitl,
+                        operator=operator, say=say, source_check=source_check,
+                        progress=progress, plots=plots, on_runner=runner_ready)
+            except ConfigError as exc:
+                outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
+            except EmulatorError as exc:
+                outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, f"emulator: {exc}")
+            outcome = _written(out_dir, outcome)
+            if control is not None:
+                control.finish(int(outcome.code), outcome.reason)
+    return outcome
+
+
+@contextlib.asynccontextmanager
+async def _maybe_control(path: Path | None,
+                         operator: OperatorChannel) -> AsyncIterator[ControlServer | None]:
+    if path is None:
+        yield None
+        return
+    async with serve_control(path, operator) as server:
+        yield server
 
 
 def _check_options(flight: Flight, backend: str, *, sitl: bool, lockstep: bool) -> None:

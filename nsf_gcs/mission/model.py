@@ -274,6 +274,9 @@ class RuntimeConfig(_Strict):
     # An operator's hold (the console's `h`) lasts until resumed, but at most this long: then
     # everything lands (a forgotten hold must not run the batteries down in the air).
     operator_hold_max_s: Annotated[float, Field(gt=0.0, le=3600.0)] = 300.0
+    # When the operator lands or returns one vehicle (the console's row actions), the rest of
+    # its formation holds where it is (until everything lands at the end) or lands too.
+    vehicle_out: Literal["hold", "land"] = "hold"
     connect_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 20.0
     command_timeout_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
     command_retries: Annotated[int, Field(ge=0, le=10)] = 3

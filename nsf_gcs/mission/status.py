@@ -73,6 +73,10 @@ class FlightStatus:
     banner: Banner | None = None
     outcome: Outcome | None = None
     actions: tuple[str, ...] = field(default=())  # operator actions that apply now
+    # The limits the display colours against: [safety] min_altitude_m, [runtime]
+    # telemetry_timeout_s (a position older than this is not flown on).
+    min_altitude_m: float = 0.5
+    telemetry_timeout_s: float = 0.25
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -99,4 +103,6 @@ class FlightStatus:
         outcome = None if data.get("outcome") is None else Outcome(**data["outcome"])
         return cls(data["phase"], float(data["clock_s"]), float(data["duration_s"]),
                    float(data["t_mission"]), dict(data["errors"]), formations, vehicles,
-                   banner, outcome, tuple(data.get("actions", ())))  # fmt: skip
+                   banner, outcome, tuple(data.get("actions", ())),
+                   float(data.get("min_altitude_m", 0.5)),
+                   float(data.get("telemetry_timeout_s", 0.25)))  # fmt: skip

@@ -247,6 +247,8 @@ class FormationSlot:
         self.hold_points: FloatArray = np.zeros((3, 3))
         self.hold_reason = ""
         self.hold_stale = [False, False, False]  # no fresh position since the hold began
+        # Vehicles the operator took out (landing or returning on their own): sent nothing.
+        self.excluded: set[int] = set()
         self.resume_phase: SlotPhase | None = None
         self._formup_ok_since: float | None = None
         # Acceleration feed-forward: derivative of the commanded velocities, low-passed.
@@ -373,9 +375,10 @@ class ControlLoop:
                 self.hold(slot, reason)
 
     def resume(self, slot: FormationSlot) -> None:
-        """Back to the phase the hold interrupted; the reference continues where it paused."""
+        """Back to the phase the hold interrupted; the reference continues where it paused. A
+        formation missing a vehicle the operator took out stays held."""
         phase = slot.resume_phase
-        if phase is None or slot.phase is not SlotPhase.HOLD:
+        if phase is None or slot.phase is not SlotPhase.HOLD or slot.excluded:
             return
         slot.resume_phase = None
         slot.prev_velocity = None
@@ -699,8 +702,8 @@ class ControlLoop:
 
     def _send_hold(self, slot: FormationSlot, fresh: Sequence[bool]) -> None:
         for i, vehicle in enumerate(slot.vehicles):
-            if not fresh[i]:
-                continue  # no fresh data: send nothing, the vehicle's failsafe holds it
+            if not fresh[i] or vehicle.sysid in slot.excluded:
+                continue  # no fresh data (its failsafe holds it), or taken out: send nothing
             p = slot.hold_points[i]
             if self.setpoint is SetpointKind.MANUAL and not slot.ground[i]:
                 pos = vehicle.telemetry.position

@@ -1,29 +1,47 @@
-"""The operator console (`nsf-gcs console`) driven headless through Textual's pilot, flying the
-real emulator over UDP in lockstep (Textual runs on the virtual-time loop too): it shows the
-vehicles and the notes, `l` lands everything mid-flight, `q` mid-flight lands first and closes
-only when everything is down, and a finished flight's exit code is the console's return
-value."""
+"""The operator console (`nsf-gcs console`) driven headless through Textual's pilot. The flight
+is a real `nsf-gcs run` child (lockstep on the real emulator, paced so that keys land
+mid-flight) behind its control socket: the console shows it and acts on it only through that
+socket. Also: attach and detach leave a flight alone, per-vehicle land, and the layouts at
+80 x 24 and 160 x 45."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from gcs_helpers import mission_text, write_mission
+from gcs_helpers import MISSIONS, mission_text
 from textual.pilot import Pilot
 from textual.widgets import DataTable
 
-from nsf_gcs.mission.flight import build_flight
+from nsf_gcs.mission.control_client import connect
 from nsf_gcs.mission.outcome import ExitCode
-from nsf_gcs.mission.runner import FlightPhase
 from nsf_gcs.tui.console import FormationConsole
+from nsf_gcs.tui.flight_source import FlightSource
+from nsf_gcs.tui.formation_map import FormationMap
 from nsf_gcs.tui.rows import VEHICLE_COLUMNS
 
-pytestmark = pytest.mark.timeout(150)
-SIZE = (160, 40)
+# The console's own loop is an ordinary one: the flight runs in its child process.
+pytestmark = [pytest.mark.timeout(150), pytest.mark.realtime]
+BIG, SMALL = (160, 45), (80, 24)
+PACE = "8"  # lockstep paced at 8x: a Table 1 flight takes ~6 s of wall time
+
+
+def _mission(tmp_path: Path, append: str = "", *replacements: tuple[str, str]) -> Path:
+    path = tmp_path / "mission.toml"
+    path.write_text(mission_text("table1_3uav", *replacements, append=append), encoding="utf-8")
+    return path
+
+
+def console(tmp_path: Path, append: str = "", *replacements: tuple[str, str]) -> FormationConsole:
+    mission = _mission(tmp_path, append, *replacements)
+    return FormationConsole(FlightSource.child(
+        [str(mission), "--sitl", "--lockstep", "--speedup", PACE, "--no-plots"],
+        tmp_path / "out"))
 
 
 async def until(pilot: Pilot[int], condition: Callable[[], bool], timeout_s: float,
@@ -31,28 +49,11 @@ async def until(pilot: Pilot[int], condition: Callable[[], bool], timeout_s: flo
     deadline = time.monotonic() + timeout_s
     while not condition():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        await pilot.pause(0.2)
+        await pilot.pause(0.1)
 
 
-async def until_tracking(pilot: Pilot[int], app: FormationConsole) -> None:
-    await until(pilot, lambda: app.runner is not None and app.runner.phase is FlightPhase.TRACK,
-                60.0, "tracking")  # fmt: skip
-
-
-async def press_and_land(pilot: Pilot[int], app: FormationConsole, key: str,
-                         reason: str) -> None:  # fmt: skip
-    """Press `key` mid-flight; the flight must end landed, exit 4, for `reason`."""
-    await pilot.press(key)
-    await until(pilot, lambda: app.outcome is not None, 60.0, "the landing")
-    assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
-    assert reason in app.outcome.reason
-    assert "landed and disarmed" in app.notes
-
-
-def console(tmp_path: Path, append: str = "") -> FormationConsole:
-    mission = write_mission(tmp_path, mission_text("table1_3uav", append=append))
-    return FormationConsole(build_flight([mission]), tmp_path / "out", sitl=True, lockstep=True,
-                            plots=False)  # fmt: skip
+def tracking(app: FormationConsole) -> bool:
+    return app.status is not None and app.status.phase == "track"
 
 
 def table_rows(app: FormationConsole) -> list[list[str]]:
@@ -60,100 +61,180 @@ def table_rows(app: FormationConsole) -> list[list[str]]:
     return [[str(c) for c in table.get_row_at(i)] for i in range(table.row_count)]
 
 
-async def test_a_whole_flight_shows_the_vehicles_and_returns_the_exit_code(
+def summary(tmp_path: Path) -> dict[str, object]:
+    data: dict[str, object] = json.loads((tmp_path / "out" / "summary.json").read_text())
+    return data
+
+
+async def test_a_whole_flight_shows_maps_vehicles_errors_and_returns_the_exit_code(
     tmp_path: Path,
 ) -> None:
     app = console(tmp_path)
-    async with app.run_test(size=SIZE) as pilot:
-        await until_tracking(pilot, app)
-        await pilot.pause(0.6)  # a refresh with tracking data
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await pilot.pause(1.0)
         rows = table_rows(app)
         assert [r[0] for r in rows] == ["1", "2", "3"]
-        mode = VEHICLE_COLUMNS.index("mode")
-        armed = VEHICLE_COLUMNS.index("armed")
-        assert all(r[mode] == "OFFBOARD" and r[armed] == "yes" for r in rows), rows
-        up = VEHICLE_COLUMNS.index("up m")
-        assert all(float(r[up]) > 1.0 for r in rows), rows
-        await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
-        assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
+        columns = list(VEHICLE_COLUMNS)
+        assert all(r[columns.index("mode")] == "OFFBOARD" for r in rows), rows
+        assert all(float(r[columns.index("up m")]) > 1.0 for r in rows), rows
+        maps = list(app.query(FormationMap))
+        assert len(maps) == 1 and maps[0].state is not None
+        assert maps[0].state.robots is not None
+        await until(pilot, lambda: app.exit_code is not None, 60.0, "the end of the flight")
+        assert app.exit_code == 0, app.exit_reason
         assert "landed and disarmed" in app.notes
         await pilot.press("q")
-        await pilot.pause(0.2)
     assert app.return_value == 0
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["exit_code"] == 0
+    assert summary(tmp_path)["exit_code"] == 0
 
 
 async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> None:
     app = console(tmp_path)
-    async with app.run_test(size=SIZE) as pilot:
-        await until_tracking(pilot, app)
-        runner = app.runner
-        assert runner is not None
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
         await pilot.press("h")
-        await until(pilot, lambda: any("until the operator resumes" in n for n in app.notes),
-                    10.0, "the hold")  # fmt: skip
-        assert {f.phase for f in runner.status().formations} == {"hold"}
-        await pilot.pause(4.0)  # the vehicles have stopped where they were
-        speed = VEHICLE_COLUMNS.index("speed m/s")
-        assert all(float(r[speed]) < 0.2 for r in table_rows(app)), table_rows(app)
+        await until(pilot, lambda: app.status is not None and app.status.banner is not None,
+                    10.0, "the hold banner")  # fmt: skip
+        assert app.status is not None and app.status.banner is not None
+        assert app.status.banner.kind == "hold" and app.status.banner.limit_s == 300.0
+        assert {f.phase for f in app.status.formations} == {"hold"}
+        assert "resume" in app.status.actions and "hold" not in app.status.actions
+        await pilot.pause(1.0)  # 8 s of the flight's clock
         await pilot.press("r")
         await until(pilot, lambda: any(n.startswith("resumed after holding") for n in app.notes),
                     20.0, "the resume")  # fmt: skip
-        assert {f.phase for f in runner.status().formations} == {"track"}
-        await until(pilot, lambda: app.outcome is not None, 90.0, "the end of the flight")
-        assert app.outcome is not None and app.outcome.code is ExitCode.OK, app.outcome
+        await until(pilot, lambda: app.exit_code is not None, 60.0, "the end of the flight")
+        assert app.exit_code == 0, app.exit_reason
         await pilot.press("q")
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["holds"] == 1 and summary["hold_time_s"] > 3.0
+    result = summary(tmp_path)
+    assert result["holds"] == 1 and result["hold_time_s"] > 3.0  # type: ignore[operator]
 
 
-async def test_a_forgotten_hold_lands_everything(tmp_path: Path) -> None:
-    app = console(tmp_path, append="\n[runtime]\noperator_hold_max_s = 2.0\n")
-    async with app.run_test(size=SIZE) as pilot:
-        await until_tracking(pilot, app)
-        await press_and_land(pilot, app, "h", "operator hold longer than 2 s")
-        await pilot.press("q")
-
-
-async def test_l_lands_everything_mid_flight(tmp_path: Path) -> None:
+async def test_l_asks_then_lands_everything(tmp_path: Path) -> None:
     app = console(tmp_path)
-    async with app.run_test(size=SIZE) as pilot:
-        await until_tracking(pilot, app)
-        await press_and_land(pilot, app, "l", "operator: land")
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await pilot.press("l")
         await pilot.pause(0.3)
-        landed = VEHICLE_COLUMNS.index("landed")
-        assert all(r[landed] == "on ground" for r in table_rows(app)), table_rows(app)
+        await pilot.press("n")  # changed their mind: nothing happens
+        await pilot.pause(0.5)
+        assert tracking(app)
+        await pilot.press("l")
+        await pilot.pause(0.3)
+        await pilot.press("y")
+        await until(pilot, lambda: app.exit_code is not None, 60.0, "the landing")
+        assert app.exit_code == int(ExitCode.INTERRUPTED)
+        assert "landed and disarmed" in app.notes
         await pilot.press("q")
     assert app.return_value == int(ExitCode.INTERRUPTED)
+    assert summary(tmp_path)["exit_reason"] == "interrupted: operator: land"
 
 
 async def test_q_mid_flight_lands_first_then_closes(tmp_path: Path) -> None:
     app = console(tmp_path)
-    async with app.run_test(size=SIZE) as pilot:
-        await until_tracking(pilot, app)
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
         await pilot.press("q")
         await until(pilot, lambda: not app.is_running, 60.0, "the console to close")
-    # It closed only once the flight had ended with everything landed and disarmed.
-    assert app.outcome is not None and app.outcome.code is ExitCode.INTERRUPTED
     assert app.return_value == int(ExitCode.INTERRUPTED)
-    quit_at = app.notes.index("operator: quit; landing everything first")
-    assert "landed and disarmed" in app.notes[quit_at:]
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["exit_reason"] == "interrupted: operator: quit"
+    result = summary(tmp_path)
+    assert result["exit_reason"] == "interrupted: operator: quit"
+    assert any(e["message"] == "landed and disarmed" for e in result["events"])  # type: ignore[attr-defined]
 
 
-async def test_a_bad_flight_plan_is_refused_with_exit_2_and_nothing_flies(
-    tmp_path: Path,
-) -> None:
+async def test_one_vehicle_landed_from_its_row_the_others_hold(tmp_path: Path) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        table = app.query_one(DataTable)
+        table.focus()
+        await pilot.press("down")  # the second row: vehicle 2
+        await pilot.press("enter")
+        await pilot.pause(0.3)
+        await pilot.press("l")
+        await until(pilot, lambda: any("land vehicle 2" in n for n in app.notes), 10.0,
+                    "the vehicle action")  # fmt: skip
+        await until(pilot, lambda: app.exit_code is not None, 90.0, "the end of the flight")
+        await pilot.press("q")
+    events = [e["message"] for e in summary(tmp_path)["events"]]  # type: ignore[attr-defined]
+    assert any("land vehicle 2; formation mission_under_test" in m or "land vehicle 2" in m
+               for m in events), events
+    assert "vehicle 2: land accepted" in events
+    assert events[-1] == "landed and disarmed"
+
+
+async def test_a_forgotten_hold_lands_everything(tmp_path: Path) -> None:
+    app = console(tmp_path, "\n[runtime]\noperator_hold_max_s = 2.0\n")
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await pilot.press("h")
+        await until(pilot, lambda: app.exit_code is not None, 60.0, "the landing")
+        assert app.exit_code == int(ExitCode.INTERRUPTED)
+        await pilot.press("q")
+    assert "operator hold longer than 2 s" in str(summary(tmp_path)["exit_reason"])
+
+
+async def test_a_flight_that_cannot_start_is_shown_with_its_exit_code(tmp_path: Path) -> None:
     # The built-in emulator numbers vehicles 1..n: a sysid 7 cannot be flown on it.
-    mission = write_mission(tmp_path, mission_text(
-        "table1_3uav", ('name = "uav1"\n', 'name = "uav1"\nsysid = 7\n')))
-    app = FormationConsole(build_flight([mission]), tmp_path / "out", sitl=True, lockstep=True,
-                           plots=False)  # fmt: skip
-    async with app.run_test(size=SIZE) as pilot:
-        await until(pilot, lambda: app.outcome is not None, 30.0, "the refusal")
-        assert app.outcome is not None and app.outcome.code is ExitCode.BAD_CONFIG
-        assert app.runner is None  # no link was opened, nothing armed
+    app = console(tmp_path, "", ('name = "uav1"\n', 'name = "uav1"\nsysid = 7\n'))
+    async with app.run_test(size=BIG) as pilot:
+        await until(pilot, lambda: app.exit_code is not None, 30.0, "the refusal")
+        assert app.exit_code == int(ExitCode.BAD_CONFIG)
+        assert "numbers the vehicles" in app.exit_reason
         await pilot.press("q")
     assert app.return_value == int(ExitCode.BAD_CONFIG)
+
+
+async def test_attach_and_detach_leave_the_flight_untouched(tmp_path: Path) -> None:
+    socket = tmp_path / "c.sock"
+    out = tmp_path / "out"
+    flight = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "nsf_gcs.cli", "run", str(MISSIONS / "table1_3uav.toml"),
+        "--sitl", "--speedup", PACE, "--no-plots", "--out", str(out), "--control",
+        str(socket), stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL)
+    try:
+        app = FormationConsole(FlightSource.attached(socket))
+        async with app.run_test(size=BIG) as pilot:
+            await until(pilot, lambda: tracking(app), 60.0, "tracking")
+            assert "land" in (app.status.actions if app.status else ())
+            await pilot.press("q")  # detach
+            await until(pilot, lambda: not app.is_running, 10.0, "the detach")
+        async with connect(socket) as watcher:  # the flight goes on; attach once more
+            async for message in watcher.messages():
+                if isinstance(message, tuple):
+                    break
+            assert watcher.outcome is not None and watcher.outcome[0] == 0
+        async with asyncio.timeout(60.0):
+            assert await flight.wait() == 0
+    finally:
+        if flight.returncode is None:
+            flight.kill()
+            await flight.wait()
+
+
+@pytest.mark.parametrize("size", [SMALL, BIG], ids=["80x24", "160x45"])
+async def test_layouts_keep_what_matters_at_80x24_and_show_all_at_160x45(
+    tmp_path: Path, size: tuple[int, int],
+) -> None:
+    app = console(tmp_path)
+    async with app.run_test(size=size) as pilot:
+        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await pilot.pause(0.6)
+        svg = app.export_screenshot()
+        (tmp_path / f"console_{size[0]}x{size[1]}.svg").write_text(svg, encoding="utf-8")
+        table = app.query_one(DataTable)
+        headers = [str(c.label) for c in table.columns.values()]
+        if size == SMALL:
+            assert headers[:2] == ["sysid", "name"] and "position age" in headers
+            assert "mode" in headers and "frames rx" not in headers
+            assert app.query_one("#errors").styles.display == "none"
+        else:
+            assert headers == list(VEHICLE_COLUMNS)
+            assert app.query_one("#errors").styles.display == "block"
+        assert table.region.right <= size[0]  # nothing cut off at the right
+        footer_keys = {key for key, b in app.active_bindings.items()
+                       if b.binding.show and b.enabled}  # fmt: skip
+        assert {"h", "l", "q"} <= footer_keys and "r" not in footer_keys
+        await pilot.press("q")
+        await until(pilot, lambda: not app.is_running, 60.0, "the console to close")

@@ -93,6 +93,13 @@ class FlightContext:
     hold_since: float = 0.0
     hold_limit_s: float | None = None
     ending: str | None = None
+    # Formations the operator acted on alone: held (since when, clock s), or out of the flight
+    # (a vehicle of theirs landed or returned); and the time formations were held that way.
+    held_formations: dict[str, float] = field(default_factory=dict)
+    formations_out: set[str] = field(default_factory=set)
+    formation_hold_s: float = 0.0
+    # Commands the operator's vehicle actions started (kept so they are not collected).
+    background: set[asyncio.Task[None]] = field(default_factory=set)
     last_errors: dict[str, float] = field(default_factory=dict)
 
     @property

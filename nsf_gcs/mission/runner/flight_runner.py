@@ -39,6 +39,7 @@ from nsf_gcs.mission.runner.loop_setup import build_loop, build_slots, recording
 from nsf_gcs.mission.runner.operator import OperatorChannel
 from nsf_gcs.mission.runner.reporting import flight_summary, write_flight_plots
 from nsf_gcs.mission.runner.status_view import flight_status
+from nsf_gcs.mission.runner.vehicle_actions import act_on_vehicle, resume_held_formations
 from nsf_gcs.mission.setup import robot_names
 from nsf_gcs.mission.status import FlightStatus
 from nsf_gcs.mission.summary import WallTime
@@ -94,10 +95,15 @@ class FlightRunner:
         return None
 
     def operator_resume(self) -> str | None:
-        if not self.ctx.operator_holding:
-            return "no operator hold is on"
-        self.ctx.operator_holding = False
-        return None
+        if self.ctx.operator_holding:
+            self.ctx.operator_holding = False  # the hold's wait notices and resumes
+            return None
+        if resume_held_formations(self.ctx):
+            return None
+        return "no operator hold is on"
+
+    def operator_vehicle(self, sysid: int, action: str) -> str | None:
+        return act_on_vehicle(self.ctx, sysid, action)
 
     # --- the flight --------------------------------------------------------------------------
     async def fly(self) -> FlightOutcome:

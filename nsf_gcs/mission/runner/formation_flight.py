@@ -10,6 +10,7 @@ from __future__ import annotations
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
 from nsf_gcs.mission.runner.holds import handle_inbox_item
+from nsf_gcs.mission.runner.vehicle_actions import formation_hold_so_far
 from nsf_gcs.runtime.control_loop import LoopEvent, Progress
 
 __all__ = ["form_up", "track"]
@@ -38,14 +39,14 @@ async def track(ctx: FlightContext) -> None:
 
 async def _until_every_formation(ctx: FlightContext, milestone: Progress,
                                  timeout_s: float) -> None:  # fmt: skip
-    """Handle the inbox until every formation reported `milestone`; time spent holding is
-    added to the timeout."""
-    count = len(ctx.flight.formations)
-    seen = 0
+    """Handle the inbox until every formation still in the flight reported `milestone`; time
+    spent holding (all together, or one formation by the operator) is added to the timeout."""
+    names = {f.name for f in ctx.flight.formations}
+    reached: set[str] = set()
     deadline = ctx.clock.now() + timeout_s
-    while seen < count:
+    while not names - ctx.formations_out <= reached:
         ctx.check_interrupt()
-        remaining = deadline - ctx.clock.now()
+        remaining = deadline + formation_hold_so_far(ctx) - ctx.clock.now()
         if remaining <= 0.0:
             raise MissionAborted(f"{milestone.value.replace('_', ' ')} not reached within "
                                  f"{timeout_s:g} s", ExitCode.CRITERIA)  # fmt: skip
@@ -54,6 +55,7 @@ async def _until_every_formation(ctx: FlightContext, milestone: Progress,
         except TimeoutError:
             continue
         if isinstance(item, LoopEvent) and item.kind is milestone:
-            seen += 1
+            if item.formation is not None:
+                reached.add(item.formation)
             continue
         deadline += await handle_inbox_item(ctx, item)

@@ -87,7 +87,8 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
     finally:
         ctx.holding = False
     for slot in loop.formations:
-        loop.resume(slot)
+        if slot.name not in ctx.held_formations:  # the operator's own holds stay on
+            loop.resume(slot)
     held = ctx.clock.now() - start
     ctx.hold_clock_s += held
     ctx.note(f"resumed after holding {held:.2f} s")

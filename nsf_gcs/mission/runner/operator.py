@@ -8,6 +8,7 @@
   there is none.
 * `land(reason)`: land everything now and end the flight as interrupted (exit 4). Always
   accepted, also before the flight started, which then does not start.
+* `vehicle(sysid, action)`: hold, land or return one vehicle (`runner.vehicle_actions`).
 
 The channel exists before the flight (signal handlers are installed first); the runner attaches
 itself to it for the hold and resume decisions, which depend on its phase.
@@ -32,6 +33,10 @@ class HoldTarget(Protocol):
         """End the hold; None when done, else why not."""
         ...
 
+    def operator_vehicle(self, sysid: int, action: str) -> str | None:
+        """Act on one vehicle; None when started, else why not."""
+        ...
+
 
 class OperatorChannel:
     def __init__(self) -> None:
@@ -51,6 +56,11 @@ class OperatorChannel:
         if self._target is None:
             return "nothing is flying"
         return self._target.operator_resume()
+
+    def vehicle(self, sysid: int, action: str) -> str | None:
+        if self._target is None:
+            return "nothing is flying"
+        return self._target.operator_vehicle(sysid, action)
 
     def land(self, reason: str) -> None:
         if not self.landing.is_set():  # the first reason is the one reported

@@ -95,10 +95,10 @@ def _actions(ctx: FlightContext, outcome: FlightOutcome | None) -> tuple[str, ..
     if ctx.phase is FlightPhase.LAND or ctx.ending is not None:
         return ()
     actions = ["land"]
-    if ctx.operator_holding:
+    if ctx.operator_holding or ctx.held_formations:
         actions.insert(0, "resume")
-    elif ctx.phase in (FlightPhase.FORMUP, FlightPhase.TRACK) and not ctx.holding:
-        actions.insert(0, "hold")
+    if ctx.phase in (FlightPhase.FORMUP, FlightPhase.TRACK) and not ctx.holding:
+        actions[:0] = ["hold", "vehicle"]
     return tuple(actions)
 
 
@@ -116,4 +116,5 @@ def flight_status(ctx: FlightContext, outcome: FlightOutcome | None) -> FlightSt
         phase, now, ctx.flight.duration_s, t_mission, dict(ctx.last_errors), formations,
         vehicles, _banner(ctx, now),
         None if outcome is None else Outcome(int(outcome.code), outcome.reason),
-        _actions(ctx, outcome))
+        _actions(ctx, outcome), ctx.flight.safety.min_altitude_m,
+        ctx.runtime.telemetry_timeout_s)
