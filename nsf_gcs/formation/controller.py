@@ -20,6 +20,13 @@ exactly the paper's eq. 22). What the paper leaves out, and a real formation nee
 * Speed limits: each contribution is scaled, in priority order, by the largest factor in [0, 1]
   that keeps every robot within its horizontal and vertical speed limits, so a lower-priority
   task never pushes a higher-priority one into saturation and directions are preserved.
+* Safety tasks (``safety_tasks``: collision avoidance, altitude floor, geofence, or your own),
+  listed before the formation tasks, have the highest priority. They see the configuration
+  (positions, velocities, airborne quads, obstacles) and produce limit rows only near their
+  limits; the formation's command is then changed as little as possible to satisfy them
+  (``safety_filter``: the formation in the null space of the binding limits), and scaled as a
+  whole if that pushed a robot over its speed limit. With no limit near (or none binding) the
+  formation's command is returned untouched, so the paper's law and its fast path are kept.
 
 Everything is pure: no I/O, no clocks; ``step`` integrates the position reference x_d with the
 dt it is given.
@@ -35,6 +42,7 @@ from typing import Final, Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nsf_gcs.formation.configuration import Configuration, Obstacle, as_obstacles
 from nsf_gcs.formation.kinematics import (
     WRAPPED_ROWS,
     FrameGeometry,
@@ -43,6 +51,8 @@ from nsf_gcs.formation.kinematics import (
     wrap_scalar,
 )
 from nsf_gcs.formation.pseudoinverse import Damping, damped_pinv
+from nsf_gcs.formation.safety_filter import solve_prioritised
+from nsf_gcs.formation.safety_tasks import LimitRows, SafetyTask
 from nsf_gcs.formation.tasks import PriorityTask, Task, default_tasks
 
 __all__ = [
@@ -51,6 +61,7 @@ __all__ = [
     "DegeneracyGuard",
     "FormationController",
     "Task",
+    "TaskActivity",
     "default_tasks",
 ]
 
@@ -89,6 +100,22 @@ class DegeneracyGuard:
             raise ValueError("fallback slope and saturation must be > 0")
 
 
+class TaskActivity(NamedTuple):
+    """What one safety task did at one step.
+
+    ``active``: one of its limits bound (the command was changed for it). ``rows``: its limits
+    within the influence distance. ``closest_m``: the quantity it watches (see
+    ``LimitRows.closest_m``). ``dropped``: its rows were dropped because they conflicted with a
+    higher-priority safety task's.
+    """
+
+    name: str
+    active: bool
+    rows: int
+    closest_m: float
+    dropped: bool = False
+
+
 class ControllerOutput(NamedTuple):
     """One control step's result; world frame, z up, SI units.
 
@@ -105,6 +132,8 @@ class ControllerOutput(NamedTuple):
     #: Of the highest-priority task's Jacobian: exact when damping engaged, otherwise a lower
     #: bound that is at least the damping threshold (0 in fallback, nan if never computed).
     min_singular_value: float
+    #: One entry per safety task, in priority order (empty without safety tasks).
+    safety: tuple[TaskActivity, ...] = ()
 
     def velocity_for(self, robot: int, ground: bool) -> NDArray[np.float64]:
         """Robot ``robot``'s velocity reference: 3 values, or 2 (x, y) for a ground vehicle."""
@@ -131,12 +160,20 @@ def _limits(values: ArrayLike, what: str) -> tuple[float, float, float]:
     return float(arr[0]), float(arr[1]), float(arr[2])
 
 
+_new_tuple = tuple.__new__
+
+
+def _is_safety_task(task: object) -> bool:
+    return isinstance(task, SafetyTask)
+
+
 class FormationController:
     """Null-space task-priority controller for a formation of three robots.
 
     Parameters
     ----------
-    tasks: tasks in priority order (default: the paper's shape+orientation, then centroid).
+    tasks: tasks in priority order (default: the paper's shape+orientation, then centroid);
+        safety tasks (``SafetyTask``), if any, come first.
     ground: per robot, True for a ground vehicle (z fixed at 0, no vertical command).
     max_speed_m_s: per robot horizontal speed limit (scalar broadcasts).
     max_climb_m_s: per robot vertical speed limit (ignored for ground robots).
@@ -152,9 +189,20 @@ class FormationController:
         guard: DegeneracyGuard | None = None,
         fast_path: bool = True,
     ) -> None:
-        self.tasks: list[PriorityTask] = list(default_tasks() if tasks is None else tasks)
+        given: list[PriorityTask | SafetyTask] = list(default_tasks() if tasks is None
+                                                      else tasks)  # fmt: skip
+        safety = [t for t in given if _is_safety_task(t)]
+        if given[:len(safety)] != safety:
+            late = next(t for t in given[len(safety):] if _is_safety_task(t))
+            raise ValueError(
+                f"safety task {late.name!r} comes after a formation task: safety tasks have the"
+                " highest priority and go first")
+        #: The safety tasks (highest priority first), then the formation tasks.
+        self.safety_tasks: list[SafetyTask] = safety  # type: ignore[assignment]
+        self.tasks: list[PriorityTask] = given[len(safety):]  # type: ignore[assignment]
+        self._safety_names = [t.name for t in safety]
         if not self.tasks:
-            raise ValueError("the controller needs at least one task")
+            raise ValueError("the controller needs at least one formation task")
         if len(ground) != 3:
             raise ValueError(f"ground must name 3 robots, got {list(ground)}")
         self.ground = tuple(bool(g) for g in ground)
@@ -167,6 +215,9 @@ class FormationController:
         # Active columns of vec(x): every coordinate except the z of ground robots.
         self._active_list = [c for c in range(9) if not (c % 3 == 2 and self.ground[c // 3])]
         self.columns = np.array(self._active_list)
+        self._ground3 = (self.ground[0], self.ground[1], self.ground[2])
+        self._removed_columns = [c for c in range(9) if c not in self._active_list]
+        self._all_aerial_airborne = (not self.ground[0], not self.ground[1], not self.ground[2])
         #: None when every column is active (no ground robot): skips a fancy-index per task.
         self._active = None if len(self._active_list) == 9 else self.columns
         self._pinv_cache: dict[int, NDArray[np.float64]] = {}
@@ -215,28 +266,60 @@ class FormationController:
         return self._mode
 
     def step(
-        self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike, dt: float
+        self,
+        x: ArrayLike,
+        q_ref: ArrayLike,
+        q_ref_dot: ArrayLike,
+        dt: float,
+        *,
+        velocities: ArrayLike | None = None,
+        airborne: Sequence[bool] | None = None,
+        obstacles: Sequence[Obstacle] = (),
     ) -> ControllerOutput:
         """One control period: velocity references for the robots at positions x (3, 3).
 
-        Also advances the integrated position reference x_d by ``velocity * dt``.
+        Also advances the integrated position reference x_d by ``velocity * dt``. The keyword
+        inputs are for the safety tasks (see ``command``).
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a finite time step > 0 s, got {dt}")
         xa = np.asarray(x, dtype=float).reshape(3, 3)
         if self._position_ref is None:
             self.reset(xa)
-        out = self.command(xa, q_ref, q_ref_dot)
+        out = self.command(xa, q_ref, q_ref_dot, velocities=velocities, airborne=airborne,
+                           obstacles=obstacles)  # fmt: skip
         assert self._position_ref is not None
         self._position_ref = self._position_ref + out.velocity * dt
-        return ControllerOutput(
-            out.velocity, self._position_ref.copy(), out.q, out.error, out.mode,
-            out.task_scales, out.min_singular_value,
-        )
+        return ControllerOutput(out.velocity, self._position_ref.copy(), out.q, out.error,
+                                out.mode, out.task_scales, out.min_singular_value, out.safety)
 
     # -- the law ----------------------------------------------------------------------------
-    def command(self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike) -> ControllerOutput:
-        """Velocity references without integrating x_d (``position_ref`` echoes x)."""
+    def command(
+        self,
+        x: ArrayLike,
+        q_ref: ArrayLike,
+        q_ref_dot: ArrayLike,
+        *,
+        velocities: ArrayLike | None = None,
+        airborne: Sequence[bool] | None = None,
+        obstacles: Sequence[Obstacle] = (),
+    ) -> ControllerOutput:
+        """Velocity references without integrating x_d (``position_ref`` echoes x).
+
+        For the safety tasks: ``velocities`` (3, 3) measured robot velocities [m/s] (default
+        zeros); ``airborne`` per robot, a quad that has taken off (default: every quad; ground
+        robots never are); ``obstacles`` to keep away from (other formations' robots, lost
+        vehicles). Without safety tasks they are not used.
+        """
+        out = self._formation_command(x, q_ref, q_ref_dot)
+        if not self.safety_tasks:
+            return out
+        return self._apply_safety(out, velocities, airborne, obstacles)
+
+    def _formation_command(
+        self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike
+    ) -> ControllerOutput:
+        """The formation tasks' command (the paper's law and its extensions)."""
         # Kept lean on purpose: this runs at 30 Hz for every formation of a GCS process, and at
         # this size numpy's per-call overhead, not arithmetic, is the cost.
         qr, qr_list = _finite_vector9(q_ref, "q_ref")
@@ -295,6 +378,83 @@ class FormationController:
         return ControllerOutput(
             v.reshape(3, 3), xa, q, error, "nullspace", tuple(scales), min_sigma
         )
+
+    # -- safety ------------------------------------------------------------------------------
+    def _configuration(
+        self,
+        x: NDArray[np.float64],
+        velocities: ArrayLike | None,
+        airborne: Sequence[bool] | None,
+        obstacles: Sequence[Obstacle],
+    ) -> Configuration:
+        """What the safety tasks see (validated; built with tuple.__new__ because a NamedTuple's
+        generated __new__ costs ~0.5 us on this path)."""
+        if velocities is None:
+            measured = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+        else:
+            v = np.asarray(velocities, dtype=float)
+            if v.shape not in ((3, 3), (9,)):
+                raise ValueError(f"velocities must have shape (3, 3), got {v.shape}")
+            measured = v.reshape(3, 3).tolist()
+            if not math.isfinite(sum(measured[0]) + sum(measured[1]) + sum(measured[2])):
+                raise ValueError(f"velocities must be finite, got {measured}")
+        ground = self._ground3
+        if airborne is None:
+            flags = self._all_aerial_airborne
+        else:
+            if len(airborne) != 3:
+                raise ValueError(f"airborne must name 3 robots, got {list(airborne)}")
+            flags = (bool(airborne[0]) and not ground[0], bool(airborne[1]) and not ground[1],
+                     bool(airborne[2]) and not ground[2])  # fmt: skip
+        seen = obstacles if obstacles == () else as_obstacles(obstacles)
+        return _new_tuple(Configuration, (x.tolist(), measured, ground, flags, seen))
+
+    def _apply_safety(
+        self,
+        out: ControllerOutput,
+        velocities: ArrayLike | None,
+        airborne: Sequence[bool] | None,
+        obstacles: Sequence[Obstacle],
+    ) -> ControllerOutput:
+        """The formation's command ``out`` changed as little as possible to respect every near
+        safety limit (see ``safety_filter``), then scaled as a whole into the speed limits."""
+        configuration = self._configuration(out.position_ref, velocities, airborne, obstacles)
+        found: list[LimitRows] = [task.limits(configuration) for task in self.safety_tasks]
+        rows: list[list[float]] = []
+        lower: list[float] = []
+        owner: list[int] = []
+        for k, limits in enumerate(found):
+            if limits.rows:
+                rows += limits.rows
+                lower += limits.lower
+                owner += [k] * len(limits.rows)
+        if not rows:  # every limit far: the formation's command as it is
+            return ControllerOutput(
+                out.velocity, out.position_ref, out.q, out.error, out.mode, out.task_scales,
+                out.min_singular_value, tuple([
+                    _new_tuple(TaskActivity, (name, False, 0, limits.closest_m, False))
+                    for name, limits in zip(self._safety_names, found, strict=True)]))
+        for c in self._removed_columns:  # a ground robot's z cannot help
+            for row in rows:
+                row[c] = 0.0
+        velocity = out.velocity
+        result, dropped = solve_prioritised(velocity.ravel().tolist(), rows, lower, owner)
+        binding = [False] * len(found)
+        for k, m in zip(owner, result.multipliers, strict=True):
+            if m > 0.0:
+                binding[k] = True
+        if True in binding:
+            v = result.velocity
+            scale = self._speed_scale(v)
+            if scale < 1.0:  # keeps every row with b <= 0: s a.v >= s b >= b, s in [0, 1]
+                v = [scale * c for c in v]
+            velocity = np.array(v).reshape(3, 3)
+        activity = tuple([
+            _new_tuple(TaskActivity, (name, binding[k], len(limits.rows), limits.closest_m,
+                                      k in dropped))
+            for k, (name, limits) in enumerate(zip(self._safety_names, found, strict=True))])
+        return ControllerOutput(velocity, out.position_ref, out.q, out.error, out.mode,
+                                out.task_scales, out.min_singular_value, activity)
 
     def _decoupled_command(
         self, geometry: FrameGeometry, error: list[float], qrd: list[float]
@@ -361,6 +521,16 @@ class FormationController:
 
     def _feasible_scale(self, fv: Sequence[float], fc: Sequence[float]) -> float:
         """``_max_feasible_scale`` over 9-lists on vec(x) (plain floats: the hot path)."""
+        # The whole contribution usually fits: then s = 1 (each limit is convex in s and s = 0
+        # fits, so s = 1 fitting means the largest feasible s is 1). Checked first, cheaply.
+        speeds, climbs, ground = self.max_speed, self.max_climb, self.ground
+        for r in range(3):
+            i = 3 * r
+            x, y, z = fv[i] + fc[i], fv[i + 1] + fc[i + 1], fv[i + 2] + fc[i + 2]
+            if x * x + y * y > speeds[r] * speeds[r] or (not ground[r] and abs(z) > climbs[r]):
+                break
+        else:
+            return 1.0
         scale = 1.0
         for r in range(3):
             vmax = self.max_speed[r]
@@ -385,6 +555,20 @@ class FormationController:
                 if s_r < scale:
                     scale = s_r
         return scale if scale > 0.0 else 0.0
+
+    def _speed_scale(self, v: Sequence[float]) -> float:
+        """Largest s in [0, 1] with every robot of s v (9-list on vec(x)) within its limits."""
+        scale = 1.0
+        for r in range(3):
+            vx, vy, vz = v[3 * r], v[3 * r + 1], v[3 * r + 2]
+            vmax = self.max_speed[r]
+            speed2 = vx * vx + vy * vy
+            if speed2 > vmax * vmax:
+                scale = min(scale, vmax / math.sqrt(speed2))
+            climb = self.max_climb[r]
+            if not self.ground[r] and abs(vz) > climb:
+                scale = min(scale, climb / abs(vz))
+        return scale
 
     def _to_full_list(self, values: NDArray[np.float64]) -> list[float]:
         """Values over the active columns as a 9-list over vec(x) (0 for removed columns)."""
