@@ -7,6 +7,7 @@ reference positions (``inverse``) and velocities (chain rule along q_dot):
 * every aerial robot stays at or above ``min_altitude_m``;
 * every ground robot stays on the ground (|z| <= ``ground_tolerance_m``);
 * every pair of robots stays at least ``min_separation_m`` apart;
+* every robot stays inside the geofence box, when one is given (a ground robot in x and y);
 * every robot's reference speed, horizontal and vertical, is within its vehicle's limits.
 
 The report lists each violated (check, robot) once, with its FIRST time, the value there, the
@@ -35,7 +36,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 ViolationKind = Literal[
-    "min_altitude", "on_ground", "min_separation", "horizontal_speed", "vertical_speed"
+    "min_altitude", "on_ground", "min_separation", "geofence", "horizontal_speed",
+    "vertical_speed",
 ]
 _PAIRS: Final = ((0, 1), (0, 2), (1, 2))
 # Limits are compared with a hair of slack so that a reference exactly at a limit (a rover
@@ -72,12 +74,17 @@ class RobotLimits:
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Formation-wide limits [m] and the sampling step of the check [s]."""
+    """Formation-wide limits [m] and the sampling step of the check [s].
+
+    ``geofence``: the box (lower corner, upper corner; world ENU, m) every robot must stay in,
+    or None for no box.
+    """
 
     min_altitude_m: float = 0.5
     min_separation_m: float = 1.0
     ground_tolerance_m: float = 0.01
     step_s: float = 0.02
+    geofence: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     def __post_init__(self) -> None:
         for name in ("min_altitude_m", "min_separation_m", "ground_tolerance_m"):
@@ -86,6 +93,11 @@ class SafetyLimits:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
         if not (math.isfinite(self.step_s) and 0.0 < self.step_s <= 1.0):
             raise ValueError(f"step_s must be in (0, 1] s, got {self.step_s}")
+        if self.geofence is not None:
+            lo, hi = self.geofence
+            if len(lo) != 3 or len(hi) != 3 or any(a >= b for a, b in zip(lo, hi, strict=True)):
+                raise ValueError(f"geofence must be (lower, upper) corners with lower < upper on"
+                                 f" every axis, got {self.geofence}")
 
 
 @dataclass(frozen=True)
@@ -107,6 +119,7 @@ class Violation:
             "min_altitude": ("altitude", "below the minimum"),
             "on_ground": ("|z| of a ground robot", "above the ground tolerance"),
             "min_separation": ("separation", "below the minimum"),
+            "geofence": ("distance inside the geofence", "below"),
             "horizontal_speed": ("horizontal reference speed", "above the vehicle's limit"),
             "vertical_speed": ("vertical reference speed", "above the vehicle's limit"),
         }[self.kind]
@@ -210,6 +223,13 @@ def check_reference(
         if not robot.ground:  # a ground robot's vertical motion is the on_ground check
             violations.append(_first_violation(
                 "vertical_speed", who, times, vertical[:, i], robot.max_climb_m_s, True, "m/s"))
+    if limits.geofence is not None:
+        lo, hi = (np.asarray(c, dtype=float) for c in limits.geofence)
+        for i, robot in enumerate(robots):
+            axes = [0, 1] if robot.ground else [0, 1, 2]
+            inside = np.minimum(x[:, i, axes] - lo[axes], hi[axes] - x[:, i, axes]).min(axis=1)
+            violations.append(_first_violation(
+                "geofence", _label(i, robots), times, inside, 0.0, False, "m"))
     separations = np.stack([np.linalg.norm(x[:, a] - x[:, b], axis=1) for a, b in _PAIRS], 1)
     for column, (a, b) in enumerate(_PAIRS):
         who = f"{_label(a, robots)} - {_label(b, robots)}"

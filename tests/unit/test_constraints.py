@@ -147,3 +147,19 @@ def test_bad_robot_limits_and_arguments() -> None:
         check_reference(ref, THREE_QUADS[:2], 30.0)
     with pytest.raises(ValueError, match="duration_s"):
         check_reference(ref, THREE_QUADS, -1.0)
+
+
+def test_a_reference_leaving_the_geofence_is_refused_naming_the_robot() -> None:
+    # Table 1 moves x_F from 0 to 8 m in 30 s; R1 sits ~2 m ahead of the centroid
+    ref = FormationReference.from_preset("table1")
+    fence = ((-10.0, -10.0, -1.0), (6.0, 10.0, 10.0))
+    with pytest.raises(InfeasibleReference) as info:
+        require_feasible(ref, THREE_QUADS, 30.0, SafetyLimits(geofence=fence))
+    first = info.value.report.violations[0]
+    assert (first.kind, first.robots) == ("geofence", "R1 (uav1)")
+    assert first.time_s == pytest.approx((6.0 - 1.99) * 15 / 4, abs=0.05)
+    assert "distance inside the geofence" in info.value.report.describe()
+    assert require_feasible(ref, THREE_QUADS, 30.0, SafetyLimits(
+        geofence=((-10.0, -10.0, -1.0), (12.0, 10.0, 10.0)))).ok
+    with pytest.raises(ValueError, match="lower < upper"):
+        SafetyLimits(geofence=((0.0, 0.0, 0.0), (1.0, 1.0, -1.0)))
