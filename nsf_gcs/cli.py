@@ -95,11 +95,29 @@ def _flight_options(parser: argparse.ArgumentParser, default_speedup: float) -> 
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
+    from nsf_gcs.mission.simulate import INITIAL_MODES
+
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="simulated time in s (default: the mission's duration_s)")
-    parser.add_argument("--initial", choices=("configured", "reference", "perturbed", "random"),
-                        default=None, help="initial formation (default: the mission's)")
-    parser.add_argument("--seed", type=int, default=None, help="seed for perturbed/random")
+    parser.add_argument("--initial", choices=INITIAL_MODES, default=None,
+                        help="start: configured, reference, perturbed, random (in the air), "
+                             "lined_up (on the ground in a line; quads take off first), "
+                             "collinear (the line, quads hovering), swapped (vertices dealt to "
+                             "the wrong vehicles of the same kind); default: the mission's")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed for perturbed/random/swapped")
+    parser.add_argument("--spacing", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: distance between neighbours in m")
+    parser.add_argument("--heading", type=float, default=None, metavar="DEG",
+                        help="lined_up/collinear: direction of the line, degrees from +x")
+    parser.add_argument("--line-distance", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: from the reference's start centroid to the "
+                             "middle of the line, in m (the line's right-hand side)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help="collinear: the quads' hover altitude in m")
+    parser.add_argument("--assignment", choices=("fixed", "auto"), default=None,
+                        help="roles: as configured, or re-dealt among same-kind vehicles to "
+                             "suit the start (default: the mission's [formation] assignment)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -111,6 +129,12 @@ def _print_summary(summary: RunSummary, out_dir: Path) -> None:
         print(f"{name:>8} {rms:11.3e} {summary.max_error[name]:11.3e}")
     settling = "never" if summary.settling_time_s is None else f"{summary.settling_time_s:.2f} s"
     print(f"settling time: {settling}; min separation {summary.min_separation_m:.3f} m")
+    for event in summary.events:
+        print(f"  {event}")
+    for name, task in summary.safety_tasks.items():
+        closest = "n/a" if task.closest_m is None else f"{task.closest_m:.3f} m"
+        print(f"  safety {name}: active {task.active_s:.2f} s, closest {closest} (limit "
+              f"{task.limit_m:g} m)")
     for c in summary.criteria:
         value = "n/a" if c.value is None else f"{c.value:.4g}"
         print(f"  [{'PASS' if c.passed else 'FAIL'}] {c.name}: {value} (limit {c.limit:g} "
@@ -120,22 +144,24 @@ def _print_summary(summary: RunSummary, out_dir: Path) -> None:
 
 def _simulate(mission_path: Path, args: argparse.Namespace) -> int:
     # Imported here so that `nsf-gcs --help` does not pay for matplotlib.
-    from nsf_gcs.mission.offline import run_offline
+    from nsf_gcs.mission.offline import StartLayout, run_offline_all
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
+    for flag, value in (("--spacing", args.spacing), ("--altitude", args.altitude)):
+        if value is not None and not value > 0:
+            raise ConfigError(f"{flag} must be > 0 m, got {value}")
+    if args.line_distance is not None and not args.line_distance >= 0:
+        raise ConfigError(f"--line-distance must be >= 0 m, got {args.line_distance}")
     mission = load_mission(mission_path)
-    parts = mission.split()  # several [[formations]]: each simulated alone, in out/<name>
-    passed = True
-    for part in parts:
-        out = args.out if len(parts) == 1 else args.out / part.mission.name
-        summary = run_offline(
-            part, out, duration_s=args.duration, initial=args.initial, seed=args.seed,
-            plots=not args.no_plots,
-        )
-        _print_summary(summary, out)
-        passed &= summary.passed
-    return EXIT_OK if passed else EXIT_FAILED_CRITERIA
+    layout = StartLayout(args.initial, args.seed, args.spacing, args.heading,
+                         args.line_distance, args.altitude)
+    # several [[formations]]: flown together (each avoiding the others), results in out/<name>
+    runs = run_offline_all(mission, args.out, duration_s=args.duration, layout=layout,
+                           plots=not args.no_plots, assignment=args.assignment)
+    for run in runs:
+        _print_summary(run.summary, run.out_dir)
+    return EXIT_OK if all(run.summary.passed for run in runs) else EXIT_FAILED_CRITERIA
 
 
 class _Display:

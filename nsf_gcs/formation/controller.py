@@ -181,7 +181,7 @@ class FormationController:
 
     def __init__(
         self,
-        tasks: Sequence[PriorityTask] | None = None,
+        tasks: Sequence[PriorityTask | SafetyTask] | None = None,
         ground: Sequence[bool] = (False, False, False),
         max_speed_m_s: ArrayLike = math.inf,
         max_climb_m_s: ArrayLike = math.inf,
@@ -315,6 +315,25 @@ class FormationController:
         if not self.safety_tasks:
             return out
         return self._apply_safety(out, velocities, airborne, obstacles)
+
+    def watch(
+        self,
+        x: ArrayLike,
+        *,
+        velocities: ArrayLike | None = None,
+        airborne: Sequence[bool] | None = None,
+        obstacles: Sequence[Obstacle] = (),
+    ) -> tuple[TaskActivity, ...]:
+        """What each safety task sees at positions x (3, 3) without commanding anything (every
+        entry inactive): closest approaches while the formation is not driven (take-off, hold),
+        for the same reports as ``command``."""
+        xa = np.asarray(x, dtype=float).reshape(3, 3)
+        if not np.all(np.isfinite(xa)):
+            raise ValueError(f"robot positions must be finite, got {xa.tolist()}")
+        configuration = self._configuration(xa, velocities, airborne, obstacles)
+        return tuple(
+            TaskActivity(task.name, False, len(limits.rows), limits.closest_m)
+            for task, limits in ((t, t.limits(configuration)) for t in self.safety_tasks))
 
     def _formation_command(
         self, x: ArrayLike, q_ref: ArrayLike, q_ref_dot: ArrayLike

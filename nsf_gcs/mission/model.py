@@ -9,15 +9,19 @@ Layout (see ``configs/missions/*.toml``)::
     [mission]            name, duration_s, schema_version
     [[vehicles]]         name, kind = "quad" | "rover", profile, max_speed_m_s, max_climb_m_s,
                          initial_position_m = [x, y, z] (ENU, z up), link_url (optional)
-    [formation]          robots = [R1, R2, R3] vehicle names (default: the vehicles' order)
+    [formation]          robots = [R1, R2, R3] vehicle names (default: the vehicles' order),
+                         assignment = "fixed" | "auto" (auto: same-kind vehicles may swap
+                         roles to suit where they start)
     [formation.reference]  preset = "table1" | ... and/or variables = {xF = "4*t/15", ...}
-    [formation.controller] tasks, saturation, slope, sample_time_s
+    [formation.controller] tasks (safety tasks first, then formation tasks), saturation,
+                         slope, sample_time_s
     [[formations]]       instead of [formation]: several formations flown by one GCS, each
                          with name, robots (required), reference, controller and optional
                          criteria / flight_criteria; [[vehicles]] then lists 3 per formation
     [criteria]           transient_s, RMS thresholds, settling tolerances
-    [safety]             min_altitude_m, min_separation_m, ground_tolerance_m, check_step_s
-    [simulation]         initial, seed, perturbation_m
+    [safety]             min_altitude_m, min_separation_m, ground_tolerance_m, check_step_s,
+                         geofence, influence_distance_m, barrier_gain_per_s, response_time_s
+    [simulation]         initial, seed, perturbation_m, and the lined-up starts' layout
     [runtime]            flying on MAVLink vehicles: backend ("mavlink" | "mavsdk"), control
                          rate, setpoint type, link-loss policy, timeouts (all optional)
     [flight_criteria]    pass criteria of a flown mission (default: [criteria])
@@ -43,16 +47,20 @@ from pydantic import (
 )
 
 from nsf_gcs.formation.expressions import ExpressionError, parse_expression
+from nsf_gcs.formation.safety_tasks import SAFETY_TASK_NAMES
 from nsf_gcs.formation.tasks import TASK_ROWS
 
 __all__ = [
+    "DEFAULT_TASKS",
     "PRESET_NAMES",
     "Q_NAMES",
+    "SAFETY_TASK_NAMES",
     "TASK_NAMES",
     "ControllerConfig",
     "CriteriaConfig",
     "FormationConfig",
     "FormationEntry",
+    "InitialLayout",
     "Mission",
     "MissionInfo",
     "ReferenceConfig",
@@ -66,7 +74,10 @@ __all__ = [
 # a unit test keeps the two in step, this module only needs the names to validate keys).
 Q_NAMES: tuple[str, ...] = ("xF", "yF", "zF", "pF", "qF", "betaF", "phiF", "thetaF", "psiF")
 PRESET_NAMES: tuple[str, ...] = ("table1", "table2", "table3")
+#: The paper's two formation tasks, in its priority order.
 TASK_NAMES: tuple[str, ...] = ("shape_orientation", "centroid")
+#: The task list of a mission that names none: every safety task above the paper's pair.
+DEFAULT_TASKS: tuple[str, ...] = (*SAFETY_TASK_NAMES, *TASK_NAMES)
 
 Name = Annotated[
     str, StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_-]{0,31}$", strip_whitespace=True)
@@ -160,28 +171,53 @@ class ReferenceConfig(_Strict):
 class ControllerConfig(_Strict):
     """Null-space controller settings: task order and per-variable gains (eq. 22)."""
 
-    # Priority order, highest first. Names of nsf_gcs.formation.tasks.TASK_ROWS; together they
-    # must cover each formation variable exactly once.
-    tasks: tuple[str, ...] = ("shape_orientation", "centroid")
+    # Priority order, highest first: safety tasks (SAFETY_TASK_NAMES, each at most once) and
+    # then formation tasks (names of nsf_gcs.formation.tasks.TASK_ROWS), which together must
+    # cover each formation variable exactly once. ["shape_orientation", "centroid"] is the
+    # paper's law exactly.
+    tasks: tuple[str, ...] = DEFAULT_TASKS
     saturation: PerVariable = 3.0  # L: saturation level, m/s for xF..qF, rad/s for angles
     slope: PerVariable = 1.0  # k: slope of tanh, 1/s
     sample_time_s: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
 
     @field_validator("tasks")
     @classmethod
-    def _tasks_cover_every_variable_once(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        unknown = [name for name in value if name not in TASK_ROWS]
+    def _safety_first_then_formation_tasks_once(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        unknown = [name for name in value if name not in TASK_ROWS and
+                   name not in SAFETY_TASK_NAMES]  # fmt: skip
         if unknown:
             raise ValueError(
-                f"unknown task(s) {', '.join(unknown)} (allowed: {', '.join(TASK_ROWS)})"
+                f"unknown task(s) {', '.join(unknown)} (allowed: safety tasks "
+                f"{', '.join(SAFETY_TASK_NAMES)}; formation tasks {', '.join(TASK_ROWS)})"
             )
-        rows = [r for name in value for r in TASK_ROWS[name]]
+        first = next((k for k, name in enumerate(value) if name in TASK_ROWS), len(value))
+        late = [name for name in value[first:] if name in SAFETY_TASK_NAMES]
+        if late:
+            raise ValueError(
+                f"safety task(s) {', '.join(late)} listed after the formation task "
+                f"{value[first]}: safety tasks have the higher priority and come first")
+        safety = value[:first]
+        repeated = sorted({name for name in safety if safety.count(name) > 1})
+        if repeated:
+            raise ValueError(f"safety task(s) {', '.join(repeated)} listed more than once")
+        rows = [r for name in value[first:] for r in TASK_ROWS[name]]
         if sorted(rows) != list(range(len(Q_NAMES))):
             raise ValueError(
-                "the tasks must cover each formation variable exactly once, in priority order "
-                f"(e.g. {', '.join(TASK_NAMES)}); got {', '.join(value) or 'none'}"
+                "the formation tasks must cover each formation variable exactly once, in "
+                f"priority order (e.g. {', '.join(TASK_NAMES)}); got "
+                f"{', '.join(value[first:]) or 'none'}"
             )
         return value
+
+    @property
+    def safety_tasks(self) -> tuple[str, ...]:
+        """The safety tasks, highest priority first."""
+        return tuple(name for name in self.tasks if name in SAFETY_TASK_NAMES)
+
+    @property
+    def formation_tasks(self) -> tuple[str, ...]:
+        """The formation tasks, highest priority first."""
+        return tuple(name for name in self.tasks if name in TASK_ROWS)
 
     @field_validator("saturation", "slope")
     @classmethod
@@ -231,6 +267,14 @@ class SafetyConfig(_Strict):
     # Longest gap between two setpoints of a vehicle being driven (clock s) before the
     # supervisor holds everything (the loop stalled).
     setpoint_max_age_s: Annotated[float, Field(gt=0.0, le=5.0)] = 0.5
+    # The safety tasks (see docs/tasks.md): a limit is seen from influence_distance_m above it
+    # (m: pair distance above min_separation_m, altitude above min_altitude_m, distance inside
+    # the geofence); near it the margin may shrink at most at barrier_gain_per_s times itself
+    # (1/s). response_time_s: the vehicles' velocity response time to anticipate (0 for the
+    # offline simulation's perfect velocity tracking).
+    influence_distance_m: Annotated[float, Field(gt=0.0, le=20.0)] = 1.0
+    barrier_gain_per_s: Annotated[float, Field(gt=0.0, le=20.0)] = 1.0
+    response_time_s: Annotated[float, Field(ge=0.0, le=5.0)] = 0.0
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
@@ -305,16 +349,36 @@ class RuntimeConfig(_Strict):
         return self
 
 
-class SimulationConfig(_Strict):
-    """Offline simulation defaults (the CLI can override them)."""
+InitialLayout = Literal["configured", "reference", "perturbed", "random", "lined_up",
+                        "collinear", "swapped"]  # fmt: skip
 
-    initial: Literal["configured", "reference", "perturbed", "random"] = "configured"
+
+class SimulationConfig(_Strict):
+    """Offline simulation defaults (the CLI can override them).
+
+    ``initial``: configured (the vehicles' initial_position_m), reference (on the reference at
+    t = 0), perturbed, random (a random triangle in the air), lined_up (every vehicle on the
+    ground in a line, quads take off first), collinear (the same line, quads hovering at
+    line_altitude_m), swapped (the reference's vertices dealt to the wrong vehicles of the same
+    kind). A line is spacing_m between neighbours, along heading_deg (from +x towards +y), its
+    middle line_distance_m from the reference's start centroid, on the right-hand side of the
+    line's direction (heading 0: the line runs along +x, south of the formation).
+    """
+
+    initial: InitialLayout = "configured"
     seed: Annotated[int, Field(ge=0)] = 0
     perturbation_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.5
+    spacing_m: Annotated[float, Field(gt=0.0, le=50.0)] = 2.0
+    heading_deg: Annotated[float, Field(ge=-360.0, le=360.0)] = 0.0
+    line_distance_m: Annotated[float, Field(ge=0.0, le=100.0)] = 3.0
+    line_altitude_m: Annotated[float, Field(gt=0.0, le=50.0)] = 1.5
 
 
 class FormationConfig(_Strict):
     robots: tuple[Name, Name, Name] | None = None  # R1, R2, R3 as vehicle names
+    # fixed: robots fly the roles named in `robots`; auto: vehicles of the same kind may swap
+    # roles, chosen from where they start (nsf_gcs.formation.assignment)
+    assignment: Literal["fixed", "auto"] = "fixed"
     reference: ReferenceConfig
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
 
@@ -444,8 +508,8 @@ class Mission(_Strict):
         for entry, name in zip(self.formation_entries, self.formation_names, strict=True):
             vehicles = [by_name[r].model_copy(update={"sysid": self.sysid_of(by_name[r])})
                         for r in entry.robots]
-            formation = FormationConfig(robots=entry.robots, reference=entry.reference,
-                                        controller=entry.controller)
+            formation = FormationConfig(robots=entry.robots, assignment=entry.assignment,
+                                        reference=entry.reference, controller=entry.controller)
             criteria = entry.criteria or self.criteria
             flight = entry.flight_criteria or (self.flight_criteria if entry.criteria is None
                                                else None)  # fmt: skip

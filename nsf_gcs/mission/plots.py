@@ -2,7 +2,12 @@
 
 shape.png, orientation.png, position.png: each variable against its reference (Figs. 5-7);
 errors.png: shape, orientation and centroid errors (Figs. 10 and 12); trajectory_3d.png: the
-robots' paths with the formation triangle at a few instants (Figs. 9 and 11).
+robots' paths with the formation triangle at a few instants (Figs. 9 and 11); safety.png, for a
+run with safety tasks: what each one watches (closest pair, lowest airborne quad, distance
+inside the geofence) against its limit.
+
+On the time plots, shaded bands mark when a safety task was active (it changed the command:
+one colour per task, the same in every figure) and, grey, the take-off before t = 0.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ matplotlib.use("Agg")  # before pyplot: headless, deterministic
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from nsf_gcs.mission.simulate import SimulationResult
@@ -28,6 +34,29 @@ _LABELS = {
 }
 _ROWS = {n: i for i, n in enumerate(_LABELS)}
 _ROBOT_COLOURS = ("tab:blue", "tab:orange", "tab:green")
+_TASK_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+
+
+def _intervals(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """[start, end) times of the runs of True in ``mask`` (each sample covers one step)."""
+    if not mask.any():
+        return []
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(float(t[a]), float(t[b - 1]) + dt) for a, b in zip(edges[::2], edges[1::2],
+                                                                  strict=True)]
+
+
+def _mark_phases(ax: Axes, result: SimulationResult, legend: bool = False) -> None:
+    """Shade the take-off and every interval where a safety task was active."""
+    if result.takeoff_s > 0.0:
+        ax.axvspan(float(result.t[0]), 0.0, color="0.85", alpha=0.6, lw=0,
+                   label="take-off" if legend else None)
+    for k, (name, active) in enumerate(result.safety_active.items()):
+        colour = _TASK_COLOURS[k % len(_TASK_COLOURS)]
+        for n, (a, b) in enumerate(_intervals(result.t, active)):
+            ax.axvspan(a, b, color=colour, alpha=0.15, lw=0,
+                       label=f"{name} active" if legend and n == 0 else None)
 
 
 def _variables_figure(result: SimulationResult, names: tuple[str, ...], title: str) -> Figure:
@@ -37,6 +66,7 @@ def _variables_figure(result: SimulationResult, names: tuple[str, ...], title: s
         label, unit = _LABELS[name]
         ax.plot(result.t, result.q_ref[:, row], "k--", lw=1.5, label="reference")
         ax.plot(result.t, result.q[:, row], color="tab:red", lw=1.2, label="simulated")
+        _mark_phases(ax, result, legend=ax is axes[0])
         ax.set_ylabel(f"{label} [{unit}]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
@@ -58,6 +88,7 @@ def _errors_figure(result: SimulationResult) -> Figure:
             label, unit = _LABELS[name]
             ax.plot(result.t, result.error[:, _ROWS[name]], lw=1.2, label=f"{label} [{unit}]")
         ax.axhline(0.0, color="k", lw=0.6)
+        _mark_phases(ax, result)
         ax.set_title(title, fontsize=10)
         ax.set_ylabel("error")
         ax.legend(loc="upper right", fontsize=8, ncol=3)
@@ -93,8 +124,33 @@ def _trajectory_figure(result: SimulationResult, snapshots: int = 6) -> Figure:
     return fig
 
 
+def _safety_figure(result: SimulationResult) -> Figure:
+    names = list(result.safety_closest)
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.4 * len(names)), sharex=True,
+                             squeeze=False)
+    titles = {"collision_avoidance": "closest pair or obstacle [m]",
+              "altitude_floor": "lowest airborne quad [m]",
+              "geofence": "closest to the geofence [m]"}
+    for k, (ax, name) in enumerate(zip(axes[:, 0], names, strict=True)):
+        closest = np.where(np.isfinite(result.safety_closest[name]),
+                           result.safety_closest[name], np.nan)
+        colour = _TASK_COLOURS[k % len(_TASK_COLOURS)]
+        ax.plot(result.t, closest, color=colour, lw=1.2, label=name)
+        ax.axhline(result.safety_limit.get(name, 0.0), color="k", ls="--", lw=1.0, label="limit")
+        _mark_phases(ax, result, legend=k == 0)
+        ax.set_ylabel(titles.get(name, f"{name} [m]"), fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+    axes[0, 0].set_title(f"Safety tasks: watched distances (bands: active) - "
+                         f"{result.mission_name}")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    return fig
+
+
 def write_plots(result: SimulationResult, out_dir: Path) -> list[Path]:
-    """Write the five PNGs into ``out_dir`` and return their paths."""
+    """Write the PNGs into ``out_dir`` (safety.png only with safety tasks) and return their
+    paths."""
     figures = {
         "shape.png": _variables_figure(result, ("pF", "qF", "betaF"), "Shape variables"),
         "orientation.png": _variables_figure(
@@ -104,6 +160,8 @@ def write_plots(result: SimulationResult, out_dir: Path) -> list[Path]:
         "errors.png": _errors_figure(result),
         "trajectory_3d.png": _trajectory_figure(result),
     }
+    if result.safety_closest:
+        figures["safety.png"] = _safety_figure(result)
     paths = []
     for name, fig in figures.items():
         path = out_dir / name

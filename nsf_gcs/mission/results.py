@@ -8,7 +8,13 @@ Definitions used by the summary:
   angles; angle errors are wrapped);
 * settling time: the earliest sample time after which every variable's |error| stays within
   ``settling_tolerance_m`` / ``settling_tolerance_rad`` until the end (None if never);
-* min separation / min altitude: over the whole run, actual robot positions.
+* min separation: over the whole run, actual robot positions, between the formation's robots
+  and (when collision avoidance ran) to other formations' robots and obstacles;
+* min altitude: the lowest aerial robot over the whole run once it had taken off;
+* per safety task (``safety_tasks``): the time it was active (it changed the command), when it
+  first and last was, and the closest approach it allowed: the smallest value of the quantity
+  it watches (pair or obstacle distance, lowest airborne quad, distance inside the geofence)
+  against its limit.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +35,10 @@ from nsf_gcs.mission.simulate import SimulationResult
 __all__ = [
     "Criterion",
     "RunSummary",
+    "SafetyTaskSummary",
+    "safety_columns",
     "summarize",
+    "summarize_safety",
     "timeseries_columns",
     "write_summary_json",
     "write_timeseries_csv",
@@ -53,6 +62,23 @@ class Criterion:
 
 
 @dataclass(frozen=True)
+class SafetyTaskSummary:
+    """What one safety task did over a run (times in s, distances in m)."""
+
+    active_s: float
+    active_steps: int
+    first_active_t_s: float | None
+    last_active_t_s: float | None
+    closest_m: float | None  # None: it had nothing to watch (no airborne quad)
+    closest_t_s: float | None
+    limit_m: float
+
+    @property
+    def held(self) -> bool:
+        return self.closest_m is None or self.closest_m >= self.limit_m - 1e-9
+
+
+@dataclass(frozen=True)
 class RunSummary:
     mission: str
     duration_s: float
@@ -61,10 +87,13 @@ class RunSummary:
     max_error: dict[str, float]
     settling_time_s: float | None
     min_separation_m: float
-    min_altitude_m: float | None  # lowest aerial robot; None without aerial robots
+    min_altitude_m: float | None  # lowest aerial robot after take-off; None without any
     max_speed_m_s: dict[str, float]  # largest commanded horizontal speed per robot
     fallback_steps: int
     criteria: tuple[Criterion, ...]
+    safety_tasks: dict[str, SafetyTaskSummary] = field(default_factory=dict)
+    takeoff_s: float = 0.0
+    events: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -83,6 +112,10 @@ class RunSummary:
             "min_altitude_m": self.min_altitude_m,
             "max_speed_m_s": self.max_speed_m_s,
             "fallback_steps": self.fallback_steps,
+            "takeoff_s": self.takeoff_s,
+            "safety_tasks": {name: task.__dict__ | {"held": task.held}
+                             for name, task in self.safety_tasks.items()},
+            "events": list(self.events),
             "criteria": [c.__dict__ for c in self.criteria],
             "passed": self.passed,
         }
@@ -119,13 +152,16 @@ def summarize(
         float(np.min(np.linalg.norm(result.x[:, a] - result.x[:, b], axis=1)))
         for a, b in ((0, 1), (0, 2), (1, 2))
     ]
-    aerial = [i for i, g in enumerate(result.ground) if not g]
-    min_alt = float(np.min(result.x[:, aerial, 2])) if aerial else None
+    avoidance = result.safety_closest.get("collision_avoidance")
+    if avoidance is not None and np.isfinite(avoidance).any():  # obstacles count too
+        separations.append(float(np.min(avoidance)))
+    airborne = result.airborne_mask()
+    min_alt = float(np.min(result.x[:, :, 2][airborne])) if airborne.any() else None
     settling = _settling_time(result, criteria)
     checks: list[Criterion] = []
-    for group, (rows, field, unit) in _GROUPS.items():
+    for group, (rows, limit_field, unit) in _GROUPS.items():
         value = float(max(rms[list(rows)]))
-        limit = float(getattr(criteria, field))
+        limit = float(getattr(criteria, limit_field))
         checks.append(Criterion(f"rms_{group}", value, limit, unit, value <= limit))
     if criteria.max_settling_time_s is not None:
         limit = criteria.max_settling_time_s
@@ -149,7 +185,30 @@ def summarize(
         max_speed_m_s={n: float(s) for n, s in zip(result.robot_names, speeds, strict=True)},
         fallback_steps=int(result.fallback.sum()),
         criteria=tuple(checks),
+        safety_tasks=summarize_safety(result),
+        takeoff_s=result.takeoff_s,
+        events=result.events,
     )
+
+
+def summarize_safety(result: SimulationResult) -> dict[str, SafetyTaskSummary]:
+    """Per safety task of ``result``: time active and the closest approach it allowed."""
+    out: dict[str, SafetyTaskSummary] = {}
+    for name, active in result.safety_active.items():
+        closest = result.safety_closest[name]
+        watched = np.isfinite(closest)
+        moments = result.t[active]
+        worst = int(np.argmin(np.where(watched, closest, np.inf))) if watched.any() else None
+        out[name] = SafetyTaskSummary(
+            active_s=float(active.sum()) * result.dt_s,
+            active_steps=int(active.sum()),
+            first_active_t_s=float(moments[0]) if moments.size else None,
+            last_active_t_s=float(moments[-1]) if moments.size else None,
+            closest_m=None if worst is None else float(closest[worst]),
+            closest_t_s=None if worst is None else float(result.t[worst]),
+            limit_m=result.safety_limit.get(name, 0.0),
+        )
+    return out
 
 
 def timeseries_columns() -> list[str]:
@@ -159,15 +218,29 @@ def timeseries_columns() -> list[str]:
     return ["t", *positions, *Q_NAMES, *(f"{n}_ref" for n in Q_NAMES), *velocities]
 
 
+def safety_columns(result: SimulationResult) -> list[str]:
+    """The columns ``write_timeseries_csv`` adds after ``timeseries_columns()`` for ``result``:
+    airborne flags (1/0) per robot, then per safety task whether it was active (1/0) and the
+    quantity it watches [m]."""
+    per_task = [f"{name}_{what}" for name in result.safety_active for what in ("active",
+                                                                                "closest_m")]
+    return [*(f"airborne{i}" for i in (1, 2, 3)), *per_task]
+
+
 def write_timeseries_csv(result: SimulationResult, path: Path) -> None:
-    """One row per sample: t, robot positions, q, q_ref, commanded velocities (SI units)."""
+    """One row per sample: t, robot positions, q, q_ref, commanded velocities (SI units), then
+    the ``safety_columns``."""
     n = result.t.size
+    extra = [result.airborne_mask().astype(float)]
+    for name, active in result.safety_active.items():
+        extra += [active.astype(float)[:, None], result.safety_closest[name][:, None]]
     table = np.column_stack([
-        result.t, result.x.reshape(n, 9), result.q, result.q_ref, result.velocity.reshape(n, 9)
+        result.t, result.x.reshape(n, 9), result.q, result.q_ref, result.velocity.reshape(n, 9),
+        *extra,
     ])
     with path.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(timeseries_columns())
+        writer.writerow([*timeseries_columns(), *safety_columns(result)])
         writer.writerows([[f"{v:.9g}" for v in row] for row in table])
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -35,14 +36,46 @@ def test_simulate_writes_results_and_passes(
     assert {c["name"] for c in summary["criteria"]} >= {"rms_centroid", "min_separation"}
     with (out / "timeseries.csv").open() as handle:
         rows = list(csv.reader(handle))
-    assert rows[0] == timeseries_columns()
-    assert len(rows[0]) == 1 + 9 + 9 + 9 + 9
-    assert len(rows) == 1 + 801  # header + 40 s at 0.05 s
+    safety = [f"{task}_{what}" for task in ("collision_avoidance", "altitude_floor", "geofence")
+              for what in ("active", "closest_m")]
+    assert rows[0] == [*timeseries_columns(), "airborne1", "airborne2", "airborne3", *safety]
+    assert len(rows) == 1 + 801  # header + 40 s at 0.05 s (quads start airborne: no take-off)
     assert float(rows[-1][0]) == pytest.approx(40.0)
     assert float(rows[1][rows[0].index("z1")]) == 0.0  # R1 is the rover
-    for name in ("shape", "orientation", "position", "errors", "trajectory_3d"):
+    assert [rows[1][rows[0].index(f"airborne{i}")] for i in (1, 2, 3)] == ["0", "1", "1"]
+    assert set(summary["safety_tasks"]) == {"collision_avoidance", "altitude_floor", "geofence"}
+    assert summary["assignment"]["mode"] == "auto"
+    for name in ("shape", "orientation", "position", "errors", "trajectory_3d", "safety"):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_a_lined_up_start_takes_off_and_reports_the_safety_tasks(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "line"
+    table1 = MISSIONS / "table1_3uav.toml"
+    code = main(["simulate", str(table1), "--out", str(out), "--initial", "lined_up",
+                 "--spacing", "1.5", "--heading", "30", "--line-distance", "4",
+                 "--assignment", "fixed", "--no-plots"])
+    assert code == EXIT_OK
+    printed = capsys.readouterr().out
+    assert "take-off, straight up" in printed
+    assert "safety collision_avoidance: active" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    start = summary["initial_positions_m"]
+    assert [p[2] for p in start] == [0.0, 0.0, 0.0]
+    assert start[1][0] - start[0][0] == pytest.approx(1.5 * math.cos(math.radians(30)))
+    assert start[1][1] - start[0][1] == pytest.approx(1.5 * math.sin(math.radians(30)))
+    assert summary["takeoff_s"] > 0.0
+    assert summary["min_altitude_m"] >= 0.5  # counted once airborne, not on the ground
+    assert summary["assignment"]["roles"] == {"R1": "uav1", "R2": "uav2", "R3": "uav3"}
+    for task in summary["safety_tasks"].values():
+        assert task["held"] is True
+    bad = main(["simulate", str(table1), "--out", str(tmp_path / "x"), "--initial", "lined_up",
+                "--spacing", "0.5"])
+    assert bad == EXIT_BAD_CONFIG
+    assert "closer than [safety] min_separation_m" in capsys.readouterr().err
 
 
 def test_outside_criteria_is_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from nsf_gcs.mission.loader import ConfigError, load_mission, mission_from_mapping
-from nsf_gcs.mission.model import Q_NAMES
+from nsf_gcs.mission.model import DEFAULT_TASKS, Q_NAMES, SAFETY_TASK_NAMES
 
 MISSIONS = Path(__file__).resolve().parents[2] / "configs" / "missions"
 TABLE1 = MISSIONS / "table1_3uav.toml"
@@ -51,7 +51,11 @@ def test_shipped_missions_load(file: str, ground: tuple[bool, ...], preset: str)
     mission = load_mission(MISSIONS / file)
     assert mission.ground == ground
     assert mission.formation.reference.preset == preset
-    assert mission.formation.controller.tasks == ("shape_orientation", "centroid")
+    controller = mission.formation.controller
+    assert controller.tasks == (*SAFETY_TASK_NAMES, "shape_orientation", "centroid")
+    assert controller.formation_tasks == ("shape_orientation", "centroid")
+    assert controller.safety_tasks == SAFETY_TASK_NAMES
+    assert mission.formation.assignment == "auto"
     assert mission.formations == [mission.formation]
     for vehicle in mission.robot_vehicles():
         if vehicle.ground:
@@ -59,12 +63,31 @@ def test_shipped_missions_load(file: str, ground: tuple[bool, ...], preset: str)
             assert vehicle.max_climb_m_s == 0.0
 
 
+PAPER_TASKS = (
+    'tasks = ["collision_avoidance", "altitude_floor", "geofence", "shape_orientation", "centroid"]'
+)
+
+
 def test_tasks_may_be_split_and_reordered(tmp_path: Path) -> None:
-    text = _table1_text().replace(
-        'tasks = ["shape_orientation", "centroid"]', 'tasks = ["centroid", "shape", "orientation"]'
-    )
+    text = _table1_text().replace(PAPER_TASKS, 'tasks = ["centroid", "shape", "orientation"]')
     mission = load_mission(_write(tmp_path, text))
     assert mission.formation.controller.tasks == ("centroid", "shape", "orientation")
+    assert mission.formation.controller.safety_tasks == ()
+
+
+def test_safety_tasks_in_any_order_above_the_formation_tasks(tmp_path: Path) -> None:
+    text = _table1_text().replace(
+        PAPER_TASKS, 'tasks = ["geofence", "collision_avoidance", "centroid", "shape_orientation"]')
+    controller = load_mission(_write(tmp_path, text)).formation.controller
+    assert controller.safety_tasks == ("geofence", "collision_avoidance")
+    assert controller.formation_tasks == ("centroid", "shape_orientation")
+
+
+def test_without_tasks_the_safety_tasks_come_first(tmp_path: Path) -> None:
+    mission = load_mission(_write(tmp_path, _table1_text().replace(PAPER_TASKS, "")))
+    assert mission.formation.controller.tasks == DEFAULT_TASKS
+    assert DEFAULT_TASKS[:3] == SAFETY_TASK_NAMES
+    assert DEFAULT_TASKS[3:] == ("shape_orientation", "centroid")
 
 
 def test_robot_order_follows_formation_robots(tmp_path: Path) -> None:
@@ -106,19 +129,46 @@ def test_gain_vector_accepts_one_value_or_per_variable_overrides(tmp_path: Path)
             ["formation.reference.variables", "unknown variable(s) wF", "allowed: xF"],
         ),
         (
-            'tasks = ["shape_orientation", "centroid"]',
+            PAPER_TASKS,
             'tasks = ["centroid"]',
             ["formation.controller.tasks", "exactly once"],
         ),
         (
-            'tasks = ["shape_orientation", "centroid"]',
+            PAPER_TASKS,
             'tasks = ["centroid", "shape", "shape_orientation"]',
             ["formation.controller.tasks", "exactly once"],
         ),
         (
-            'tasks = ["shape_orientation", "centroid"]',
+            PAPER_TASKS,
             'tasks = ["centroid", "shap"]',
-            ["formation.controller.tasks", "unknown task(s) shap", "allowed: shape_orientation"],
+            ["formation.controller.tasks", "unknown task(s) shap", "allowed: safety tasks",
+             "formation tasks shape_orientation"],
+        ),
+        (
+            PAPER_TASKS,
+            'tasks = ["shape_orientation", "altitude_floor", "centroid"]',
+            ["formation.controller.tasks", "altitude_floor listed after the formation task "
+             "shape_orientation", "come first"],
+        ),
+        (
+            PAPER_TASKS,
+            'tasks = ["geofence", "geofence", "shape_orientation", "centroid"]',
+            ["formation.controller.tasks", "geofence listed more than once"],
+        ),
+        (
+            PAPER_TASKS,
+            'tasks = ["geofence"]',
+            ["formation.controller.tasks", "formation tasks must cover", "got none"],
+        ),
+        (
+            'assignment = "auto"',
+            'assignment = "greedy"',
+            ["formation.assignment", "'fixed' or 'auto'"],
+        ),
+        (
+            "check_step_s = 0.02",
+            "check_step_s = 0.02\ninfluence_distance_m = 0",
+            ["safety.influence_distance_m", "greater than 0"],
         ),
         ("saturation = 3.0", "saturation = 0.0", ["formation.controller.saturation", "(0, 100]"]),
         (
