@@ -232,6 +232,7 @@ def initial_positions(
             x = np.empty((3, 3))
             x[:, :2] = centre[:2] + rng.uniform(-_RANDOM_RADIUS_M, _RANDOM_RADIUS_M, (3, 2))
             x[:, 2] = rng.uniform(min_alt, _RANDOM_MAX_ALTITUDE_M, 3)
+            x[list(ground), 2] = 0.0  # before the handedness: putting rovers down may flip it
             if _normal(x) @ _normal(x_ref) < 0.0:
                 # Same handedness as the reference: turning a mirrored triangle over means
                 # passing through a collinear (singular) configuration, which is the

@@ -129,14 +129,18 @@ def test_pioneer_rovers_cannot_fly_table3() -> None:
         prepare_mission(mission_from_mapping(data, "pioneers"))
 
 
-def test_random_starts_are_proper_triangles_of_the_reference_handedness() -> None:
-    mission = _mission("table1_3uav.toml")
+@pytest.mark.parametrize("file", FILES)
+def test_random_starts_are_proper_triangles_of_the_reference_handedness(file: str) -> None:
+    mission = _mission(file)
     reference = prepare_mission(mission).reference
     normal_ref = np.cross(*(reference.positions(0.0)[0] - reference.positions(0.0)[1:]))
+    aerial = [not g for g in mission.ground]
     for seed in range(20):
         x0 = initial_positions(mission, reference, "random", seed)
-        assert x0[:, 2].min() >= mission.safety.min_altitude_m
-        assert np.cross(*(x0[0] - x0[1:])) @ normal_ref > 0
+        assert x0[aerial, 2].min() >= mission.safety.min_altitude_m
+        assert np.all(x0[list(mission.ground), 2] == 0.0)
+        # with the rovers on the ground (a rover's start altitude could flip it)
+        assert np.cross(*(x0[0] - x0[1:])) @ normal_ref > 0, seed
         assert 0 < forward(x0)[5] < math.pi
-    again = initial_positions(mission, reference, "random", 3)
+    again = initial_positions(mission, reference, "random", 3)  # seeded: reproducible
     np.testing.assert_array_equal(again, initial_positions(mission, reference, "random", 3))
