@@ -9,7 +9,8 @@ compare them with each other, not with another run's.
   tasks, every limit far (no rows: the formation's fast path and a check of each limit);
 * safety all active: the same tasks in a configuration where each of the three binds (a pair
   closing inside the influence distance, a quad descending near the floor, a robot heading for
-  a face of the geofence), checked before timing;
+  a face of the geofence), checked before timing; the paper's law alone in that configuration
+  (where its speed limits saturate, so it takes longer than at the reference) is its baseline;
 * 6 robots in two formations: two controllers, each with the other formation's robots as
   obstacles, stepped one after the other (one control tick of both): 15 m apart (obstacles
   far), and 1.3 m between the nearest robots with the east formation's reference 2 m further
@@ -125,6 +126,8 @@ def main() -> None:
             lambda: paper.command(x, TABLE1_Q, TABLE1_RATE), 1),
         "3 safety tasks present, inactive": (
             lambda: idle.command(x, TABLE1_Q, TABLE1_RATE), 1),
+        "paper law in the all-active configuration": (
+            lambda: paper.command(ACTIVE_X, q_active, zero), 1),
         "3 safety tasks, all active": (lambda: busy.command(ACTIVE_X, q_active, zero), 1),
         "6 robots, 2 formations 15 m apart (both steps)": (far, 2),
         "6 robots, 2 formations 1.3 m apart, closing (both)": (near, 2),
