@@ -51,8 +51,8 @@ from nsf_gcs.formation.kinematics import (
     wrap_scalar,
 )
 from nsf_gcs.formation.pseudoinverse import Damping, damped_pinv
-from nsf_gcs.formation.safety_filter import solve_prioritised
-from nsf_gcs.formation.safety_tasks import LimitRows, SafetyTask
+from nsf_gcs.formation.safety_filter import min_change, solve_prioritised
+from nsf_gcs.formation.safety_tasks import LimitRows, Row, SafetyTask
 from nsf_gcs.formation.tasks import PriorityTask, Task, default_tasks
 
 __all__ = [
@@ -161,6 +161,7 @@ def _limits(values: ArrayLike, what: str) -> tuple[float, float, float]:
 
 
 _new_tuple = tuple.__new__
+_NONE_DROPPED: Final[frozenset[int]] = frozenset()
 
 
 def _is_safety_task(task: object) -> bool:
@@ -439,7 +440,7 @@ class FormationController:
         safety limit (see ``safety_filter``), then scaled as a whole into the speed limits."""
         configuration = self._configuration(out.position_ref, velocities, airborne, obstacles)
         found: list[LimitRows] = [task.limits(configuration) for task in self.safety_tasks]
-        rows: list[list[float]] = []
+        rows: list[Row] = []
         lower: list[float] = []
         owner: list[int] = []
         for k, limits in enumerate(found):
@@ -453,11 +454,16 @@ class FormationController:
                 out.min_singular_value, tuple([
                     _new_tuple(TaskActivity, (name, False, 0, limits.closest_m, False))
                     for name, limits in zip(self._safety_names, found, strict=True)]))
-        for c in self._removed_columns:  # a ground robot's z cannot help
-            for row in rows:
-                row[c] = 0.0
+        if self._removed_columns:  # a ground robot's z cannot help: drop it from every row
+            ground = self.ground
+            rows = [tuple((r, gx, gy, 0.0 if ground[r] else gz) for r, gx, gy, gz in row)
+                    for row in rows]  # fmt: skip
         velocity = out.velocity
-        result, dropped = solve_prioritised(velocity.ravel().tolist(), rows, lower, owner)
+        nominal: list[float] = velocity.ravel().tolist()
+        result = min_change(nominal, rows, lower)
+        dropped = _NONE_DROPPED
+        if not result.feasible:  # limits in conflict: the higher-priority tasks' rows win
+            result, dropped = solve_prioritised(nominal, rows, lower, owner)
         binding = [False] * len(found)
         for k, m in zip(owner, result.multipliers, strict=True):
             if m > 0.0:

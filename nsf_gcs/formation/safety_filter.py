@@ -11,11 +11,13 @@ met exactly and the formation's command acts in their null space, which is the p
 with the safety limits as the higher-priority task. Rows that do not bind change nothing.
 
 The problem is a projection onto a polyhedron (a quadratic programme with the identity as
-Hessian), solved exactly by the dual active-set method of Goldfarb and Idnani (1983): start from
-v0, take the most violated row, move along its direction projected on the null space of the
-active rows, drop an active row whose multiplier would turn negative. A handful of rows is the
-usual case, so the loop is written with plain floats (numpy's per-call overhead would be most of
-the cost).
+Hessian). Usually the violated rows involve different robots or axes and correcting each on its
+own is the answer (checked: the KKT conditions); otherwise it is solved exactly by the dual
+active-set method of Goldfarb and Idnani (1983): start from v0, take the most violated row, move
+along its direction projected on the null space of the active rows, drop an active row whose
+multiplier would turn negative. Rows are ``safety_tasks.Row`` (the gradient on the one or two
+robots a limit involves) and the loop uses plain floats over their Gram matrix: at this size,
+numpy's per-call overhead would be most of the cost.
 
 Every barrier row has b_k <= 0 while its margin is >= 0 (v = 0 satisfies it), so the rows are
 always jointly feasible then; they can conflict only once a margin is already negative (a start
@@ -29,14 +31,14 @@ import math
 from collections.abc import Sequence
 from typing import Final, NamedTuple
 
-__all__ = ["FilterResult", "min_change", "solve_prioritised"]
+from nsf_gcs.formation.safety_tasks import Row
+
+__all__ = ["FilterResult", "min_change", "rate_of", "solve_prioritised"]
 
 #: Violations (m/s, per unit row norm) below this are rounding, not a limit being crossed.
 _TOLERANCE: Final = 1e-9
 #: A row whose component off the active rows' span is this small (relative) is dependent.
 _DEPENDENT: Final = 1e-10
-
-
 _NONE_DROPPED: Final[frozenset[int]] = frozenset()
 
 
@@ -46,9 +48,32 @@ class FilterResult(NamedTuple):
     feasible: bool
 
 
-def _dot(a: Sequence[float], b: Sequence[float]) -> float:
-    return (a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4]
-            + a[5] * b[5] + a[6] * b[6] + a[7] * b[7] + a[8] * b[8])  # fmt: skip
+def rate_of(row: Row, v: Sequence[float]) -> float:
+    """a . v: the rate of the row's margin under the velocities v (9 values over vec(x))."""
+    total = 0.0
+    for robot, gx, gy, gz in row:
+        i = 3 * robot
+        total += gx * v[i] + gy * v[i + 1] + gz * v[i + 2]
+    return total
+
+
+def _inner(a: Row, b: Row) -> float:
+    """a . b of two rows (0 when they involve different robots)."""
+    total = 0.0
+    for ra, ax, ay, az in a:
+        for rb, bx, by, bz in b:
+            if ra == rb:
+                total += ax * bx + ay * by + az * bz
+    return total
+
+
+def _add(v: list[float], value: float, row: Row) -> None:
+    """v += value * a, in place."""
+    for robot, gx, gy, gz in row:
+        i = 3 * robot
+        v[i] += value * gx
+        v[i + 1] += value * gy
+        v[i + 2] += value * gz
 
 
 def _solve(matrix: list[list[float]], rhs: list[float]) -> list[float]:
@@ -82,7 +107,7 @@ def _solve(matrix: list[list[float]], rhs: list[float]) -> list[float]:
 
 def _independent_corrections(
     v0: Sequence[float],
-    rows: Sequence[Sequence[float]],
+    rows: Sequence[Row],
     lower: Sequence[float],
     slack: Sequence[float],
 ) -> FilterResult | None:
@@ -98,13 +123,13 @@ def _independent_corrections(
     for k, s in enumerate(slack):
         if s < -_TOLERANCE:
             row = rows[k]
-            norm2 = _dot(row, row)
+            norm2 = _inner(row, row)
             if norm2 == 0.0:
                 return None  # nothing can meet this row: let the general method say so
             value = multipliers[k] = -s / norm2
-            v = [vc + value * rc for vc, rc in zip(v, row, strict=True)]
+            _add(v, value, row)
     for k, row in enumerate(rows):
-        s = _dot(row, v) - lower[k]
+        s = rate_of(row, v) - lower[k]
         if s < -_TOLERANCE or (multipliers[k] > 0.0 and s > _TOLERANCE):
             return None
     return FilterResult(v, multipliers, True)
@@ -112,21 +137,22 @@ def _independent_corrections(
 
 def min_change(
     v0: Sequence[float],
-    rows: Sequence[Sequence[float]],
+    rows: Sequence[Row],
     lower: Sequence[float],
 ) -> FilterResult:
-    """``argmin |v - v0|`` over ``rows[k] . v >= lower[k]`` (Goldfarb-Idnani, identity Hessian).
+    """``argmin |v - v0|`` over ``rate_of(rows[k], v) >= lower[k]`` (identity Hessian).
 
     ``feasible`` is False when the rows cannot all be met; ``velocity`` is then the last iterate
     (meeting the rows added so far). A row of zeros (nothing a robot can do about it) is never
     activated.
 
-    Written in terms of the Gram matrix G = A A^T (entries computed when first needed) and the
-    slacks a_k . v - b_k: a primal step t z with z = a_p - A_S^T r changes every slack by
-    t (G_kp - G_kS r), so the loop never touches 9-vectors; v = v0 + A_S^T lambda at the end.
+    The general case is written in terms of the Gram matrix G = A A^T (entries computed when
+    first needed) and the slacks a_k . v - b_k: a primal step t z with z = a_p - A_S^T r changes
+    every slack by t (G_kp - G_kS r), so the loop never touches 9-vectors; v = v0 + A_S^T lambda
+    at the end.
     """
     m = len(rows)
-    slack = [_dot(row, v0) - b for row, b in zip(rows, lower, strict=True)]
+    slack = [rate_of(row, v0) - b for row, b in zip(rows, lower, strict=True)]
     if min(slack, default=0.0) >= -_TOLERANCE:
         return FilterResult(list(v0), [0.0] * m, True)  # nothing binds: the common case
     independent = _independent_corrections(v0, rows, lower, slack)
@@ -138,13 +164,14 @@ def min_change(
         col = columns.get(p)
         if col is None:
             a_p = rows[p]
-            col = columns[p] = [_dot(row, a_p) for row in rows]
+            col = columns[p] = [_inner(row, a_p) for row in rows]
         return col
 
-    norms = [math.sqrt(_dot(r, r)) for r in rows]
+    norms = [math.sqrt(_inner(r, r)) for r in rows]
     active: list[int] = []
     lam: list[float] = []
     feasible = True
+    lam_p, p = 0.0, -1
     budget = 4 * m + 8  # each row enters and leaves a few times at most
     while feasible:
         worst, p = -_TOLERANCE, -1
@@ -198,15 +225,13 @@ def min_change(
     for k, value in zip(active, lam, strict=True):
         multipliers[k] = value
         if value != 0.0:
-            row = rows[k]
-            for c in range(9):
-                v[c] += value * row[c]
+            _add(v, value, rows[k])
     return FilterResult(v, multipliers, feasible)
 
 
 def solve_prioritised(
     v0: Sequence[float],
-    rows: Sequence[Sequence[float]],
+    rows: Sequence[Row],
     lower: Sequence[float],
     task_of_row: Sequence[int],
 ) -> tuple[FilterResult, frozenset[int]]:

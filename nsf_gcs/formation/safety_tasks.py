@@ -8,14 +8,19 @@ then the row asks the robots' velocity for
 
     dh/dt = a . xdot >= -c(h),    c(h) = k h D / (D - h)  for 0 <= h < D,   c(h) = k h for h < 0,
 
-with a = dh/dvec(x) (9 values) and k the barrier gain (1/s). c is the closing speed the limit
-still allows: 0 at the limit, k h near it, and without bound as h approaches D, so that a row
-appears at the influence distance without changing anything (no robot can close that fast) and
-the command stays continuous when limits come and go. Below the limit (h < 0) the row asks for
-the margin to open at k |h|. This is a control barrier function: with perfect velocity tracking,
-h(t) >= h(0) exp(-k t) > 0 near the limit; in discrete time with step dt, h only shrinks by the
-factor (1 - k dt D / (D - h)) per step, which stays positive whenever k dt is small against 1
-(k = 1/s at 30 Hz: 0.03) and D is larger than the distance a pair closes in one step.
+with a = dh/dvec(x) and k the barrier gain (1/s). A row is written as the part of a on each
+robot it involves, ``(robot, dh/dx, dh/dy, dh/dz)`` (one term for a robot's altitude, two for a
+pair): every limit of a formation involves one or two robots, and a row of 9 numbers, mostly
+zeros, costs several times more to work with in the controller's hot path.
+
+c is the closing speed the limit still allows: 0 at the limit, k h near it, and without bound
+as h approaches D, so that a row appears at the influence distance without changing anything
+(no robot can close that fast) and the command stays continuous when limits come and go. Below
+the limit (h < 0) the row asks for the margin to open at k |h|. This is a control barrier
+function: with perfect velocity tracking, h(t) >= h(0) exp(-k t) > 0 near the limit; in discrete
+time with step dt, h shrinks at most by the factor (1 - k dt D / (D - h)) per step, which stays
+positive while k dt is small against 1 (k = 1/s at 30 Hz: 0.03) and D is larger than the
+distance a pair can close in one step.
 
 ``response_time_s`` (tau) makes the barrier anticipate vehicles whose velocity lags the command
 (a first-order lag of time constant tau): the margin used is h + tau dh/dt with dh/dt from the
@@ -45,13 +50,26 @@ __all__ = [
     "CollisionAvoidance",
     "Geofence",
     "LimitRows",
+    "Row",
     "SafetyTask",
+    "Term",
+    "dense_row",
     "make_safety_tasks",
+    "sparse_row",
 ]
+
+#: One robot's part of a limit row: (robot index 0..2, dh/dx, dh/dy, dh/dz).
+Term = tuple[int, float, float, float]
+#: A limit row: the gradient of its margin h with respect to the robots' positions, one term
+#: per robot it involves (a robot not named has no part in it).
+Row = tuple[Term, ...]
 
 #: The safety tasks a mission file may list (above its formation tasks), in the default order.
 SAFETY_TASK_NAMES: Final = ("collision_avoidance", "altitude_floor", "geofence")
 _PAIRS: Final = ((0, 1), (0, 2), (1, 2))
+#: Unit vectors along x, y, z, and their opposites (a robot's gradient towards a box face).
+_AXES: Final = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+_AWAY: Final = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
 _TINY: Final = 1e-9
 
 
@@ -81,22 +99,48 @@ class Barrier:
 
     def lowest_rate(self, margin: float) -> float:
         """The slowest dh/dt (m/s) allowed at margin h < D: -c(h), see the module docstring."""
-        if margin <= 0.0:
-            return -self.gain_per_s * margin
-        d = self.influence_m
-        return -self.gain_per_s * margin * d / (d - margin)
+        return _lowest_rate(margin, self.gain_per_s, self.influence_m)
+
+
+def _lowest_rate(margin: float, gain: float, reach: float) -> float:
+    """``Barrier.lowest_rate`` as a function of plain floats (the tasks' hot path)."""
+    if margin <= 0.0:
+        return -gain * margin
+    return -gain * margin * reach / (reach - margin)
+
+
+_new_tuple = tuple.__new__  # a NamedTuple's generated __new__ costs ~0.5 us on the hot path
+
+
+def dense_row(row: Row) -> list[float]:
+    """``row`` as its 9 values over vec(x) = [x1, y1, z1, x2, ..., z3]."""
+    out = [0.0] * 9
+    for robot, gx, gy, gz in row:
+        out[3 * robot] += gx
+        out[3 * robot + 1] += gy
+        out[3 * robot + 2] += gz
+    return out
+
+
+def sparse_row(values: Sequence[float]) -> Row:
+    """9 values over vec(x) as a ``Row`` (robots with no nonzero value left out)."""
+    if len(values) != 9:
+        raise ValueError(f"a dense limit row has 9 values, got {len(values)}")
+    return tuple((r, float(values[3 * r]), float(values[3 * r + 1]), float(values[3 * r + 2]))
+                 for r in range(3) if any(values[3 * r: 3 * r + 3]))  # fmt: skip
 
 
 class LimitRows(NamedTuple):
     """A safety task's limits at one step: ``rows[k] . xdot >= lower[k]`` for each near limit.
 
-    ``rows``: 9 values each over vec(x); ``margins``: h of each row (m, the anticipated one when
-    the barrier has a response time). ``closest_m``: the quantity the task watches, whether near
-    or not: the smallest pair (or robot-obstacle) distance, the lowest airborne quad, the
-    smallest distance inside the geofence (m; inf when there is nothing to watch).
+    ``rows``: each a ``Row`` (the margin's gradient on the robots it involves); ``margins``: h of
+    each row (m, the anticipated one when the barrier has a response time). ``closest_m``: the
+    quantity the task watches, whether near or not: the smallest pair (or robot-obstacle)
+    distance, the lowest airborne quad, the smallest distance inside the geofence (m; inf when
+    there is nothing to watch).
     """
 
-    rows: list[list[float]]
+    rows: list[Row]
     lower: list[float]
     margins: list[float]
     closest_m: float
@@ -159,8 +203,8 @@ class CollisionAvoidance:
         if tau > 0.0:  # no pair closes faster than twice the fastest robot
             far += 2.0 * tau * max(math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) for v in vel)
         if closest >= far and not configuration.obstacles:
-            return LimitRows([], [], [], closest)  # every pair far apart: the common case
-        rows: list[list[float]] = []
+            return _new_tuple(LimitRows, ([], [], [], closest))  # every pair far: the usual case
+        rows: list[Row] = []
         lower: list[float] = []
         margins: list[float] = []
         for (i, j), d2 in zip(_PAIRS, squared, strict=True):
@@ -175,11 +219,8 @@ class CollisionAvoidance:
                 h += tau * (ux * (vi[0] - vj[0]) + uy * (vi[1] - vj[1]) + uz * (vi[2] - vj[2]))
             if h >= reach:
                 continue
-            row = [0.0] * 9
-            row[3 * i], row[3 * i + 1], row[3 * i + 2] = ux, uy, uz
-            row[3 * j], row[3 * j + 1], row[3 * j + 2] = -ux, -uy, -uz
-            rows.append(row)
-            lower.append(barrier.lowest_rate(h))
+            rows.append(((i, ux, uy, uz), (j, -ux, -uy, -uz)))
+            lower.append(_lowest_rate(h, barrier.gain_per_s, reach))
             margins.append(h)
         for obstacle in configuration.obstacles:
             cx, cy, cz = obstacle.position
@@ -199,12 +240,10 @@ class CollisionAvoidance:
                 if h >= reach:
                     continue
                 ux, uy, uz = _unit(dx, dy, dz, d)
-                row = [0.0] * 9
-                row[3 * i], row[3 * i + 1], row[3 * i + 2] = ux, uy, uz
-                rows.append(row)
-                lower.append(barrier.lowest_rate(h) + rate)
+                rows.append(((i, ux, uy, uz),))
+                lower.append(_lowest_rate(h, barrier.gain_per_s, reach) + rate)
                 margins.append(h)
-        return LimitRows(rows, lower, margins, closest)
+        return _new_tuple(LimitRows, (rows, lower, margins, closest))
 
 
 @dataclass(frozen=True)
@@ -226,27 +265,28 @@ class AltitudeFloor:
     def limits(self, configuration: Configuration) -> LimitRows:
         barrier = self.barrier
         reach, tau = barrier.influence_m, barrier.response_time_s
-        watched = [i for i in range(3)
-                   if configuration.airborne[i] and not configuration.ground[i]]  # fmt: skip
-        if not watched:
-            return LimitRows([], [], [], math.inf)
-        positions, velocities = configuration.positions, configuration.velocities
-        closest = min(positions[i][2] for i in watched)
-        if tau == 0.0 and closest - self.min_altitude_m >= reach:
-            return LimitRows([], [], [], closest)  # every quad high enough: the common case
-        rows: list[list[float]] = []
+        positions, airborne, ground = (configuration.positions, configuration.airborne,
+                                       configuration.ground)  # fmt: skip
+        closest = math.inf
+        for i in (0, 1, 2):
+            if airborne[i] and not ground[i] and positions[i][2] < closest:
+                closest = positions[i][2]
+        floor = self.min_altitude_m
+        if tau == 0.0 and closest - floor >= reach:  # every quad high enough (or none up)
+            return _new_tuple(LimitRows, ([], [], [], closest))
+        rows: list[Row] = []
         lower: list[float] = []
         margins: list[float] = []
-        for i in watched:
-            h = positions[i][2] - self.min_altitude_m + tau * velocities[i][2]
-            if h >= reach:
+        gain, velocities = barrier.gain_per_s, configuration.velocities
+        for i in (0, 1, 2):
+            if not airborne[i] or ground[i]:
                 continue
-            row = [0.0] * 9
-            row[3 * i + 2] = 1.0
-            rows.append(row)
-            lower.append(barrier.lowest_rate(h))
-            margins.append(h)
-        return LimitRows(rows, lower, margins, closest)
+            h = positions[i][2] - floor + tau * velocities[i][2]
+            if h < reach:
+                rows.append(((i, 0.0, 0.0, 1.0),))
+                lower.append(_lowest_rate(h, gain, reach))
+                margins.append(h)
+        return _new_tuple(LimitRows, (rows, lower, margins, closest))
 
 
 @dataclass(frozen=True)
@@ -278,7 +318,7 @@ class Geofence:
     def limits(self, configuration: Configuration) -> LimitRows:
         barrier = self.barrier
         reach, tau = barrier.influence_m, barrier.response_time_s
-        rows: list[list[float]] = []
+        rows: list[Row] = []
         lower: list[float] = []
         margins: list[float] = []
         closest = math.inf
@@ -304,18 +344,14 @@ class Geofence:
                     rate = tau * velocities[i][axis]
                     below, above = below + rate, above - rate
                 if below < reach:
-                    row = [0.0] * 9
-                    row[3 * i + axis] = 1.0
-                    rows.append(row)
-                    lower.append(barrier.lowest_rate(below))
+                    rows.append(((i, *_AXES[axis]),))
+                    lower.append(_lowest_rate(below, barrier.gain_per_s, reach))
                     margins.append(below)
                 if above < reach:
-                    row = [0.0] * 9
-                    row[3 * i + axis] = -1.0
-                    rows.append(row)
-                    lower.append(barrier.lowest_rate(above))
+                    rows.append(((i, *_AWAY[axis]),))
+                    lower.append(_lowest_rate(above, barrier.gain_per_s, reach))
                     margins.append(above)
-        return LimitRows(rows, lower, margins, closest)
+        return _new_tuple(LimitRows, (rows, lower, margins, closest))
 
 
 def make_safety_tasks(

@@ -22,6 +22,7 @@ from nsf_gcs.formation.safety_tasks import (
     AltitudeFloor,
     Barrier,
     CollisionAvoidance,
+    dense_row,
     make_safety_tasks,
 )
 from nsf_gcs.formation.tasks import default_tasks
@@ -119,7 +120,7 @@ def test_every_near_limit_is_met_by_the_command(
     for task in controller.safety_tasks:
         limits = task.limits(configuration)
         for row, low in zip(limits.rows, limits.lower, strict=True):
-            a = np.array(row)
+            a = np.array(dense_row(row))
             if rover:
                 a[5] = 0.0
             assert a @ v >= low - 1e-9, task.name

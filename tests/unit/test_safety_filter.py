@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nsf_gcs.formation.safety_filter import min_change, solve_prioritised
+from nsf_gcs.formation.safety_tasks import sparse_row
 
 
 def brute_force(v0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -37,7 +38,7 @@ def brute_force(v0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | No
 rows_strategy = st.integers(1, 5).flatmap(lambda m: st.tuples(
     st.lists(st.floats(-2, 2), min_size=9, max_size=9),
     st.lists(st.lists(st.sampled_from([-1.0, -0.5, 0.0, 0.0, 0.0, 0.5, 1.0]), min_size=9,
-                      max_size=9), min_size=m, max_size=m),
+                      max_size=9), min_size=m, max_size=m),  # dense, made sparse below
     st.lists(st.floats(-1.5, 0.0), min_size=m, max_size=m),
 ))
 
@@ -49,7 +50,7 @@ def test_min_change_is_the_projection_on_the_limits(
 ) -> None:
     v0, rows, lower = data
     a, b, v0a = np.array(rows), np.array(lower), np.array(v0)
-    result = min_change(v0, rows, lower)
+    result = min_change(v0, [sparse_row(r) for r in rows], lower)
     # every lower bound is <= 0, so v = 0 satisfies all rows: always feasible
     assert result.feasible
     v = np.array(result.velocity)
@@ -65,14 +66,14 @@ def test_min_change_is_the_projection_on_the_limits(
 
 def test_nothing_binding_returns_the_command_untouched() -> None:
     v0 = [0.1 * k for k in range(9)]
-    rows = [[1.0] + [0.0] * 8]
+    rows = [((0, 1.0, 0.0, 0.0),)]
     result = min_change(v0, rows, [-5.0])
     assert result.velocity == v0 and result.multipliers == [0.0] and result.feasible
 
 
 def test_conflicting_limits_keep_the_higher_priority_task() -> None:
     # x1 >= 1 (task 0) and x1 <= -1 (task 1) cannot both hold: task 0 wins
-    rows = [[1.0] + [0.0] * 8, [-1.0] + [0.0] * 8]
+    rows = [((0, 1.0, 0.0, 0.0),), ((0, -1.0, 0.0, 0.0),)]
     result, dropped = solve_prioritised([0.0] * 9, rows, [1.0, 1.0], [0, 1])
     assert dropped == frozenset({1})
     assert result.feasible
@@ -83,8 +84,8 @@ def test_conflicting_limits_keep_the_higher_priority_task() -> None:
 
 def test_dependent_rows_are_handled() -> None:
     # the same limit twice, and a multiple of it: one binding direction
-    row = [1.0, 1.0] + [0.0] * 7
-    result = min_change([-1.0, -1.0] + [0.0] * 7, [row, row, [2 * c for c in row]],
-                        [0.0, 0.0, 0.0])  # fmt: skip
+    row = ((0, 1.0, 1.0, 0.0),)
+    twice = ((0, 2.0, 2.0, 0.0),)
+    result = min_change([-1.0, -1.0] + [0.0] * 7, [row, row, twice], [0.0, 0.0, 0.0])
     assert result.feasible
     np.testing.assert_allclose(result.velocity[:2], [0.0, 0.0], atol=1e-12)

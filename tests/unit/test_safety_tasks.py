@@ -21,7 +21,9 @@ from nsf_gcs.formation.safety_tasks import (
     Barrier,
     CollisionAvoidance,
     Geofence,
+    dense_row,
     make_safety_tasks,
+    sparse_row,
 )
 
 ZERO_V = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
@@ -59,7 +61,7 @@ def test_collision_rows_are_the_gradient_of_the_pair_distance_and_only_near() ->
     limits = task.limits(config(p))
     assert len(limits.rows) == 1  # only R1-R2 is within 1 m of the minimum
     assert limits.closest_m == pytest.approx(math.dist(p[0], p[1]))
-    row = np.array(limits.rows[0])
+    row = np.array(dense_row(limits.rows[0]))
     x = np.array(p).ravel()
     eps = 1e-6
     numeric = [(math.dist((x + eps * e)[0:3], (x + eps * e)[3:6])
@@ -78,8 +80,9 @@ def test_obstacles_count_from_their_surface_and_anticipate_their_growth() -> Non
     limits = task.limits(config(p, obstacles=(ball,)))
     assert limits.closest_m == pytest.approx(1.3)  # 1.8 m to the centre, 0.5 m of radius
     assert len(limits.rows) == 1
-    np.testing.assert_allclose(limits.rows[0][:3], [-1.0, 0.0, 0.0])  # away from the ball
-    assert limits.rows[0][3:] == [0.0] * 6  # only R1 is near it
+    (robot, *gradient), = limits.rows[0]  # only R1 is near it: one term
+    assert robot == 0
+    np.testing.assert_allclose(gradient, [-1.0, 0.0, 0.0])  # away from the ball
     h = 0.3
     assert limits.lower[0] == pytest.approx(task.barrier.lowest_rate(h) + 0.3)
 
@@ -108,7 +111,7 @@ def test_altitude_floor_watches_airborne_quads_only() -> None:
     p = [[0.0, 0.0, 0.9], [3.0, 0.0, 0.0], [0.0, 3.0, 0.2]]
     # R2 is a rover, R3 a quad still on its way up (not airborne): only R1 is watched
     limits = task.limits(config(p, ground=(False, True, False), airborne=(True, False, False)))
-    assert len(limits.rows) == 1 and limits.rows[0][2] == 1.0
+    assert limits.rows == [((0, 0.0, 0.0, 1.0),)]
     assert limits.closest_m == pytest.approx(0.9)
     assert limits.margins == [pytest.approx(0.4)]
     high = task.limits(config([[0, 0, 3.0], [3, 0, 0.0], [0, 3, 4.0]], ground=(False, True, False)))
@@ -121,10 +124,9 @@ def test_geofence_rows_point_inside_and_skip_a_rovers_z() -> None:
     task = Geofence((-5.0, -5.0, -1.0), (5.0, 5.0, 3.0), Barrier(influence_m=1.0))
     p = [[4.5, 0.0, 2.5], [0.0, -4.8, 0.0], [0.0, 0.0, 1.0]]
     limits = task.limits(config(p, ground=(False, True, False)))
-    rows = {(int(np.flatnonzero(r)[0]), float(np.array(r)[np.flatnonzero(r)[0]]))
-            for r in limits.rows}  # fmt: skip
     # R1 near +x and the ceiling, R2 (a rover) near -y; R2's z is never constrained
-    assert rows == {(0, -1.0), (2, -1.0), (4, 1.0)}
+    assert set(limits.rows) == {((0, -1.0, 0.0, 0.0),), ((0, 0.0, 0.0, -1.0),),
+                                ((1, 0.0, 1.0, 0.0),)}
     assert limits.closest_m == pytest.approx(0.2)
 
 
@@ -141,7 +143,7 @@ def test_response_time_anticipates_the_measured_closing_speed(
     ahead = CollisionAvoidance(1.0, Barrier(influence_m=50.0, response_time_s=tau)).limits(
         config(p, v))
     for row, h0, h1 in zip(plain.rows, plain.margins, ahead.margins, strict=True):
-        rate = float(np.dot(row, np.array(v).ravel()))
+        rate = float(np.dot(dense_row(row), np.array(v).ravel()))
         assert h1 == pytest.approx(h0 + tau * rate, abs=1e-9)
 
 
@@ -159,3 +161,12 @@ def test_make_safety_tasks_and_their_errors() -> None:
         Geofence((0.0, 0.0, 0.0), (1.0, -1.0, 1.0))
     with pytest.raises(ValueError, match="min_separation_m"):
         CollisionAvoidance(-1.0)
+
+
+def test_dense_and_sparse_rows_convert_both_ways() -> None:
+    dense = [0.0, 0.0, 0.0, 0.6, -0.8, 0.0, 0.0, 0.0, 1.0]
+    row = sparse_row(dense)
+    assert row == ((1, 0.6, -0.8, 0.0), (2, 0.0, 0.0, 1.0))
+    assert dense_row(row) == dense
+    with pytest.raises(ValueError, match="9 values"):
+        sparse_row([1.0, 2.0])
