@@ -22,12 +22,15 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from nsf_gcs.formation.controller import TaskActivity
 from nsf_gcs.formation.kinematics import Q_NAMES
 from nsf_gcs.mission.model import CriteriaConfig, SafetyConfig
 from nsf_gcs.mission.simulate import SimulationResult
@@ -36,6 +39,7 @@ __all__ = [
     "Criterion",
     "RunSummary",
     "SafetyTaskSummary",
+    "safety_arrays",
     "safety_columns",
     "summarize",
     "summarize_safety",
@@ -189,6 +193,25 @@ def summarize(
         takeoff_s=result.takeoff_s,
         events=result.events,
     )
+
+
+def safety_arrays(
+    per_sample: Sequence[Sequence[TaskActivity]],
+) -> tuple[dict[str, NDArray[np.bool_]], dict[str, NDArray[np.float64]]]:
+    """``SimulationResult.safety_active`` and ``safety_closest`` from each sample's
+    ``ControllerOutput.safety`` (or ``FormationController.watch``), in sample order; every
+    sample must list the same tasks."""
+    if not per_sample or not per_sample[0]:
+        return {}, {}
+    names = [a.name for a in per_sample[0]]
+    for k, sample in enumerate(per_sample):
+        if [a.name for a in sample] != names:
+            raise ValueError(f"sample {k} lists safety tasks {[a.name for a in sample]}, "
+                             f"the first one {names}")
+    active = np.array([[a.active for a in sample] for sample in per_sample], dtype=bool)
+    closest = np.array([[a.closest_m for a in sample] for sample in per_sample], dtype=float)
+    return ({n: active[:, k] for k, n in enumerate(names)},
+            {n: closest[:, k] for k, n in enumerate(names)})
 
 
 def summarize_safety(result: SimulationResult) -> dict[str, SafetyTaskSummary]:

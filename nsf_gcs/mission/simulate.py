@@ -249,9 +249,8 @@ def initial_positions(
 class _Recorder:
     """Samples of one formation, appended step by step."""
 
-    def __init__(self, run: FormationRun, safety_names: Sequence[str]) -> None:
+    def __init__(self, run: FormationRun) -> None:
         self.run = run
-        self.names = list(safety_names)
         self.t: list[float] = []
         self.x: list[FloatArray] = []
         self.q: list[FloatArray] = []
@@ -260,8 +259,7 @@ class _Recorder:
         self.velocity: list[FloatArray] = []
         self.fallback: list[bool] = []
         self.airborne: list[tuple[bool, bool, bool]] = []
-        self.active: list[list[bool]] = []
-        self.closest: list[list[float]] = []
+        self.safety: list[Sequence[TaskActivity]] = []
 
     def add(self, t: float, x: FloatArray, q: FloatArray, q_ref: FloatArray, error: FloatArray,
             velocity: FloatArray, fallback: bool, airborne: tuple[bool, bool, bool],
@@ -274,22 +272,19 @@ class _Recorder:
         self.velocity.append(velocity)
         self.fallback.append(fallback)
         self.airborne.append(airborne)
-        self.active.append([a.active for a in safety])
-        self.closest.append([a.closest_m for a in safety])
+        self.safety.append(safety)
 
     def result(self, dt: float, events: Sequence[str],
                limits: dict[str, float]) -> SimulationResult:  # fmt: skip
+        from nsf_gcs.mission.results import safety_arrays  # results imports this module
+
         mission = self.run.mission
-        active = np.array(self.active, dtype=bool).reshape(len(self.t), len(self.names))
-        closest = np.array(self.closest, dtype=float).reshape(len(self.t), len(self.names))
+        active, closest = safety_arrays(self.safety)
         return SimulationResult(
             mission.mission.name, robot_names(mission), mission.ground, dt, np.array(self.t),
             np.array(self.x), np.array(self.q), np.array(self.q_ref), np.array(self.error),
             np.array(self.velocity), np.array(self.fallback, dtype=bool),
-            np.array(self.airborne, dtype=bool),
-            {n: active[:, k] for k, n in enumerate(self.names)},
-            {n: closest[:, k] for k, n in enumerate(self.names)},
-            limits, tuple(events),
+            np.array(self.airborne, dtype=bool), active, closest, limits, tuple(events),
         )
 
 
@@ -337,8 +332,7 @@ def simulate_formations(
         x[list(run.mission.ground), 2] = 0.0
         positions.append(x)
     controllers = [build_controller(run.mission) for run in runs]
-    recorders = [_Recorder(run, [t.name for t in c.safety_tasks])
-                 for run, c in zip(runs, controllers, strict=True)]  # fmt: skip
+    recorders = [_Recorder(run) for run in runs]
     events: list[list[str]] = [[] for _ in runs]
     airborne = _takeoff(runs, controllers, recorders, positions, events, dt)
     steps = round(duration / dt)

@@ -177,3 +177,25 @@ def test_monte_carlo_small() -> None:
     assert counts.worst_altitude.min_altitude_m >= 0.5
     lined = [r for r in runs if r.kind == "lined_up"]
     assert all(max(p[2] for p in r.start_m) == 0.0 for r in lined)  # they did take off
+
+
+def test_safety_arrays_from_per_step_activity_and_a_result_without_safety() -> None:
+    from nsf_gcs.formation.controller import TaskActivity
+    from nsf_gcs.mission.results import safety_arrays
+
+    steps = [(TaskActivity("a", False, 0, 3.0), TaskActivity("b", True, 1, 0.7)),
+             (TaskActivity("a", True, 1, 1.2), TaskActivity("b", False, 0, 0.9))]
+    active, closest = safety_arrays(steps)
+    assert active["a"].tolist() == [False, True] and active["b"].tolist() == [True, False]
+    assert closest["b"].tolist() == [0.7, 0.9]
+    assert safety_arrays([]) == ({}, {})
+    with pytest.raises(ValueError, match="sample 1 lists safety tasks"):
+        safety_arrays([steps[0], steps[1][:1]])
+    # a run without safety tasks (the paper's law; or a flown run recorded without them)
+    mission = _paper_law("table1_3uav.toml")
+    prepared = prepare_mission(mission)
+    result = simulate(mission, prepared.reference, initial_positions(mission, prepared.reference),
+                      16.0)
+    summary = summarize(result, mission.criteria, mission.safety)
+    assert result.safety_active == {} and summary.safety_tasks == {}
+    assert summary.min_altitude_m == pytest.approx(float(result.x[:, :, 2].min()))
