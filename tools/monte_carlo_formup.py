@@ -69,15 +69,18 @@ def main() -> int:
     for run in runs:
         groups[(run.mission, run.kind)].append(run)
     print(f"{'mission':<18} {'start':<10} {'runs':>4} {'too close':>9} {'too low':>7} "
-          f"{'not conv.':>9} {'min sep m':>9} {'min alt m':>9} {'settle max s':>12}")
+          f"{'not conv.':>9} {'min sep m':>9} {'min alt m':>9} {'settle max s':>12}  "
+          "runs with each safety task active")
     for (name, kind), group in groups.items():
         t = tally(group)
         low = t.worst_altitude.min_altitude_m if t.worst_altitude else None
         settles = [r.settling_time_s for r in group]
         settle = "never" if None in settles else f"{max(s for s in settles if s is not None):.2f}"
+        used = collections.Counter(n for r in group for n, s in r.safety_active_s.items() if s)
+        active = ", ".join(f"{n} {used[n]}" for n in group[0].safety_active_s) or "none"
         print(f"{name:<18} {kind:<10} {t.runs:>4} {t.too_close:>9} {t.too_low:>7} "
               f"{t.not_converged:>9} {t.worst_separation.min_separation_m:>9.3f} "
-              f"{'-' if low is None else f'{low:.3f}':>9} {settle:>12}")
+              f"{'-' if low is None else f'{low:.3f}':>9} {settle:>12}  {active}")
     total = tally(runs)
     print(f"total: {total.runs} runs; {total.too_close} with a pair closer than min_separation_m,"
           f" {total.too_low} with a quad below min_altitude_m after take-off, "

@@ -403,15 +403,16 @@ def _takeoff(runs: Sequence[FormationRun], controllers: Sequence[FormationContro
         if listed:
             events[f].append(f"t = {-steps * dt:.2f} s: take-off, straight up at "
                              f"max_climb_m_s: {listed}")  # fmt: skip
+    starts = [run.reference.q_ref(0.0) for run in runs]  # the reference waits at its start
     for k in range(steps):
         t = (k - steps) * dt
         moves = []
-        for f, (run, climb) in enumerate(zip(runs, climbs, strict=True)):
+        for f, climb in enumerate(climbs):
             x = positions[f]
             v = np.zeros((3, 3))
             for r, target, rate in climb:
                 v[r, 2] = min(rate, max(target - x[r, 2], 0.0) / dt)
-            q_ref0 = run.reference.q_ref(0.0)
+            q_ref0 = starts[f]
             q = forward(x)
             flags = (up[f][0], up[f][1], up[f][2])
             safety = controllers[f].watch(x, airborne=flags, obstacles=_others(positions, f))
