@@ -444,10 +444,11 @@ class FormationController:
         lower: list[float] = []
         owner: list[int] = []
         for k, limits in enumerate(found):
-            if limits.rows:
-                rows += limits.rows
+            near = limits.rows
+            if near:
+                rows += near
                 lower += limits.lower
-                owner += [k] * len(limits.rows)
+                owner += [k] * len(near)
         if not rows:  # every limit far: the formation's command as it is
             return ControllerOutput(
                 out.velocity, out.position_ref, out.q, out.error, out.mode, out.task_scales,
@@ -546,35 +547,30 @@ class FormationController:
 
     def _feasible_scale(self, fv: Sequence[float], fc: Sequence[float]) -> float:
         """``_max_feasible_scale`` over 9-lists on vec(x) (plain floats: the hot path)."""
-        # The whole contribution usually fits: then s = 1 (each limit is convex in s and s = 0
-        # fits, so s = 1 fitting means the largest feasible s is 1). Checked first, cheaply.
         speeds, climbs, ground = self.max_speed, self.max_climb, self.ground
-        for r in range(3):
-            i = 3 * r
-            x, y, z = fv[i] + fc[i], fv[i + 1] + fc[i + 1], fv[i + 2] + fc[i + 2]
-            if x * x + y * y > speeds[r] * speeds[r] or (not ground[r] and abs(z) > climbs[r]):
-                break
-        else:
-            return 1.0
         scale = 1.0
         for r in range(3):
-            vmax = self.max_speed[r]
             i = 3 * r
+            vx, vy, vz = fv[i], fv[i + 1], fv[i + 2]
             cx, cy, cz = fc[i], fc[i + 1], fc[i + 2]
-            a = cx * cx + cy * cy
-            if a > _NOISE_M_S * _NOISE_M_S and vmax < math.inf:
-                # |v_h + s c_h|^2 <= vmax^2: the largest root of a s^2 + 2 b s + c0 = 0
-                vx, vy = fv[i], fv[i + 1]
-                b = vx * cx + vy * cy
-                c0 = vx * vx + vy * vy - vmax * vmax
-                if c0 > 0.0:  # already at the limit (rounding): allow no growth
-                    c0 = 0.0
-                s_r = (-b + math.sqrt(b * b - a * c0)) / a
-                if s_r < scale:
-                    scale = s_r
-            climb = self.max_climb[r]
-            if abs(cz) > _NOISE_M_S and climb < math.inf and not self.ground[r]:
-                vz = fv[i + 2]
+            vmax = speeds[r]
+            # A robot whose whole contribution fits limits nothing: each limit is convex in s
+            # and s = 0 fits, so s = 1 fitting means its largest feasible s is >= 1. Checked
+            # first, cheaply: it is the usual case.
+            hx, hy = vx + cx, vy + cy
+            if hx * hx + hy * hy > vmax * vmax:
+                a = cx * cx + cy * cy
+                if a > _NOISE_M_S * _NOISE_M_S:
+                    # |v_h + s c_h|^2 <= vmax^2: the largest root of a s^2 + 2 b s + c0 = 0
+                    b = vx * cx + vy * cy
+                    c0 = vx * vx + vy * vy - vmax * vmax
+                    if c0 > 0.0:  # already at the limit (rounding): allow no growth
+                        c0 = 0.0
+                    s_r = (-b + math.sqrt(b * b - a * c0)) / a
+                    if s_r < scale:
+                        scale = s_r
+            climb = climbs[r]
+            if not ground[r] and abs(vz + cz) > climb and abs(cz) > _NOISE_M_S:
                 room = (climb - vz) if cz > 0.0 else (climb + vz)
                 s_r = (room if room > 0.0 else 0.0) / abs(cz)
                 if s_r < scale:

@@ -50,6 +50,10 @@ class FilterResult(NamedTuple):
 
 def rate_of(row: Row, v: Sequence[float]) -> float:
     """a . v: the rate of the row's margin under the velocities v (9 values over vec(x))."""
+    if len(row) == 1:  # one robot's limit (altitude, a fence, an obstacle): the usual row
+        (robot, gx, gy, gz), = row
+        i = 3 * robot
+        return gx * v[i] + gy * v[i + 1] + gz * v[i + 2]
     total = 0.0
     for robot, gx, gy, gz in row:
         i = 3 * robot
@@ -65,6 +69,14 @@ def _inner(a: Row, b: Row) -> float:
             if ra == rb:
                 total += ax * bx + ay * by + az * bz
     return total
+
+
+def _norm2(a: Row) -> float:
+    """a . a."""
+    if len(a) == 1:
+        (_, gx, gy, gz), = a
+        return gx * gx + gy * gy + gz * gz
+    return sum(gx * gx + gy * gy + gz * gz for _, gx, gy, gz in a)
 
 
 def _add(v: list[float], value: float, row: Row) -> None:
@@ -123,7 +135,7 @@ def _independent_corrections(
     for k, s in enumerate(slack):
         if s < -_TOLERANCE:
             row = rows[k]
-            norm2 = _inner(row, row)
+            norm2 = _norm2(row)
             if norm2 == 0.0:
                 return None  # nothing can meet this row: let the general method say so
             value = multipliers[k] = -s / norm2
@@ -167,7 +179,7 @@ def min_change(
             col = columns[p] = [_inner(row, a_p) for row in rows]
         return col
 
-    norms = [math.sqrt(_inner(r, r)) for r in rows]
+    norms = [math.sqrt(_norm2(r)) for r in rows]
     active: list[int] = []
     lam: list[float] = []
     feasible = True

@@ -67,9 +67,9 @@ Row = tuple[Term, ...]
 #: The safety tasks a mission file may list (above its formation tasks), in the default order.
 SAFETY_TASK_NAMES: Final = ("collision_avoidance", "altitude_floor", "geofence")
 _PAIRS: Final = ((0, 1), (0, 2), (1, 2))
-#: Unit vectors along x, y, z, and their opposites (a robot's gradient towards a box face).
-_AXES: Final = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-_AWAY: Final = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
+#: The gradient of the margin to each face of a box (-x, +x, -y, +y, -z, +z): inwards.
+_INWARD: Final = ((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0),
+                  (0.0, 0.0, 1.0), (0.0, 0.0, -1.0))
 _TINY: Final = 1e-9
 
 
@@ -207,8 +207,9 @@ class CollisionAvoidance:
         rows: list[Row] = []
         lower: list[float] = []
         margins: list[float] = []
+        far2 = far * far
         for (i, j), d2 in zip(_PAIRS, squared, strict=True):
-            if d2 >= far * far:
+            if d2 >= far2:
                 continue
             pi, pj = p[i], p[j]
             d = math.sqrt(d2)
@@ -327,30 +328,27 @@ class Geofence:
                                          configuration.ground)  # fmt: skip
         lo0, lo1, lo2 = lo
         hi0, hi1, hi2 = hi
-        for i in range(3):
+        gain = barrier.gain_per_s
+        for i in (0, 1, 2):
             x, y, z = positions[i]
-            nearest = (min(x - lo0, hi0 - x, y - lo1, hi1 - y) if ground[i] else
-                       min(x - lo0, hi0 - x, y - lo1, hi1 - y, z - lo2, hi2 - z))  # fmt: skip
+            # margins to the faces: -x, +x, -y, +y (and -z, +z for a quad)
+            faces = ((x - lo0, hi0 - x, y - lo1, hi1 - y) if ground[i] else
+                     (x - lo0, hi0 - x, y - lo1, hi1 - y, z - lo2, hi2 - z))  # fmt: skip
+            nearest = min(faces)
             if nearest < closest:
                 closest = nearest
             if tau > 0.0:
                 nearest -= tau * max(abs(c) for c in velocities[i])
             if nearest >= reach:  # every face is far from this robot: the common case
                 continue
-            p = positions[i]
-            for axis in range(2 if ground[i] else 3):
-                below, above = p[axis] - lo[axis], hi[axis] - p[axis]  # margins to both faces
-                if tau > 0.0:
-                    rate = tau * velocities[i][axis]
-                    below, above = below + rate, above - rate
-                if below < reach:
-                    rows.append(((i, *_AXES[axis]),))
-                    lower.append(_lowest_rate(below, barrier.gain_per_s, reach))
-                    margins.append(below)
-                if above < reach:
-                    rows.append(((i, *_AWAY[axis]),))
-                    lower.append(_lowest_rate(above, barrier.gain_per_s, reach))
-                    margins.append(above)
+            v = velocities[i]
+            for face, h in enumerate(faces):
+                if tau > 0.0:  # a face's margin grows with the velocity away from it
+                    h += tau * (v[face >> 1] if face & 1 == 0 else -v[face >> 1])
+                if h < reach:
+                    rows.append(((i, *_INWARD[face]),))
+                    lower.append(_lowest_rate(h, gain, reach))
+                    margins.append(h)
         return _new_tuple(LimitRows, (rows, lower, margins, closest))
 
 
