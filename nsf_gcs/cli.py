@@ -111,32 +111,52 @@ def _flight_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
+    from nsf_gcs.mission.simulate import INITIAL_MODES
+
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="simulated time in s (default: the mission's duration_s)")
-    parser.add_argument("--initial", choices=("configured", "reference", "perturbed", "random"),
-                        default=None, help="initial formation (default: the mission's)")
-    parser.add_argument("--seed", type=int, default=None, help="seed for perturbed/random")
+    parser.add_argument("--initial", choices=INITIAL_MODES, default=None,
+                        help="start: configured, reference, perturbed, random (in the air), "
+                             "lined_up (on the ground in a line; quads take off first), "
+                             "collinear (the line, quads hovering), swapped (vertices dealt to "
+                             "the wrong vehicles of the same kind); default: the mission's")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed for perturbed/random/swapped")
+    parser.add_argument("--spacing", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: distance between neighbours in m")
+    parser.add_argument("--heading", type=float, default=None, metavar="DEG",
+                        help="lined_up/collinear: direction of the line, degrees from +x")
+    parser.add_argument("--line-distance", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: from the reference's start centroid to the "
+                             "middle of the line, in m (the line's right-hand side)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help="collinear: the quads' hover altitude in m")
+    parser.add_argument("--assignment", choices=("fixed", "auto"), default=None,
+                        help="roles: as configured, or re-dealt among same-kind vehicles to "
+                             "suit the start (default: the mission's [formation] assignment)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def _simulate(mission_file: Path, args: argparse.Namespace) -> int:
     # Imported here so that `nsf-gcs --help` does not pay for matplotlib.
-    from nsf_gcs.mission.offline import run_offline
+    from nsf_gcs.mission.offline import StartLayout, run_offline_all
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
+    for flag, value in (("--spacing", args.spacing), ("--altitude", args.altitude)):
+        if value is not None and not value > 0:
+            raise ConfigError(f"{flag} must be > 0 m, got {value}")
+    if args.line_distance is not None and not args.line_distance >= 0:
+        raise ConfigError(f"--line-distance must be >= 0 m, got {args.line_distance}")
     mission = load_mission(mission_file)
-    parts = mission.split()  # several [[formations]]: each simulated alone, in out/<name>
-    passed = True
-    for part in parts:
-        out = args.out if len(parts) == 1 else args.out / part.mission.name
-        summary = run_offline(
-            part, out, duration_s=args.duration, initial=args.initial, seed=args.seed,
-            plots=not args.no_plots,
-        )
-        print(simulation_report(summary, out))
-        passed &= summary.passed
-    return ExitCode.OK if passed else ExitCode.CRITERIA
+    layout = StartLayout(args.initial, args.seed, args.spacing, args.heading,
+                         args.line_distance, args.altitude)
+    # several [[formations]]: flown together (each avoiding the others), results in out/<name>
+    runs = run_offline_all(mission, args.out, duration_s=args.duration, layout=layout,
+                           plots=not args.no_plots, assignment=args.assignment)
+    for run in runs:
+        print(simulation_report(run.summary, run.out_dir))
+    return ExitCode.OK if all(run.summary.passed for run in runs) else ExitCode.CRITERIA
 
 
 class _Display:

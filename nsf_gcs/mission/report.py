@@ -28,6 +28,15 @@ def _criteria(summary: RunSummary) -> list[str]:
     return lines
 
 
+def _safety_tasks(summary: RunSummary) -> list[str]:
+    lines = []
+    for name, task in summary.safety_tasks.items():
+        closest = "n/a" if task.closest_m is None else f"{task.closest_m:.3f} m"
+        lines.append(f"  safety {name}: active {task.active_s:.2f} s, closest {closest} "
+                     f"(limit {task.limit_m:g} m)")
+    return lines
+
+
 def simulation_report(summary: RunSummary, out_dir: Path) -> str:
     settling = "never" if summary.settling_time_s is None else f"{summary.settling_time_s:.2f} s"
     return "\n".join([
@@ -35,6 +44,8 @@ def simulation_report(summary: RunSummary, out_dir: Path) -> str:
         f"t >= {summary.transient_s:g} s",
         *_errors(summary),
         f"settling time: {settling}; min separation {summary.min_separation_m:.3f} m",
+        *(f"  {event}" for event in summary.events),
+        *_safety_tasks(summary),
         *_criteria(summary),
         f"result: {'PASS' if summary.passed else 'FAIL'}; files in {out_dir}",
     ])
@@ -47,7 +58,7 @@ def flight_report(summary: FlightSummary, out_dir: Path) -> str:
         if run is None:
             continue
         lines += [f"mission {formation.name}: flown, tracking phase t >= {run.transient_s:g} s",
-                  *_errors(run), *_criteria(run)]
+                  *_errors(run), *_safety_tasks(run), *_criteria(run)]
     latency = summary.loop_latency_ms
     if summary.flown and latency.p50 is not None and latency.p99 is not None:
         lines.append(f"loop: {summary.loop_ticks} ticks, {summary.missed_cycles} missed; "

@@ -45,7 +45,7 @@ def test_runtime_sections_that_differ_are_refused_naming_both_files(tmp_path: Pa
     a = _copy(tmp_path, "table1_3uav", "a.toml")
     b = _copy(tmp_path, "table1_3uav", "b.toml", ('name = "table1_3uav"', 'name = "other"'),
               *((f'name = "uav{i}"\n', f'name = "uav{i}"\nsysid = {i + 3}\n') for i in (1, 2, 3)),
-              ("[safety]", "[runtime]\ncontrol_rate_hz = 20\n\n[safety]"))
+              ("\n[safety]\n", "\n[runtime]\ncontrol_rate_hz = 20\n\n[safety]\n"))
     with pytest.raises(ConfigError, match=r"\[runtime\] differs between") as refused:
         load_flight([a, b])
     assert str(a) in str(refused.value) and str(b) in str(refused.value)
