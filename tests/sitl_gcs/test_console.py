@@ -28,12 +28,16 @@ from nsf_gcs.tui.rows import VEHICLE_COLUMNS
 # The console's own loop is an ordinary one: the flight runs in its child process.
 pytestmark = [pytest.mark.timeout(150), pytest.mark.realtime]
 BIG, SMALL = (160, 45), (80, 24)
-PACE = "8"  # lockstep paced at 8x: a Table 1 flight takes ~6 s of wall time
+PACE = "16"  # lockstep paced at 16x (at most): a 60 s Table 1 flight in ~5 s of wall time
 
 
 def _mission(tmp_path: Path, append: str = "", *replacements: tuple[str, str]) -> Path:
+    """Table 1 for 60 s: ~7 s of tracking in wall time, room for the keys of a test (and the
+    tests that must act mid-flight hold the flight first, so that no timing matters)."""
     path = tmp_path / "mission.toml"
-    path.write_text(mission_text("table1_3uav", *replacements, append=append), encoding="utf-8")
+    text = mission_text("table1_3uav", ("duration_s = 30.0", "duration_s = 60.0"),
+                        *replacements, append=append)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -111,15 +115,23 @@ async def test_h_holds_everything_and_r_resumes_the_mission(tmp_path: Path) -> N
     assert result["holds"] == 1 and result["hold_time_s"] > 3.0  # type: ignore[operator]
 
 
+async def held(pilot: Pilot[int], app: FormationConsole) -> None:
+    """Tracking, then held by the operator: the flight waits (up to 300 s) for what follows."""
+    await until(pilot, lambda: tracking(app), 60.0, "tracking")
+    await pilot.press("h")
+    await until(pilot, lambda: app.status is not None and app.status.banner is not None
+                and app.status.banner.kind == "hold", 20.0, "the hold")  # fmt: skip
+
+
 async def test_l_asks_then_lands_everything(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=BIG) as pilot:
-        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await held(pilot, app)
         await pilot.press("l")
         await pilot.pause(0.3)
         await pilot.press("n")  # changed their mind: nothing happens
         await pilot.pause(0.5)
-        assert tracking(app)
+        assert app.exit_code is None and "operator: land everything now" not in app.notes
         await pilot.press("l")
         await pilot.pause(0.3)
         await pilot.press("y")
@@ -134,7 +146,7 @@ async def test_l_asks_then_lands_everything(tmp_path: Path) -> None:
 async def test_q_mid_flight_lands_first_then_closes(tmp_path: Path) -> None:
     app = console(tmp_path)
     async with app.run_test(size=BIG) as pilot:
-        await until(pilot, lambda: tracking(app), 60.0, "tracking")
+        await held(pilot, app)
         await pilot.press("q")
         await until(pilot, lambda: not app.is_running, 60.0, "the console to close")
     assert app.return_value == int(ExitCode.INTERRUPTED)
@@ -150,6 +162,11 @@ async def test_one_vehicle_landed_from_its_row_the_others_hold(tmp_path: Path) -
         table = app.query_one(DataTable)
         table.focus()
         await pilot.press("down")  # the second row: vehicle 2
+        await pilot.press("enter")
+        await pilot.pause(0.3)
+        await pilot.press("h")  # its formation holds: the flight waits for what follows
+        await until(pilot, lambda: any("holds around vehicle 2" in n for n in app.notes), 10.0,
+                    "the formation's hold")  # fmt: skip
         await pilot.press("enter")
         await pilot.pause(0.3)
         await pilot.press("l")
