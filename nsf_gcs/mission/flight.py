@@ -29,7 +29,7 @@ from nsf_gcs.formation.constraints import InfeasibleReference
 from nsf_gcs.formation.references import ReferenceDefinitionError
 from nsf_gcs.mission.loader import ConfigError, load_mission
 from nsf_gcs.mission.model import Mission, RuntimeConfig, SafetyConfig, VehicleConfig
-from nsf_gcs.mission.setup import PreparedMission, prepare_mission, robot_names
+from nsf_gcs.mission.setup import PreparedMission, prepare_mission, robot_names, with_roles
 
 __all__ = ["Flight", "FormationPlan", "FormationsTooClose", "VehiclePlan", "build_flight",
            "load_flight"]
@@ -117,6 +117,26 @@ class Flight:
                                                           relinked(f.robots[2])))
                            for f in self.formations)  # fmt: skip
         return dataclasses.replace(self, formations=formations)
+
+    def with_roles(self, index: int, order: tuple[int, int, int]) -> Flight:
+        """The flight with formation `index`'s roles re-dealt: R(r + 1) goes to the vehicle
+        that was R(order[r] + 1) (`setup.choose_roles`). The reference stays: roles change
+        only among vehicles of one kind, each fast enough for its new role."""
+        f = self.formations[index]
+        mission = with_roles(f.mission, order)
+        robots = (f.robots[order[0]], f.robots[order[1]], f.robots[order[2]])
+        plan = dataclasses.replace(f, mission=mission, robots=robots,
+                                   prepared=dataclasses.replace(f.prepared, mission=mission))
+        formations = (*self.formations[:index], plan, *self.formations[index + 1:])
+        return dataclasses.replace(self, formations=formations)
+
+    def role_of(self, sysid: int) -> tuple[FormationPlan, int]:
+        """The formation vehicle `sysid` flies in, and its role there (0 for R1)."""
+        for f in self.formations:
+            for r, v in enumerate(f.robots):
+                if v.sysid == sysid:
+                    return f, r
+        raise KeyError(f"no vehicle with sysid {sysid} in this flight")
 
     def check_emulator_numbering(self) -> None:
         """The built-in emulator numbers the vehicles 1..n in file order: each vehicle's sysid

@@ -21,7 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from nsf_gcs.mission.results import timeseries_columns
+from nsf_gcs.formation.controller import TaskActivity
+from nsf_gcs.mission.results import (
+    SafetyTaskSummary,
+    safety_arrays,
+    summarize_safety,
+    timeseries_columns,
+)
 from nsf_gcs.mission.simulate import SimulationResult
 from nsf_gcs.runtime.control_loop import SlotPhase, TickSample
 
@@ -40,6 +46,7 @@ class FormationInfo:
     robot_names: tuple[str, str, str]
     ground: tuple[bool, bool, bool]
     dt_s: float
+    safety_limits: dict[str, float] = field(default_factory=dict)  # per safety task
 
 
 @dataclass
@@ -51,6 +58,14 @@ class _Series:
     formup_samples: int = 0
     formup_started_clock: float | None = None
     track_started_clock: float | None = None
+    # Every controlled step (form-up and tracking): clock time, positions, airborne flags and
+    # what the safety tasks did, for their summary over the whole flight.
+    steps_t: list[float] = field(default_factory=list)
+    steps_x: list[np.ndarray] = field(default_factory=list)
+    steps_airborne: list[tuple[bool, bool, bool]] = field(default_factory=list)
+    steps_safety: list[tuple[TaskActivity, ...]] = field(default_factory=list)
+    track_safety: list[tuple[TaskActivity, ...]] = field(default_factory=list)
+    track_airborne: list[tuple[bool, bool, bool]] = field(default_factory=list)
 
 
 class FlightRecorder:
@@ -72,11 +87,19 @@ class FlightRecorder:
             handle.flush()
             self._series[info.name] = _Series(info, handle, writer)
 
+    def update_info(self, info: FormationInfo) -> None:
+        """The formation's description once its roles are final (the role assignment)."""
+        self._series[info.name].info = info
+
     def paths(self) -> list[Path]:
         return [Path(s.handle.name) for s in self._series.values()]
 
     def record(self, sample: TickSample) -> None:
         series = self._series[sample.formation]
+        series.steps_t.append(sample.t_clock)
+        series.steps_x.append(sample.x)
+        series.steps_airborne.append(sample.airborne)
+        series.steps_safety.append(sample.safety)
         if sample.phase is SlotPhase.FORMUP:
             series.formup_samples += 1
             if series.formup_started_clock is None:
@@ -84,6 +107,8 @@ class FlightRecorder:
             return
         if series.track_started_clock is None:
             series.track_started_clock = sample.t_clock
+        series.track_safety.append(sample.safety)
+        series.track_airborne.append(sample.airborne)
         row = [sample.t_mission, *sample.x.ravel().tolist(), *sample.q.tolist(),
                *sample.q_ref.tolist(), *sample.velocity.ravel().tolist(), sample.t_clock,
                sample.compute_ms, sample.age_ms, float(sample.missed),
@@ -130,8 +155,31 @@ class FlightRecorder:
         velocity = a[:, 28:37].reshape(n, 3, 3)
         fallback = a[:, -1] > 0.5
         info = s.info
+        active, closest = safety_arrays(s.track_safety)
         return SimulationResult(info.mission_name, info.robot_names, info.ground, info.dt_s,
-                                t, x, q, q_ref, error, velocity, fallback)  # fmt: skip
+                                t, x, q, q_ref, error, velocity, fallback,
+                                np.array(s.track_airborne, dtype=bool), active, closest,
+                                dict(info.safety_limits))  # fmt: skip
+
+    def safety(self, name: str) -> dict[str, SafetyTaskSummary]:
+        """Per safety task of formation `name`, over every controlled step (form-up and
+        tracking): time active, first and last time active (flight clock s from the first
+        step), the closest approach it allowed."""
+        s = self._series[name]
+        if not s.steps_t:
+            return {}
+        active, closest = safety_arrays(s.steps_safety)
+        n = len(s.steps_t)
+        t = np.asarray(s.steps_t) - s.steps_t[0]
+        x = np.asarray(s.steps_x).reshape(n, 3, 3)
+        nine = np.zeros((n, 9))
+        info = s.info
+        flight = SimulationResult(info.mission_name, info.robot_names, info.ground, info.dt_s,
+                                  t, x, nine, nine, nine, np.zeros((n, 3, 3)),
+                                  np.zeros(n, dtype=bool),
+                                  np.array(s.steps_airborne, dtype=bool), active, closest,
+                                  dict(info.safety_limits))  # fmt: skip
+        return summarize_safety(flight)
 
     def loop_column(self, name: str, column: str) -> np.ndarray:
         s = self._series[name]

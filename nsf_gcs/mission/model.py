@@ -264,6 +264,9 @@ class SafetyConfig(_Strict):
     geofence_min_m: tuple[float, float, float] = (-100.0, -100.0, -1.0)
     geofence_max_m: tuple[float, float, float] = (100.0, 100.0, 10.0)
     speed_margin: Annotated[float, Field(ge=1.0, le=5.0)] = 1.5
+    # A vehicle whose link is lost is kept clear of as a ball around where it was last heard,
+    # growing at this speed (its failsafe holds it; wind and a failing autopilot drift).
+    lost_vehicle_drift_m_s: Annotated[float, Field(ge=0.0, le=20.0)] = 1.0
     # Longest gap between two setpoints of a vehicle being driven (clock s) before the
     # supervisor holds everything (the loop stalled).
     setpoint_max_age_s: Annotated[float, Field(gt=0.0, le=5.0)] = 0.5

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from nsf_gcs.mission.outcome import ExitCode
-from nsf_gcs.mission.results import RunSummary
+from nsf_gcs.mission.results import RunSummary, SafetyTaskSummary
 
 __all__ = ["FlightEvent", "FlightSummary", "FormationSummary", "LinkSummary", "Percentiles",
            "WallTime", "json_safe", "write_json"]
@@ -80,6 +80,10 @@ class FormationSummary:
     tracking: RunSummary | None  # None: the formation did not track past its transient
     latency_ms: Percentiles | None = None
     position_age_ms: Percentiles | None = None
+    # Per safety task, from the first controlled step (form-up) to the last: time active and
+    # the closest approach it allowed.
+    safety: Mapping[str, SafetyTaskSummary] = field(default_factory=dict)
+    assignment: str | None = None  # who took which role (and why), for `assignment = auto`
 
     @property
     def passed(self) -> bool:
@@ -87,10 +91,12 @@ class FormationSummary:
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"mission": self.name, "samples": self.samples,
-                               "formup_time_s": self.formup_time_s}  # fmt: skip
+                               "formup_time_s": self.formup_time_s,
+                               "assignment": self.assignment}  # fmt: skip
+        safety = {name: task.__dict__ | {"held": task.held} for name, task in self.safety.items()}
         if self.tracking is None:
-            return out | {"passed": False}
-        out |= self.tracking.to_dict()
+            return out | {"safety_tasks": safety, "passed": False}
+        out |= self.tracking.to_dict() | {"safety_tasks": safety}
         if self.latency_ms is not None:
             out["latency_ms"] = self.latency_ms.to_dict()
         if self.position_age_ms is not None:
@@ -127,6 +133,7 @@ class FlightSummary:
     speedup: float | None = None
     loop_ticks: int = 0
     missed_cycles: int = 0
+    guarded_hold_ticks: int = 0
     loop_latency_ms: Percentiles = field(default_factory=lambda: Percentiles(None, None, None))
     min_separation_flight_m: float | None = None
     holds: int = 0
@@ -154,6 +161,7 @@ class FlightSummary:
             "speedup": self.speedup,
             "loop_ticks": self.loop_ticks,
             "missed_cycles": self.missed_cycles,
+            "guarded_hold_ticks": self.guarded_hold_ticks,
             "loop_latency_ms": self.loop_latency_ms.to_dict(),
             "min_separation_flight_m": self.min_separation_flight_m,
             "holds": self.holds,

@@ -64,8 +64,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from nsf_gcs.formation.controller import FormationController
-from nsf_gcs.formation.kinematics import WRAPPED_ROWS
+from nsf_gcs.formation.configuration import Obstacle, lost_vehicle_obstacle, robots_as_obstacles
+from nsf_gcs.formation.controller import FormationController, TaskActivity
+from nsf_gcs.formation.kinematics import WRAPPED_ROWS, measure
 from nsf_gcs.formation.references import FormationReference
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
@@ -213,6 +214,8 @@ class TickSample:
     compute_ms: float
     age_ms: float
     missed: int
+    airborne: tuple[bool, bool, bool] = (True, True, True)
+    safety: tuple[TaskActivity, ...] = ()  # what each safety task did at this step
 
 
 class FormationSlot:
@@ -245,6 +248,7 @@ class FormationSlot:
         # the reference starts (and resumes) exactly at its row k and then follows real time.
         self.track_offset: float | None = None
         self.hold_points: FloatArray = np.zeros((3, 3))
+        self.hold_q: FloatArray | None = None  # the formation variables there (guarded hold)
         self.hold_reason = ""
         self.hold_stale = [False, False, False]  # no fresh position since the hold began
         # Vehicles the operator took out (landing or returning on their own): sent nothing.
@@ -265,6 +269,13 @@ class FormationSlot:
     def t_mission(self) -> float:
         return self.k * self.table.dt_s
 
+    @property
+    def airborne(self) -> tuple[bool, bool, bool]:
+        """Which robots the altitude floor guards: every quad (the loop drives a formation only
+        after take-off)."""
+        g1, g2, g3 = self.ground
+        return not g1, not g2, not g3
+
 
 @dataclass
 class LoopStats:
@@ -275,6 +286,9 @@ class LoopStats:
     # Data alignment: ticks run at the deadline because some driven vehicle had not delivered
     # a fresh position by then (a silent or slow vehicle; its staleness is the supervisor's).
     deadline_ticks: int = 0
+    # Formation-ticks of a hold in which a safety task acted (a lost vehicle's ball or another
+    # formation came near), so the held vehicles moved instead of holding still.
+    guarded_hold_ticks: int = 0
 
 
 class ControlLoop:
@@ -298,6 +312,8 @@ class ControlLoop:
         alignment: TickAlignment | str = TickAlignment.DATA,
         deadline_fraction: float = 0.5,
         events: EventSink | None = None,
+        lost_drift_m_s: float = 1.0,
+        obstacle_reach_m: float = 5.0,
     ) -> None:
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 1000.0):
             raise ValueError(f"control rate_hz must be in [1, 1000], got {rate_hz}")
@@ -331,6 +347,12 @@ class ControlLoop:
         self.max_accel_m_s2 = max_accel_m_s2
         self.max_position_lead_m = max_position_lead_m
         self.events: EventSink = events if events is not None else BoundedQueue[LoopEvent]()
+        # Obstacles for each formation's safety tasks: the robots of other formations within
+        # `obstacle_reach_m` of it (farther ones cannot matter before the next tick), and every
+        # vehicle whose link is lost, as a ball growing at `lost_drift_m_s` from where it was
+        # last heard.
+        self.lost_drift_m_s = lost_drift_m_s
+        self.obstacle_reach_m = obstacle_reach_m
         self.stats = LoopStats()
         self._vehicles = [v for f in formations for v in f.vehicles]
         self._sysids = tuple(v.sysid for v in self._vehicles)
@@ -365,6 +387,7 @@ class ControlLoop:
             slot.resume_phase = slot.phase
         if slot.phase is not SlotPhase.HOLD:
             slot.hold_points = self._positions(slot)
+            slot.hold_q = None
             slot.hold_stale = [False, False, False]
         slot.phase = SlotPhase.HOLD
         slot.hold_reason = reason
@@ -532,12 +555,16 @@ class ControlLoop:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
         before = [vh.last_setpoint_sent_at for vh in self._vehicles]
+        lost_balls = self._lost_obstacles(x, newest, now, lost)
+        several = len(self.formations) > 1
         for index, slot in enumerate(self.formations):
             if slot.phase is SlotPhase.IDLE:
                 continue
             rows = slice(3 * index, 3 * index + 3)
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
+            obstacles = lost_balls if not several else \
+                (*lost_balls, *self._neighbours(index, x, lost))  # fmt: skip
             if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
             if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
@@ -546,10 +573,13 @@ class ControlLoop:
                         slot.hold_stale[i] = True
                     elif slot.hold_stale[i]:  # back after a loss: hold where it is now
                         slot.hold_points[i] = xs[i]
+                        slot.hold_q = None
                         slot.hold_stale[i] = False
-                self._send_hold(slot, fresh)
+                if not (obstacles and all(fresh) and self._guard_hold(slot, xs, v[rows],
+                                                                      obstacles)):  # fmt: skip
+                    self._send_hold(slot, fresh)
                 continue
-            sample = self._step(slot, xs, now, missed, dt, offset)
+            sample = self._step(slot, xs, now, missed, dt, offset, v[rows], obstacles)
             if sample is not None and self.on_sample is not None:
                 sample.compute_ms = (clock.now() - t0) / k * 1e3
                 sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
@@ -586,13 +616,17 @@ class ControlLoop:
             self.events.put_nowait(LoopEvent(f.kind, f.severity, name, f.sysids, now, f.message))
 
     def _step(self, slot: FormationSlot, x: FloatArray, now: float, missed: int, dt: float,
-              offset: float) -> TickSample | None:  # fmt: skip
+              offset: float, velocities: FloatArray,
+              obstacles: Sequence[Obstacle]) -> TickSample | None:  # fmt: skip
         """One FORMUP / TRACK step; dt [s] since the previous tick, offset [s] of this tick
-        from its grid time (0 on the grid: the table row itself)."""
+        from its grid time (0 on the grid: the table row itself). Every quad is airborne here
+        (the loop drives formations only after take-off)."""
         table = slot.table
+        airborne = slot.airborne
         if slot.phase is SlotPhase.FORMUP:
             q_ref = table.q_ref[0]
-            out = slot.controller.step(x, q_ref, np.zeros(9), dt)
+            out = slot.controller.step(x, q_ref, np.zeros(9), dt, velocities=velocities,
+                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
             t_mission = 0.0
             within = bool(np.all(np.abs(out.error) <= slot.tolerance))
             if not within:
@@ -617,6 +651,7 @@ class ControlLoop:
             if kk > table.steps:
                 slot.phase = SlotPhase.DONE
                 slot.hold_points = x.copy()
+                slot.hold_q = None
                 self._send_hold(slot, [True, True, True])
                 self.events.put_nowait(LoopEvent(
                     Progress.TRACK_DONE, Severity.INFO, slot.name,
@@ -632,12 +667,14 @@ class ControlLoop:
             else:
                 t_mission = max(0.0, kk * table.dt_s + shift)
                 q_ref, q_ref_dot = table.at(t_mission)
-            out = slot.controller.step(x, q_ref, q_ref_dot, dt)
+            out = slot.controller.step(x, q_ref, q_ref_dot, dt, velocities=velocities,
+                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
             slot.k = kk + 1 + missed
         self._send(slot, out.velocity, x, dt)
         slot.controller_steps += 1
         return TickSample(slot.name, slot.phase, t_mission, now, x.copy(), out.q, q_ref,
-                          out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed)
+                          out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed,
+                          airborne, out.safety)
 
     def _feedforward(self, slot: FormationSlot, velocity: FloatArray, dt: float) -> FloatArray:
         """Low-passed derivative of the commanded velocities (3, 3) [m/s^2], norm-limited."""
@@ -699,6 +736,50 @@ class ControlLoop:
         sticks = self.compensators[vehicle.sysid].command(
             x, np.asarray(pos.velocity_enu), att.yaw_rad, p_ref, v_ref, dt)
         vehicle.send(ManualSetpoint(*sticks))
+
+    def _lost_obstacles(self, x: FloatArray, newest: FloatArray, now: float,
+                        lost: frozenset[int]) -> tuple[Obstacle, ...]:  # fmt: skip
+        """Every vehicle whose link is lost, as a ball around where it was last heard."""
+        if not lost:
+            return ()
+        return tuple(
+            lost_vehicle_obstacle(x[i], max(0.0, now - float(newest[i])), self.lost_drift_m_s,
+                                  f"lost vehicle {sysid}")
+            for i, sysid in enumerate(self._sysids)
+            if sysid in lost and math.isfinite(newest[i]))  # fmt: skip
+
+    def _neighbours(self, index: int, x: FloatArray, lost: frozenset[int]) -> tuple[Obstacle, ...]:
+        """The heard robots of the other formations within reach of formation `index`."""
+        own = x[3 * index:3 * index + 3]
+        centre = own.mean(axis=0)
+        reach = float(np.linalg.norm(own - centre, axis=1).max()) + self.obstacle_reach_m
+        near = [i for i in np.flatnonzero(np.linalg.norm(x - centre, axis=1) <= reach)
+                if i // 3 != index and self._sysids[i] not in lost
+                and self._slot_of_vehicle[i].phase is not SlotPhase.IDLE]  # fmt: skip
+        if not near:
+            return ()
+        return robots_as_obstacles(x[near], [f"vehicle {self._sysids[i]}" for i in near])
+
+    def _guard_hold(self, slot: FormationSlot, x: FloatArray, velocities: FloatArray,
+                    obstacles: Sequence[Obstacle]) -> bool:  # fmt: skip
+        """A held formation keeps its safety tasks: when one of them acts (a lost vehicle's
+        ball grows towards it, another formation comes near) its vehicles get the filtered
+        command back to their hold points instead of the plain hold; True when sent."""
+        if slot.hold_q is None:
+            slot.hold_q = np.array(measure(slot.hold_points).q)
+        out = slot.controller.command(x, slot.hold_q, np.zeros(9), velocities=velocities,
+                                      airborne=slot.airborne, obstacles=obstacles)  # fmt: skip
+        if not any(a.active for a in out.safety):
+            return False
+        self.stats.guarded_hold_ticks += 1
+        for i, vehicle in enumerate(slot.vehicles):
+            if vehicle.sysid in slot.excluded:
+                continue
+            velocity = out.velocity[i].tolist()
+            if slot.ground[i]:
+                velocity[2] = 0.0
+            vehicle.send(VelocitySetpoint(velocity))
+        return True
 
     def _send_hold(self, slot: FormationSlot, fresh: Sequence[bool]) -> None:
         for i, vehicle in enumerate(slot.vehicles):

@@ -43,6 +43,25 @@ async def test_mission_flies_within_criteria_through_mavsdk(name: str, tmp_path:
     assert notes[-1] == "landed and disarmed"
 
 
+async def test_table1_from_quads_lined_up_on_the_ground_through_mavsdk(tmp_path: Path) -> None:
+    """The field layout (three quads in a row, 2 m apart, on the ground): the safety tasks and
+    the role assignment acquire the formation through MAVSDK as through our own stack."""
+    text = (MISSIONS / "table1_3uav.toml").read_text(encoding="utf-8")
+    for old, new in (("[1.5, 0.5, 1.0]", "[-2.0, -3.0, 0.0]"),
+                     ("[-1.5, 2.0, 1.0]", "[0.0, -3.0, 0.0]"),
+                     ("[-1.0, -2.0, 1.0]", "[2.0, -3.0, 0.0]")):
+        text = text.replace(old, new)
+    (tmp_path / "lined_up.toml").write_text(text, encoding="utf-8")
+    mission = load_mission(tmp_path / "lined_up.toml")
+    notes: list[str] = []
+    outcome = await fly(build_flight([mission]), tmp_path / "out", sitl=True, speedup=SPEEDUP,
+                        plots=False, say=notes.append, backend="mavsdk")
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert outcome.code is ExitCode.OK, (outcome.reason, notes, summary.get("criteria"))
+    assert summary["min_separation_flight_m"] >= mission.safety.min_separation_m
+    assert notes[-1] == "landed and disarmed"
+
+
 async def test_link_drop_holds_then_resumes_through_mavsdk(tmp_path: Path) -> None:
     outage = (20.0, 22.0)  # sim s since the emulator started: inside tracking
     faults = {1: {"uplink": {"outages_s": [list(outage)]},

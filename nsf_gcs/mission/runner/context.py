@@ -98,6 +98,8 @@ class FlightContext:
     held_formations: dict[str, float] = field(default_factory=dict)
     formations_out: set[str] = field(default_factory=set)
     formation_hold_s: float = 0.0
+    # Per formation, the role assignment's note (`assignment = "auto"` may re-deal R1..R3).
+    assignments: dict[str, str] = field(default_factory=dict)
     # Commands the operator's vehicle actions started (kept so they are not collected).
     background: set[asyncio.Task[None]] = field(default_factory=set)
     last_errors: dict[str, float] = field(default_factory=dict)

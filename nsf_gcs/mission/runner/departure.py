@@ -13,10 +13,12 @@ from nsf_gcs.mavlink.modes import ModeIntent
 from nsf_gcs.mission.flight import VehiclePlan
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
+from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitudes
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
-__all__ = ["arm", "connect", "driving_intent", "enter_offboard", "preflight", "take_off"]
+__all__ = ["arm", "assign_roles", "connect", "driving_intent", "enter_offboard", "preflight",
+           "take_off"]
 
 #: How close to its take-off altitude a quad must be to count as airborne [m].
 _TAKEOFF_MARGIN_M = 0.15
@@ -101,14 +103,36 @@ async def arm(ctx: FlightContext) -> None:
     ctx.note("armed")
 
 
+def assign_roles(ctx: FlightContext) -> None:
+    """Each formation's roles for the vehicles where they stand now (`assignment = "auto"`:
+    same-kind vehicles may swap R1..R3 for short paths that do not cross; "fixed": as
+    configured), noted in the log and kept for the summary."""
+    for index, f in enumerate(ctx.flight.formations):
+        start = []
+        for r in f.robots:
+            position = ctx.vehicles[r.sysid].telemetry.position
+            assert position is not None  # preflight saw every position
+            start.append(position.position_enu)
+        assignment = choose_roles(f.prepared, start)
+        note = assignment_note(f.mission, assignment)
+        ctx.assignments[f.name] = note
+        ctx.note(f"formation {f.name}: {note}", kind="assignment")
+        if assignment.changed:
+            ctx.flight = ctx.flight.with_roles(index, assignment.order)
+
+
 def takeoff_altitude(ctx: FlightContext, plan: VehiclePlan) -> float:
-    """[runtime] takeoff_altitude_m, else the quad's configured start height (a quad that
-    starts on the ground takes off to half a metre above the minimum altitude)."""
-    configured = ctx.runtime.takeoff_altitude_m
-    if configured is not None:
-        return configured
+    """Where a quad climbs to before the form-up: its configured start height when it starts
+    in the air (a hover), else (on the ground) `setup.takeoff_altitudes`: [runtime]
+    takeoff_altitude_m, or the altitude of its vertex in the reference's start, so that the
+    form-up after the vertical climb is mostly horizontal."""
     z = plan.config.initial_position_m[2]
-    return z if z > 0.0 else ctx.flight.safety.min_altitude_m + 0.5
+    if z > 0.0 and ctx.runtime.takeoff_altitude_m is None:
+        return z
+    formation, role = ctx.flight.role_of(plan.sysid)
+    target = takeoff_altitudes(formation.mission, formation.prepared.reference)[role]
+    assert target is not None  # a quad
+    return target
 
 
 async def take_off(ctx: FlightContext) -> None:

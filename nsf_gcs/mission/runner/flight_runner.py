@@ -35,7 +35,12 @@ from nsf_gcs.mission.runner.context import (
     ProgressFn,
 )
 from nsf_gcs.mission.runner.landing import land_and_disarm
-from nsf_gcs.mission.runner.loop_setup import build_loop, build_slots, recording_sampler
+from nsf_gcs.mission.runner.loop_setup import (
+    build_loop,
+    build_slots,
+    build_tables,
+    recording_sampler,
+)
 from nsf_gcs.mission.runner.operator import OperatorChannel
 from nsf_gcs.mission.runner.reporting import flight_summary, write_flight_plots
 from nsf_gcs.mission.runner.status_view import flight_status
@@ -45,13 +50,23 @@ from nsf_gcs.mission.status import FlightStatus
 from nsf_gcs.mission.summary import WallTime
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
-from nsf_gcs.runtime.control_loop import FormationSlot
+from nsf_gcs.runtime.control_loop import FormationSlot, ReferenceTable
 
 __all__ = ["FlightRunner"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
 _PROGRESS_PERIOD_S = 0.5
 _DRIVEN = (FlightPhase.FORMUP, FlightPhase.TRACK)
+
+
+def _formation_info(ctx: FlightContext, name: str,
+                    slot: FormationSlot | None = None) -> FormationInfo:  # fmt: skip
+    """The recorder's description of formation `name` (its safety tasks' limits once its
+    controller exists)."""
+    f = next(f for f in ctx.flight.formations if f.name == name)
+    limits = {} if slot is None else {t.name: t.limit_m for t in slot.controller.safety_tasks}
+    return FormationInfo(f.name, f.name, robot_names(f.mission), f.ground,
+                         1.0 / ctx.runtime.control_rate_hz, limits)
 
 
 class FlightRunner:
@@ -110,11 +125,9 @@ class FlightRunner:
         """The whole flight; never raises for flight problems (the outcome says why)."""
         ctx = self.ctx
         flight = ctx.flight
-        dt = 1.0 / flight.runtime.control_rate_hz
-        recorder = FlightRecorder(ctx.out_dir, [
-            FormationInfo(f.name, f.name, robot_names(f.mission), f.ground, dt)
-            for f in flight.formations])  # fmt: skip
-        slots = build_slots(flight, ctx.vehicles)
+        recorder = FlightRecorder(ctx.out_dir, [_formation_info(ctx, f.name)
+                                                for f in flight.formations])  # fmt: skip
+        tables = build_tables(flight)
         outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, "not flown")
         # Everything allocated so far (modules, configs, reference tables) lives for the whole
         # flight: out of the collector's sight, a full collection scans only what the flight
@@ -124,7 +137,7 @@ class FlightRunner:
         gc.freeze()
         wall_start, clock_start = time.monotonic(), ctx.clock.now()
         try:
-            outcome = await self._fly(slots, recorder)
+            outcome = await self._fly(tables, recorder)
         finally:
             gc.unfreeze()  # back under the collector (a process may fly again)
             recorder.close()
@@ -135,16 +148,21 @@ class FlightRunner:
             await write_flight_plots(ctx, recorder)
         return outcome
 
-    async def _fly(self, slots: list[FormationSlot], recorder: FlightRecorder) -> FlightOutcome:
+    async def _fly(self, tables: dict[str, ReferenceTable],
+                   recorder: FlightRecorder) -> FlightOutcome:  # fmt: skip
         ctx = self.ctx
         try:
             await departure.connect(ctx)
             await departure.preflight(ctx)
+            departure.assign_roles(ctx)
         except Interrupted:
             return FlightOutcome(ExitCode.INTERRUPTED, f"interrupted: {self.operator.land_reason}")
         except MissionAborted as exc:
             ctx.note(f"mission not started: {exc}")
             return FlightOutcome(exc.code, str(exc))
+        slots = build_slots(ctx.flight, ctx.vehicles, tables)
+        for slot in slots:
+            recorder.update_info(_formation_info(ctx, slot.name, slot))
         ctx.loop = build_loop(ctx.flight, ctx.clock, slots, ctx.inbox,
                               recording_sampler(recorder, ctx.last_errors))  # fmt: skip
         stop_loop = asyncio.Event()

@@ -25,21 +25,31 @@ from nsf_gcs.runtime.control_loop import (
 )
 from nsf_gcs.runtime.supervisor import SafetyLimits, SafetySupervisor
 
-__all__ = ["build_loop", "build_slots"]
+__all__ = ["build_loop", "build_slots", "build_tables", "recording_sampler"]
+
+#: Robots of other formations are the safety tasks' obstacles within their influence distance
+#: plus this much (what one control period can bring closer at several m/s).
+_REACH_MARGIN_M = 2.0
 
 
-def build_slots(flight: Flight, vehicles: Mapping[int, VehicleBackend]) -> list[FormationSlot]:
-    """A slot per formation. Tabulating a reference takes ~0.1 s of CPU: build the slots
-    before the vehicles are heard, so that it never stalls the telemetry the loop flies on."""
+def build_tables(flight: Flight) -> dict[str, ReferenceTable]:
+    """Each formation's reference on the control grid. Tabulating takes ~0.1 s of CPU per
+    formation: done before the vehicles are heard, so that it never stalls the telemetry the
+    loop flies on (the role assignment later re-deals robots, not the reference)."""
+    dt = 1.0 / flight.runtime.control_rate_hz
+    return {f.name: ReferenceTable.build(f.prepared.reference, f.duration_s, dt)
+            for f in flight.formations}  # fmt: skip
+
+
+def build_slots(flight: Flight, vehicles: Mapping[int, VehicleBackend],
+                tables: Mapping[str, ReferenceTable]) -> list[FormationSlot]:  # fmt: skip
+    """A slot per formation: its vehicles in role order, its controller and table."""
     rt = flight.runtime
-    slots = []
-    for f in flight.formations:
-        table = ReferenceTable.build(f.prepared.reference, f.duration_s, 1.0 / rt.control_rate_hz)
-        slots.append(FormationSlot(
-            f.name, [vehicles[r.sysid] for r in f.robots], f.ground, build_controller(f.mission),
-            table, formup_tolerance_m=rt.formup_tolerance_m,
-            formup_tolerance_rad=rt.formup_tolerance_rad, settle_s=rt.formup_settle_s))
-    return slots
+    return [FormationSlot(
+        f.name, [vehicles[r.sysid] for r in f.robots], f.ground, build_controller(f.mission),
+        tables[f.name], formup_tolerance_m=rt.formup_tolerance_m,
+        formup_tolerance_rad=rt.formup_tolerance_rad, settle_s=rt.formup_settle_s)
+        for f in flight.formations]  # fmt: skip
 
 
 def build_loop(flight: Flight, clock: Clock, slots: list[FormationSlot], events: EventSink,
@@ -51,7 +61,8 @@ def build_loop(flight: Flight, clock: Clock, slots: list[FormationSlot], events:
         max_speed_m_s={v.sysid: v.config.max_speed_m_s for v in flight.vehicles},
         compensators=_compensators(flight), on_sample=on_sample,
         acceleration_feedforward=rt.acceleration_feedforward, alignment=rt.tick_alignment,
-        events=events)
+        events=events, lost_drift_m_s=flight.safety.lost_vehicle_drift_m_s,
+        obstacle_reach_m=flight.safety.influence_distance_m + _REACH_MARGIN_M)
 
 
 def _limits(flight: Flight) -> SafetyLimits:

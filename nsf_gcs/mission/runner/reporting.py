@@ -36,15 +36,19 @@ def formation_summaries(ctx: FlightContext,
     for f in ctx.flight.formations:
         criteria = f.mission.criteria_for_flight
         result = _tracked(recorder.result(f.name), criteria.transient_s)
+        safety = recorder.safety(f.name)
+        assignment = ctx.assignments.get(f.name)
         if result is None:
             out.append(FormationSummary(f.name, recorder.samples(f.name),
-                                        recorder.formup_duration_s(f.name), None))  # fmt: skip
+                                        recorder.formup_duration_s(f.name), None,
+                                        safety=safety, assignment=assignment))  # fmt: skip
             continue
         out.append(FormationSummary(
             f.name, recorder.samples(f.name), recorder.formup_duration_s(f.name),
             summarize(result, criteria, f.mission.safety),
             Percentiles.of(recorder.loop_column(f.name, "compute_ms")),
-            Percentiles.of(recorder.loop_column(f.name, "position_age_ms"))))
+            Percentiles.of(recorder.loop_column(f.name, "position_age_ms")),
+            safety, assignment))
     return tuple(out)
 
 
@@ -66,6 +70,7 @@ def flight_summary(ctx: FlightContext, outcome: FlightOutcome, recorder: FlightR
         control_rate_hz=ctx.runtime.control_rate_hz, setpoint=ctx.runtime.setpoint,
         speedup=ctx.clock.speedup, loop_ticks=stats.ticks if stats else 0,
         missed_cycles=stats.missed_cycles if stats else 0,
+        guarded_hold_ticks=stats.guarded_hold_ticks if stats else 0,
         loop_latency_ms=Percentiles.of(stats.compute_ms if stats else []),
         min_separation_flight_m=closest if math.isfinite(closest) else None,
         holds=ctx.holds, hold_time_s=ctx.hold_clock_s, links=links, events=tuple(ctx.events),
