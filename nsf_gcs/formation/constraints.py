@@ -24,6 +24,8 @@ from typing import Final, Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nsf_gcs.formation.errors import FormationError
+
 __all__ = [
     "ConstraintReport",
     "InfeasibleReference",
@@ -155,7 +157,7 @@ class ConstraintReport:
         return "\n".join([head, *(f"  - {v.message}" for v in self.violations)])
 
 
-class InfeasibleReference(ValueError):
+class InfeasibleReference(FormationError):
     """The reference violates a constraint; ``report`` holds every violation."""
 
     def __init__(self, report: ConstraintReport) -> None:

@@ -29,6 +29,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nsf_gcs.formation.errors import FormationError
+
 __all__ = [
     "FUNCTIONS",
     "MAX_EXPRESSION_LENGTH",
@@ -45,7 +47,7 @@ _MAX_DEPTH: Final = 60
 FloatArray = NDArray[np.float64]
 
 
-class ExpressionError(ValueError):
+class ExpressionError(FormationError):
     """A reference expression is malformed or uses something outside the grammar."""
 
 

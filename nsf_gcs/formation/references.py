@@ -26,6 +26,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nsf_gcs.formation.errors import FormationError
 from nsf_gcs.formation.expressions import Expression, ExpressionError, parse_expression
 from nsf_gcs.formation.kinematics import Q_NAMES, inverse
 
@@ -48,7 +49,7 @@ _ZF: Final = Q_NAMES.index("zF")
 _DIRECTION_STEP: Final = 1e-5
 
 
-class ReferenceDefinitionError(ValueError):
+class ReferenceDefinitionError(FormationError):
     """A reference is malformed, or contradicts the ground constraint, at a named time."""
 
 
