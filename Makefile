@@ -21,13 +21,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# Three xdist workers: the MAVSDK interop tests one after the other on one of them, the rest
+# shared by the other two (tests/conftest.py).
+PYTEST = $(BIN)/pytest -n 3 --dist loadgroup
+
 test: lint
-	$(BIN)/pytest
+	$(PYTEST)
 
 # The test command with two CPU hogs beside it: lockstep makes the suite indifferent to load.
 test-stress: lint
 	@$(PYTHON) -c 'while True: pass' & h1=$$!; $(PYTHON) -c 'while True: pass' & h2=$$!; \
-	trap 'kill $$h1 $$h2 2>/dev/null' EXIT; $(BIN)/pytest
+	trap 'kill $$h1 $$h2 2>/dev/null' EXIT; $(PYTEST)
 
 bench: $(STAMP)
 	@for f in benchmarks/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

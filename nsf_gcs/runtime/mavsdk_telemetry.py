@@ -125,13 +125,17 @@ class MavsdkTelemetryFeed:
                 self._boot_time_observer(euler.timestamp_us / 1e6)
         if (home := items.get("home")) is not None:
             tel.update(rec.home_record(home), now)
-        if (pv := items.get("position_velocity_ned")) is not None:
-            local = rec.local_position_record(pv, self._boot_ms)
-            tel.update(local, now)
-            if tel.home is not None:
+        pv = items.get("position_velocity_ned")
+        if pv is not None:
+            tel.update(rec.local_position_record(pv, self._boot_ms), now)
+        # The global position follows from local + home: derive it when either is new, so that
+        # a home arriving after the last position still gives one (no wait for the next).
+        if (pv is not None or home is not None) and tel.home is not None:
+            local, local_at = tel.position, tel.received_at("position")
+            if local is not None and local_at is not None:  # as old as the local it comes from
                 att = tel.attitude
                 tel.update(rec.global_position_from_local(
-                    local, tel.home, math.nan if att is None else att.yaw_rad), now)
+                    local, tel.home, math.nan if att is None else att.yaw_rad), local_at)
         if (landed := items.get("landed_state")) is not None:
             tel.update(rec.landed_record(landed), now)
         if (bat := items.get("battery")) is not None:

@@ -17,8 +17,11 @@ pytestmark = pytest.mark.timeout(150)
 
 
 async def sim_wait(sim: Any, sim_s: float) -> None:
-    """Sleep `sim_s` seconds of emulator time (wall time = sim_s / speed-up)."""
-    await asyncio.sleep(sim.clock.wall_delay(sim_s))
+    """Sleep until the emulator has stepped `sim_s` more seconds of physics (on a busy machine
+    its steps lag the wall clock: a wall-clock sleep would see less of the flight)."""
+    until = sim.sim_time() + sim_s
+    while (left := until - sim.sim_time()) > 0.0:  # noqa: ASYNC110 (polls the physics' time)
+        await asyncio.sleep(sim.clock.wall_delay(max(left, 0.01)))
 
 
 async def fly_quad(sim: Any, d: Any, h: Any) -> None:
@@ -66,9 +69,11 @@ async def fly_quad(sim: Any, d: Any, h: Any) -> None:
     # Hold: MAVSDK's offboard stop switches to HOLD; the vehicle stays where it is.
     await off.stop()
     await h.eventually(lambda: _mode_is(tel, FlightMode.HOLD), 5.0, "HOLD after offboard")
-    await sim_wait(sim, 2.0)
-    v = (await tel.position_velocity_ned()).velocity
-    assert math.hypot(v.north_m_s, v.east_m_s) < 0.2
+    async def at_rest() -> bool:  # it may still have been braking into the target: settles
+        v = (await tel.position_velocity_ned()).velocity
+        return math.hypot(v.north_m_s, v.east_m_s) < 0.2
+
+    await h.eventually(at_rest, sim.clock.wall_delay(6.0) + 2.0, "at rest in HOLD")
 
     await act.land()
 
