@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import logging
+import math
 import signal
 import time
 from typing import Any, ClassVar
@@ -31,7 +32,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.widgets import DataTable, Footer, Header, RichLog, Sparkline, Static
+from textual.widgets import DataTable, Footer, Header, RichLog, Sparkline
 
 from nsf_gcs.mission.control_client import ControlClient, Note
 from nsf_gcs.mission.outcome import ExitCode
@@ -40,11 +41,13 @@ from nsf_gcs.tui.dialogs import Confirm, VehicleActions
 from nsf_gcs.tui.flight_source import FlightSource
 from nsf_gcs.tui.formation_map import FormationMap, Trails
 from nsf_gcs.tui.rows import (
+    column_width,
     columns_for_width,
     progress_line,
     severity_label,
     styled_vehicle_row,
 )
+from nsf_gcs.tui.text_line import TextLine
 
 __all__ = ["FormationConsole"]
 
@@ -53,6 +56,13 @@ log = logging.getLogger(__name__)
 _HISTORY = 300
 _MAPS_SHOWN = 4
 _SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+#: The vehicle table's numbers refresh at most this often [s] (colours at once).
+_TABLE_NUMBERS_S = 0.5
+
+
+def _look(cell: Text) -> tuple[object, ...]:
+    """A cell's styles without its text: what makes a change of colour."""
+    return (cell.style, tuple(cell.spans))
 
 
 class FormationConsole(App[int]):
@@ -60,7 +70,7 @@ class FormationConsole(App[int]):
 
     TITLE = "nsf_gcs console"
     CSS = """
-    #banner { height: auto; padding: 0 1; display: none; text-style: bold; }
+    #banner { height: 1; padding: 0 1; display: none; text-style: bold; }
     #banner.hold { display: block; background: $warning; color: black; }
     #banner.link-lost { display: block; background: $error; color: white; }
     #banner.landing { display: block; background: $accent; color: white; }
@@ -95,6 +105,10 @@ class FormationConsole(App[int]):
             k: collections.deque(maxlen=_HISTORY) for k in ("centroid_m", "shape_m", "angles_deg")}
         self._maps: dict[str, FormationMap] = {}
         self._columns: tuple[str, ...] = ()
+        self._cells: dict[tuple[str, str], Text] = {}  # what the vehicle table shows
+        self._actions_shown: tuple[str, ...] | None = None
+        self._banner_kind = ""
+        self._table_shown_at = -math.inf
         self._quit_when_done = False
         self._process: asyncio.subprocess.Process | None = None
         self._start = time.monotonic()
@@ -102,14 +116,14 @@ class FormationConsole(App[int]):
     # --- layout ---------------------------------------------------------------------------
     def compose(self) -> ComposeResult:
         yield Header()
-        yield Static(id="banner")
-        yield Static("connecting to the flight...", id="status")
+        yield TextLine(id="banner")
+        yield TextLine("connecting to the flight...", id="status")
         with Horizontal(id="top"):
             yield Horizontal(id="maps")
             with Vertical(id="errors"):
                 for key, label in (("centroid_m", "|e centroid| m"), ("shape_m", "|e shape| m"),
                                    ("angles_deg", "|e angle| deg")):
-                    yield Static(label, id=f"label-{key}")
+                    yield TextLine(label, id=f"label-{key}")
                     yield Sparkline([], id=f"spark-{key}")
         yield DataTable(id="vehicles", zebra_stripes=True, cursor_type="row")
         yield RichLog(id="events", wrap=True, markup=False)
@@ -141,7 +155,9 @@ class FormationConsole(App[int]):
             self._columns = columns
             table = self.query_one(DataTable)
             table.clear(columns=True)
-            table.add_columns(*columns)
+            for name in columns:
+                table.add_column(name, width=column_width(name), key=name)
+            self._cells.clear()
             self._show_vehicles()
 
     # --- the flight -----------------------------------------------------------------------
@@ -210,7 +226,7 @@ class FormationConsole(App[int]):
     def _show(self, status: FlightStatus) -> None:
         self.status = status
         self._show_banner(status)
-        self.query_one("#status", Static).update(progress_line(status))
+        self.query_one("#status", TextLine).show(progress_line(status))
         for formation in status.formations:
             self.trails.add(formation)
         self._show_maps(status)
@@ -221,21 +237,25 @@ class FormationConsole(App[int]):
             for key, series in self._errors.items():
                 self.query_one(f"#spark-{key}", Sparkline).data = list(series)
                 last = f"{series[-1]:.3f}" if series else "-"
-                self.query_one(f"#label-{key}", Static).update(
+                self.query_one(f"#label-{key}", TextLine).show(
                     f"{key.replace('_', ' ')}: {last} (max {max(series, default=0):.3f})")
         self._show_vehicles()
-        self.refresh_bindings()
+        if status.actions != self._actions_shown:  # the footer only changes with them
+            self._actions_shown = status.actions
+            self.refresh_bindings()
 
     def _show_banner(self, status: FlightStatus) -> None:
-        banner = self.query_one("#banner", Static)
-        banner.set_classes("")
+        banner = self.query_one("#banner", TextLine)
         b = status.banner
+        kind = "" if b is None else b.kind.replace(" ", "-")
+        if kind != self._banner_kind:  # shown or hidden: the one change that moves the layout
+            self._banner_kind = kind
+            banner.set_classes(kind)
         if b is None:
             return
-        banner.set_classes(b.kind.replace(" ", "-"))
         countdown = "" if b.limit_s is None else \
             f"  {max(0.0, b.limit_s - b.elapsed_s):5.1f} s left of {b.limit_s:g} s"  # fmt: skip
-        banner.update(f"{b.kind.upper()}: {b.message}{countdown}")
+        banner.show(f"{b.kind.upper()}: {b.message}{countdown}")
 
     def _show_maps(self, status: FlightStatus) -> None:
         maps = self.query_one("#maps", Horizontal)
@@ -252,13 +272,34 @@ class FormationConsole(App[int]):
         if status is None or not self._columns:
             return
         table = self.query_one(DataTable)
-        row = table.cursor_row
-        table.clear()
-        for vehicle in status.vehicles:
-            table.add_row(*styled_vehicle_row(vehicle, self._columns, status.telemetry_timeout_s),
-                          key=str(vehicle.sysid))
-        if 0 <= row < table.row_count:
-            table.move_cursor(row=row)
+        rows = {str(v.sysid): styled_vehicle_row(v, self._columns, status.telemetry_timeout_s)
+                for v in status.vehicles}  # fmt: skip
+        if list(rows) != [k.value for k in table.rows]:  # other vehicles: a new table
+            row = table.cursor_row
+            table.clear()
+            self._cells.clear()
+            for key, cells in rows.items():
+                table.add_row(*cells, key=key)
+                self._cells.update({(key, c): v for c, v in zip(self._columns, cells, strict=True)})
+            if 0 <= row < table.row_count:
+                table.move_cursor(row=row)
+            return
+        # The same vehicles: only the cells that changed (a rebuilt table re-renders it all).
+        # Any changed cell re-renders the whole DataTable, the console's costliest widget, so
+        # numbers alone refresh at most every _TABLE_NUMBERS_S; a change of colour (a position
+        # getting old, a link lost) shows at once.
+        changed = [(key, column, value) for key, cells in rows.items()
+                   for column, value in zip(self._columns, cells, strict=True)
+                   if self._cells.get((key, column)) != value]  # fmt: skip
+        now = time.monotonic()
+        recoloured = any(_look(value) != _look(self._cells[key, column])
+                         for key, column, value in changed)  # fmt: skip
+        if not changed or (not recoloured and now - self._table_shown_at < _TABLE_NUMBERS_S):
+            return
+        self._table_shown_at = now
+        for key, column, value in changed:
+            self._cells[key, column] = value
+            table.update_cell(key, column, value)
 
     # --- operator actions -----------------------------------------------------------------
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:

@@ -14,8 +14,8 @@ from rich.text import Text
 
 from nsf_gcs.mission.status import FlightStatus, VehicleState
 
-__all__ = ["VEHICLE_COLUMNS", "columns_for_width", "progress_line", "severity_label",
-           "status_line", "styled_vehicle_row", "vehicle_row"]
+__all__ = ["VEHICLE_COLUMNS", "column_width", "columns_for_width", "progress_line",
+           "severity_label", "status_line", "styled_vehicle_row", "vehicle_row"]
 
 VEHICLE_COLUMNS = ("sysid", "name", "kind", "mode", "armed", "landed", "east m", "north m",
                    "up m", "speed m/s", "battery", "position age", "link loss", "frames rx")
@@ -30,6 +30,11 @@ _LOW_BATTERY, _CRITICAL_BATTERY = 0.3, 0.2
 _LOSSY = 0.05
 _SEVERITY = {"info": ("INFO", "grey70"), "warning": ("WARN", "bold yellow"),
              "hold": ("HOLD", "bold yellow"), "abort": ("ABORT", "bold red")}  # fmt: skip
+
+
+def column_width(name: str) -> int:
+    """Cells a vehicle column takes (fixed: the table updates its cells in place)."""
+    return _WIDTH[name]
 
 
 def columns_for_width(width: int) -> tuple[str, ...]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -63,6 +64,34 @@ def tracking(app: FormationConsole) -> bool:
 def table_rows(app: FormationConsole) -> list[list[str]]:
     table = app.query_one(DataTable)
     return [[str(c) for c in table.get_row_at(i)] for i in range(table.row_count)]
+
+
+LAYOUTS = Path(__file__).with_name("console_layouts.json")
+
+
+def layout(app: FormationConsole) -> dict[str, list[int]]:
+    """Where every shown widget is on the screen: what a screen snapshot fixes, without the
+    numbers of the flight (positions and times differ from run to run of a paced child)."""
+    regions: dict[str, list[int]] = {}
+    for widget in app.screen.walk_children():
+        r = widget.region
+        if r.width and r.height:
+            name = f"{type(widget).__name__}#{widget.id}" if widget.id else type(widget).__name__
+            regions.setdefault(name, [r.x, r.y, r.width, r.height])
+    return regions
+
+
+def check_layout_snapshot(app: FormationConsole, size: str) -> None:
+    """The layout against tests/sitl_gcs/console_layouts.json; UPDATE_SNAPSHOTS=1 rewrites
+    it (then look at the SVG screenshots before committing it)."""
+    snapshots = json.loads(LAYOUTS.read_text()) if LAYOUTS.is_file() else {}
+    if os.environ.get("UPDATE_SNAPSHOTS") == "1":
+        snapshots[size] = layout(app)
+        lines = [f'  "{size}": {{\n' + ",\n".join(
+            f'    "{name}": {json.dumps(region)}' for name, region in sorted(shown.items()))
+            + "\n  }" for size, shown in sorted(snapshots.items())]  # fmt: skip
+        LAYOUTS.write_text("{\n" + ",\n".join(lines) + "\n}\n", encoding="utf-8")
+    assert layout(app) == snapshots[size], f"the {size} layout moved (UPDATE_SNAPSHOTS=1)"
 
 
 def summary(tmp_path: Path) -> dict[str, object]:
@@ -240,6 +269,7 @@ async def test_layouts_keep_what_matters_at_80x24_and_show_all_at_160x45(
         await pilot.pause(0.6)
         svg = app.export_screenshot()
         (tmp_path / f"console_{size[0]}x{size[1]}.svg").write_text(svg, encoding="utf-8")
+        check_layout_snapshot(app, f"{size[0]}x{size[1]}")
         table = app.query_one(DataTable)
         headers = [str(c.label) for c in table.columns.values()]
         if size == SMALL:
