@@ -10,7 +10,8 @@ MAVLink (the setpoints go in through the autopilot's API, as the endpoint hands 
 
 The flight: the vehicles arm in OFFBOARD on the ground and follow velocity setpoints with an
 acceleration feed-forward, sent at 30 Hz of sim time as a GCS streams them (quads: climb to
-2 m, then circle at 1 m/s; rovers: circle at 0.5 m/s), with GCS heartbeats at 1 Hz. Every
+2 m, then circle at 1 m/s; rovers: circle at 0.5 m/s), with GCS heartbeats at 1 Hz. The
+setpoints do not depend on the vehicles' state, so the figure is the emulator's work alone. Every
 vehicle is in OFFBOARD, armed and moving during the measured window (checked; the script
 exits 1 otherwise). The figure is the median of ``--repeats`` windows of ``--seconds`` of sim
 time each, after a warm-up that covers the take-off.
@@ -29,7 +30,7 @@ from typing import Any
 
 from sitl.autopilot.modes import FlightMode
 from sitl.config import validate_vehicle_set
-from sitl.control.setpoint import Setpoint
+from sitl.control.setpoint import Setpoint, trusted_setpoint
 from sitl.mavlink.framing import FlatCodec
 from sitl.mavlink.telemetry import BUILDERS, FLAT_CLASSES, FLAT_FIELDS, TelemetryContext
 from sitl.mavlink.transport import new_codec
@@ -38,7 +39,8 @@ from sitl.runner import Simulation
 SETPOINT_HZ = 30.0
 HEARTBEAT_HZ = 1.0
 WARMUP_S = 8.0  # quads: on the ground, arming and the climb to 2 m are done by then
-CRUISE_ALT_M = 2.0
+CLIMB_M_S = 0.4
+CLIMB_S = 5.0  # to 2 m
 COMPID_AUTOPILOT = 1
 
 
@@ -48,15 +50,16 @@ def build(kind: str, n: int) -> Simulation:
     return Simulation(config, seed=1)
 
 
-def circle_setpoint(kind: str, t: float, i: int, z: float) -> Setpoint:
+def circle_setpoint(kind: str, t: float, i: int) -> Setpoint:
     """The velocity (and its derivative, as feed-forward) of a circle, phase-shifted per
-    vehicle; a quad also climbs towards CRUISE_ALT_M with a proportional vertical speed."""
+    vehicle; a quad climbs at CLIMB_M_S for the first CLIMB_S seconds. Built as the endpoint's
+    decoder builds them (trusted: the values are finite by construction)."""
     speed, omega = (1.0, 0.5) if kind == "quad" else (0.5, 0.3)
     phase = omega * t + 2.0 * math.pi * i / 3.0
     vx, vy = speed * math.cos(phase), speed * math.sin(phase)
-    ax, ay = -omega * vy, omega * vx
-    vz = max(-0.5, min(0.5, CRUISE_ALT_M - z)) if kind == "quad" else 0.0
-    return Setpoint(velocity=(vx, vy, vz), acceleration=(ax, ay, 0.0))
+    vz = CLIMB_M_S if kind == "quad" and t < CLIMB_S else 0.0
+    return trusted_setpoint((None, None, None), (vx, vy, vz), (-omega * vy, omega * vx, 0.0),
+                            None, None)
 
 
 def telemetry_contexts(sim: Simulation) -> list[TelemetryContext]:
@@ -115,7 +118,7 @@ def run(kind: str, n: int, seconds: float, with_frames: bool) -> float:
                 ap.on_gcs_heartbeat(t)
         if step % sp_every == 0:
             for i, ap in enumerate(aps):
-                ap.on_offboard_setpoint(t, circle_setpoint(kind, t, i, ap.snapshot().position[2]))
+                ap.on_offboard_setpoint(t, circle_setpoint(kind, t, i))
 
     stream(0, 0.0)
     for ap in aps:
