@@ -69,6 +69,11 @@ class FlightMode(enum.Enum):
     AUTO_LAND = "AUTO.LAND"
     OFFBOARD = "OFFBOARD"
 
+    # Identity hash, in C: members are singletons compared by identity, so it agrees with ==.
+    # Enum's own __hash__ is a Python function (~0.3 us), and modes key the per-step and
+    # per-telemetry dict and set lookups.
+    __hash__ = object.__hash__
+
     @property
     def px4_name(self) -> str:
         """The name PX4 and QGroundControl print (e.g. ``AUTO.LOITER``)."""

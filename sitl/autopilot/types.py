@@ -7,8 +7,7 @@ endpoint can put them in COMMAND_ACK, EXTENDED_SYS_STATE and STATUSTEXT without 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 VehicleKind = Literal["quad", "rover"]
 Vector3 = tuple[float, float, float]
@@ -47,14 +46,17 @@ class Severity(enum.IntEnum):
     DEBUG = 7
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleSnapshot:
+class VehicleSnapshot(NamedTuple):
     """Everything telemetry needs at one instant, in world ENU (x east, y north, z up), SI units.
 
     Angles in rad (yaw 0 = east, counter-clockwise positive), rates in rad/s. ``position`` is the
     measured (noisy) position of the vehicle's control point; ``home_position`` is where the
     vehicle was when it was last armed (or where it started). ``alive`` turns False once the
     vehicle "died" (``Autopilot.kill``): the endpoint should then fall silent.
+
+    A NamedTuple (immutable, like the frozen dataclass it replaces) because one is built per
+    telemetry instant per vehicle: a tuple costs ~0.3 us to make, a frozen dataclass of 20
+    fields ~2 us (one object.__setattr__ per field).
     """
 
     time_boot_s: float

@@ -5,9 +5,9 @@ message (~6 us); at 50 Hz x 3 streams x many vehicles that is a large share of t
 time. This module produces the very same bytes from the message's field values with one
 ``struct`` call for the payload and one for the header. pymavlink stays the source of every
 definition: the payload layout (``unpacker``), the wire order of the fields
-(``ordered_fieldnames``), ``crc_extra`` and the CRC itself (``x25crc``) are taken from its
-message classes; only the few lines of framing are repeated here. A test checks that the frames
-are byte-identical to pymavlink's for every flat telemetry message.
+(``ordered_fieldnames``), ``crc_extra`` and the CRC itself (its ``x25crc``, or the fastcrc
+function it uses) are taken from it; only the few lines of framing are repeated here. A test
+checks that the frames are byte-identical to pymavlink's for every flat telemetry message.
 
 Unsigned frames only: a signing endpoint must pack through pymavlink (``FlatCodec`` refuses a
 codec that signs outgoing frames). MAVLink 2 rules kept: trailing zero bytes of the payload are
@@ -17,7 +17,8 @@ truncated (at least one byte stays), incompat/compat flags are 0.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from operator import itemgetter
 from typing import Any
 
 from pymavlink.dialects.v20 import common
@@ -27,6 +28,16 @@ _CRC = struct.Struct("<H")
 _MAGIC_V2 = common.PROTOCOL_MARKER_V2
 
 
+def _x25crc(data: bytes) -> int:
+    return int(common.x25crc(data).crc)
+
+
+#: pymavlink's CRC-16/MCRF4XX over ``data`` from the initial 0xFFFF: the fastcrc function
+#: pymavlink itself uses when it is installed, called directly (pymavlink's x25crc wrapper
+#: object costs ~0.3 us a frame), otherwise pymavlink's x25crc.
+_crc16: Callable[[bytes], int] = getattr(common, "mcrf4xx", None) or _x25crc
+
+
 class FramingError(ValueError):
     """A message class that cannot be framed here (it has array or string fields)."""
 
@@ -34,18 +45,22 @@ class FramingError(ValueError):
 class _Layout:
     """What framing one message type needs, precomputed from its pymavlink class."""
 
-    __slots__ = ("crc_extra", "msg_id", "order", "payload")
+    __slots__ = ("crc_extra", "id_high", "id_low", "msg_id", "payload", "to_wire_order")
 
     def __init__(self, cls: Any) -> None:
         if any(n != 0 for n in cls.array_lengths) or "char" in cls.fieldtypes:
             raise FramingError(f"{cls.msgname} has array or string fields; pack it with pymavlink")
         self.msg_id: int = cls.id
+        self.id_low = self.msg_id & 0xFFFF  # the header's 24-bit id as "<HB"
+        self.id_high = self.msg_id >> 16
         self.payload: struct.Struct = cls.unpacker
         self.crc_extra = bytes((cls.crc_extra,))
         names = list(cls.fieldnames)
         order = tuple(names.index(n) for n in cls.ordered_fieldnames)
-        # None when the constructor order already is the wire order (most messages).
-        self.order: tuple[int, ...] | None = None if order == tuple(range(len(names))) else order
+        # None when the constructor order already is the wire order (most messages); an
+        # itemgetter reorders in one C call.
+        self.to_wire_order: Callable[[Sequence[Any]], tuple[Any, ...]] | None = (
+            None if order == tuple(range(len(names))) else itemgetter(*order))
 
 
 class FlatCodec:
@@ -73,15 +88,14 @@ class FlatCodec:
         values the wire types cannot hold (exactly as pymavlink's pack would).
         """
         lay = self._layouts[msg_id]
-        if lay.order is not None:
-            fields = [fields[i] for i in lay.order]
+        if lay.to_wire_order is not None:
+            fields = lay.to_wire_order(fields)
         payload = lay.payload.pack(*fields)
         # MAVLink 2 drops trailing zero bytes of the payload but always keeps one.
         body = payload.rstrip(b"\x00") or payload[:1]
         head = _HEADER.pack(_MAGIC_V2, len(body), 0, 0, seq, sysid, compid,
-                            msg_id & 0xFFFF, msg_id >> 16)
-        crc = common.x25crc(head[1:] + body + lay.crc_extra).crc
-        return head + body + _CRC.pack(crc)
+                            lay.id_low, lay.id_high)
+        return head + body + _CRC.pack(_crc16(head[1:] + body + lay.crc_extra))
 
 
 def signs_outgoing(codec: Any) -> bool:

@@ -78,10 +78,12 @@ def _ms(t_s: float) -> int:
 
 
 def _clamp_int(value: float, lo: int, hi: int) -> int:
-    # Comparisons instead of max(min()): this runs ~10 times per telemetry tick per vehicle.
-    if not math.isfinite(value):
+    # Comparisons instead of max(min()), and round's own refusal of inf and NaN instead of an
+    # isfinite call: this runs ~10 times per telemetry tick per vehicle.
+    try:
+        r = round(value)
+    except (OverflowError, ValueError):  # inf, NaN: a diverged state still makes a valid frame
         return 0
-    r = round(value)
     return lo if r < lo else (hi if r > hi else r)
 
 
@@ -284,8 +286,15 @@ class IntervalScheduler:
         self._defaults = {m: (1.0 / r if r > 0 else 0.0) for m, r in default_rates_hz.items()}
         self._interval: dict[int, float] = dict(self._defaults)
         self._next_due: dict[int, float] = dict.fromkeys(self._interval, 0.0)
+        self._streamed: list[tuple[int, float]] = []
+        self._list_streamed()
         #: No stream is due before this sim time (s); callers may skip `due` until then.
         self.earliest_due_s = 0.0
+
+    def _list_streamed(self) -> None:
+        """(message id, interval) of the streams that are on, in the order they are sent:
+        `due` walks this instead of every interval (it runs at every telemetry instant)."""
+        self._streamed = [(m, i) for m, i in self._interval.items() if i > 0.0]
 
     def interval_s(self, msg_id: int) -> float:
         """Current interval in sim seconds (0 = not streamed)."""
@@ -302,6 +311,7 @@ class IntervalScheduler:
             self._interval[msg_id] = self._defaults.get(msg_id, 0.0)
         else:
             self._interval[msg_id] = max(interval_us * 1e-6, 1e-3)  # at most 1 kHz
+        self._list_streamed()
         self._next_due[msg_id] = now_s
         self.earliest_due_s = min(self.earliest_due_s, now_s)
         return True
@@ -313,17 +323,18 @@ class IntervalScheduler:
             return []
         out: list[int] = []
         earliest = math.inf
-        for msg_id, interval in self._interval.items():
-            if interval <= 0.0:
-                continue
-            due_at = self._next_due[msg_id]
-            if due_at <= now_s + 1e-9:
+        next_due = self._next_due
+        due_by = now_s + 1e-9
+        for msg_id, interval in self._streamed:
+            due_at = next_due[msg_id]
+            if due_at <= due_by:
                 out.append(msg_id)
                 due_at += interval
                 if due_at < now_s:
                     due_at = now_s + interval
-                self._next_due[msg_id] = due_at
-            earliest = min(earliest, due_at)
+                next_due[msg_id] = due_at
+            if due_at < earliest:
+                earliest = due_at
         self.earliest_due_s = earliest
         return out
 

@@ -4,6 +4,7 @@ and a terminal voltage from a typical discharge curve. Pure arithmetic on floats
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass
 
 # Open-circuit voltage shape of a typical discharge, as (state of charge, fraction of the way
@@ -48,14 +49,20 @@ class BatteryParams:
             raise ValueError("battery voltage_empty_v must be below voltage_full_v")
 
 
+_CURVE_FRACTIONS = tuple(f for f, _ in _CURVE)
+
+
 def _curve(fraction: float) -> float:
     """Piecewise-linear interpolation of _CURVE at a state of charge in [0, 1]."""
-    prev_f, prev_v = _CURVE[0]
-    for f, v in _CURVE[1:]:
-        if fraction <= f:
-            return prev_v + (v - prev_v) * (fraction - prev_f) / (f - prev_f)
-        prev_f, prev_v = f, v
-    return 1.0
+    if not fraction <= 1.0:  # beyond the last point (or NaN): no segment ends at or above it
+        return 1.0
+    # The first segment that ends at or above the fraction; a bisection rather than a walk
+    # from empty, because a nearly full battery (the common case) is at the far end and the
+    # voltage goes into every telemetry snapshot.
+    i = bisect_left(_CURVE_FRACTIONS, fraction, 1)
+    prev_f, prev_v = _CURVE[i - 1]
+    f, v = _CURVE[i]
+    return prev_v + (v - prev_v) * (fraction - prev_f) / (f - prev_f)
 
 
 class Battery:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 import struct
 
 import pytest
@@ -108,6 +109,44 @@ def test_set_message_interval_semantics() -> None:
     # Enabling a stream that was off by default works too.
     assert sched.set_interval_us(common.MAVLINK_MSG_ID_HOME_POSITION, 500_000, 1.0)
     assert common.MAVLINK_MSG_ID_HOME_POSITION in sched.due(1.0)
+
+
+def _reference_due(interval: dict[int, float], next_due: dict[int, float], now_s: float
+                   ) -> list[int]:
+    """`IntervalScheduler.due` as first written: every interval, in the dict's order, and
+    nothing before the earliest due time (which, unlike each stream, has no 1e-9 slack)."""
+    if now_s < min((next_due[m] for m, i in interval.items() if i > 0.0), default=math.inf):
+        return []
+    out = []
+    for msg_id, i in interval.items():
+        if i > 0.0 and next_due[msg_id] <= now_s + 1e-9:
+            out.append(msg_id)
+            next_due[msg_id] += i
+            if next_due[msg_id] < now_s:
+                next_due[msg_id] = now_s + i
+    return out
+
+
+def test_scheduler_due_equals_the_definition_across_interval_changes() -> None:
+    rates = tm.default_rates(
+        heartbeat_hz=1.0, attitude_hz=50.0, local_position_hz=50.0, global_position_hz=30.0,
+        gps_raw_hz=5.0, sys_status_hz=2.0, extended_sys_state_hz=0.0, battery_hz=1.0,
+        system_time_hz=1.0, home_position_hz=0.5)
+    sched = tm.IntervalScheduler(rates)
+    interval = {m: (1.0 / r if r > 0 else 0.0) for m, r in rates.items()}
+    next_due = dict.fromkeys(interval, 0.0)
+    rnd = random.Random(11)
+    for step in range(1, 6001):
+        now = step * 0.005
+        if rnd.random() < 0.01:  # SET_MESSAGE_INTERVAL: stop, default, or a new interval
+            msg_id = rnd.choice([*tm.BUILDERS])
+            us = rnd.choice([-1.0, 0.0, rnd.uniform(500.0, 300_000.0)])
+            assert sched.set_interval_us(msg_id, us, now)
+            interval[msg_id] = (0.0 if us < 0 else
+                                (1.0 / rates[msg_id] if rates.get(msg_id, 0.0) > 0 else 0.0)
+                                if us == 0 else max(us * 1e-6, 1e-3))
+            next_due[msg_id] = now
+        assert sched.due(now) == _reference_due(interval, next_due, now), now
 
 
 def test_param_protocol_consistent_indexes_and_bytewise_ints() -> None:

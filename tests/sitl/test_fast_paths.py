@@ -18,6 +18,7 @@ from sitl.autopilot.types import LandedState, VehicleSnapshot
 from sitl.control.quad_control import QuadOnboardController
 from sitl.control.rover_control import RoverOnboardController
 from sitl.control.setpoint import Setpoint
+from sitl.mavlink import framing
 from sitl.mavlink import telemetry as tm
 from sitl.mavlink.framing import FlatCodec, FramingError
 from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
@@ -50,10 +51,9 @@ def test_flat_frames_are_byte_identical_to_pymavlink() -> None:
     codec = FlatCodec(tm.FLAT_CLASSES)
     mav = common.MAVLink(None, CTX.sysid, 1)
     rnd = random.Random(7)
-    weird = VehicleSnapshot(**{**vars_of(random_snapshot(rnd, 1)),  # type: ignore[arg-type]
-                               "position": (1e12, -1e12, math.nan),
-                               "velocity": (math.inf, 0.0, 0.0), "battery_voltage_v": math.nan,
-                               "battery_fraction": 7.0, "yaw": 1e9})
+    weird = random_snapshot(rnd, 1)._replace(
+        position=(1e12, -1e12, math.nan), velocity=(math.inf, 0.0, 0.0),
+        battery_voltage_v=math.nan, battery_fraction=7.0, yaw=1e9)
     snaps = [random_snapshot(rnd, k) for k in range(400)] + [weird]
     for snap in snaps:
         for msg_id, fields in tm.FLAT_FIELDS.items():
@@ -62,8 +62,11 @@ def test_flat_frames_are_byte_identical_to_pymavlink() -> None:
             mav.seq = (mav.seq + 1) & 0xFF
 
 
-def vars_of(snap: VehicleSnapshot) -> dict[str, object]:
-    return {name: getattr(snap, name) for name in VehicleSnapshot.__slots__}
+def test_frame_crc_is_pymavlinks_with_or_without_fastcrc() -> None:
+    rnd = random.Random(5)
+    for n in range(0, 300, 7):
+        data = bytes(rnd.randrange(256) for _ in range(n))
+        assert framing._crc16(data) == framing._x25crc(data) == common.x25crc(data).crc
 
 
 def test_flat_frames_parse_back_with_the_fields_given() -> None:
