@@ -15,11 +15,16 @@ def setpoint_is_fresh(now_s: float, last_s: float | None, timeout_s: float) -> b
     return last_s is not None and now_s - last_s <= timeout_s
 
 
+class LinkEvent(enum.Enum):
+    LOST = "lost"
+    REGAINED = "regained"
+
+
 class LinkLossMonitor:
     """GCS heartbeat watchdog; armed only once a first heartbeat was seen.
 
-    ``check`` returns True once when the silence first exceeds the timeout; a new heartbeat
-    ends the episode (``regained`` then reports True once), so a later loss fires again.
+    ``poll`` reports LOST once when the silence first exceeds the timeout; a new heartbeat
+    ends the episode (``poll`` then reports REGAINED once), so a later loss fires again.
     """
 
     __slots__ = ("_last_s", "_lost", "_regained")
@@ -28,10 +33,6 @@ class LinkLossMonitor:
         self._last_s: float | None = None
         self._lost = False
         self._regained = False
-
-    @property
-    def seen(self) -> bool:
-        return self._last_s is not None
 
     @property
     def lost(self) -> bool:
@@ -43,20 +44,20 @@ class LinkLossMonitor:
             self._lost = False
             self._regained = True
 
-    def check(self, now_s: float, timeout_s: float) -> bool:
-        """True exactly once per loss episode, when the silence exceeds ``timeout_s``."""
-        if self._lost or self._last_s is None:
-            return False
-        if now_s - self._last_s > timeout_s:
+    def poll(self, now_s: float, timeout_s: float) -> LinkEvent | None:
+        """LOST exactly once per loss episode, when the silence exceeds ``timeout_s``;
+        otherwise REGAINED once after a heartbeat ended an episode; otherwise None (always,
+        before the first heartbeat). One call per step: the autopilot polls every step."""
+        last = self._last_s
+        if last is None:
+            return None
+        if not self._lost and now_s - last > timeout_s:
             self._lost = True
-            return True
-        return False
-
-    def take_regained(self) -> bool:
-        """True once after a heartbeat ended a loss episode."""
-        r = self._regained
-        self._regained = False
-        return r
+            return LinkEvent.LOST
+        if self._regained:
+            self._regained = False
+            return LinkEvent.REGAINED
+        return None
 
 
 class BatteryLevel(enum.IntEnum):

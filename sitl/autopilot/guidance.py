@@ -102,7 +102,16 @@ class SpeedLimiter:
     ) -> Setpoint:
         """``sp`` limited to the speeds given (m/s); ``pos``/``vel`` are the vehicle's."""
         (px, py, pz) = sp.position
-        (vx, vy, vz), clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
+        velocity, clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
+        if px is None and py is None and pz is None:
+            # Velocity only (what a GCS streams by default): the general path's outcome in
+            # fewer steps, as this runs every physics step. The carrot follows the vehicle.
+            self._cx, self._cy, self._cz = pos
+            self._cvx, self._cvy, self._cvz = vel
+            if not clipped:
+                return sp
+            return trusted_setpoint(sp.position, velocity, sp.acceleration, sp.yaw, sp.yaw_rate)
+        vx, vy, vz = velocity
         out_x, out_y, out_z = px, py, pz
         acx, acy, acz = sp.acceleration
         passed_xy = passed_z = True  # axis groups that need no shaping this step

@@ -29,6 +29,13 @@ TAKEOFF_DONE_MARGIN_M = 0.1  # takeoff is complete this close below the target a
 # POSCTL locks the position once the vehicle has braked below these speeds after stick release.
 BRAKED_XY_M_S = 0.3
 BRAKED_Z_M_S = 0.2
+# Members as module constants for the per-step code: on Python 3.11 every `FlightMode.X` goes
+# through EnumType's __getattr__ hook (~0.1 us a lookup).
+_MANUAL = FlightMode.MANUAL
+_OFFBOARD = FlightMode.OFFBOARD
+_AUTO_LOITER = FlightMode.AUTO_LOITER
+_AUTO_TAKEOFF = FlightMode.AUTO_TAKEOFF
+_AUTO_LAND = FlightMode.AUTO_LAND
 
 
 def _wants_liftoff(sp: Setpoint) -> bool:
@@ -69,18 +76,20 @@ class QuadPilot:
         self._lock_yaw: float | None = None
 
     # --- sensing -------------------------------------------------------------------------
-    def sense(self) -> QuadEstimate:
-        """Read the estimator (measured state, seeded noise) once per step."""
-        self.state = self.plant.estimate()
-        return self.state
+    def sense(self) -> None:
+        """Read the estimator (measured state, seeded noise) once per step, into ``state``
+        (one object, refreshed in place: read its values, do not keep it)."""
+        self.plant.estimate_into(self.state)
 
     @property
     def on_ground(self) -> bool:
-        return self.plant.on_ground
+        """Resting on the ground, as of the last sense (the plant only moves in ``fly``,
+        which the autopilot always follows with ``sense``)."""
+        return self.state.on_ground
 
     def position_xyz(self) -> tuple[float, float, float]:
         st = self.state
-        return st.x, st.y, (0.0 if self.plant.on_ground else st.z)
+        return st.x, st.y, (0.0 if st.on_ground else st.z)
 
     # --- mode entry ----------------------------------------------------------------------
     def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
@@ -127,30 +136,31 @@ class QuadPilot:
         if not motors_on:
             plant.step(dt, HOVER, False)
             return
-        if mode is FlightMode.MANUAL:
+        if mode is _MANUAL:
             plant.step(dt, quad_manual_command(sticks.x, sticks.y, sticks.z, sticks.r), True)
             return
-        if mode is FlightMode.OFFBOARD:
+        if mode is _OFFBOARD:
             raw = self._hold if offboard is None else offboard
-        elif mode is FlightMode.AUTO_LOITER:
+        elif mode is _AUTO_LOITER:
             raw = self._hold
-        elif mode is FlightMode.AUTO_TAKEOFF:
+        elif mode is _AUTO_TAKEOFF:
             raw = self._takeoff
-        elif mode is FlightMode.AUTO_LAND:
+        elif mode is _AUTO_LAND:
             if lp.land_speed_m_s != self._land_speed:  # MPC_LAND_SPEED changed mid-descent
                 self._land_speed = lp.land_speed_m_s
                 self._land = land_setpoint(self._land_xy, self._land_speed, self._land.yaw)
             raw = self._land
         else:
             raw = self._posctl(sticks, lp)
-        up = lp.takeoff_speed_m_s if mode is FlightMode.AUTO_TAKEOFF else lp.z_vel_max_up_m_s
+        up = lp.takeoff_speed_m_s if mode is _AUTO_TAKEOFF else lp.z_vel_max_up_m_s
         st = self.state
         sp = self.limiter.limit(raw, (st.x, st.y, st.z), (st.vx, st.vy, st.vz), dt,
                                 lp.xy_vel_max_m_s, up, lp.z_vel_max_dn_m_s)
-        if plant.on_ground and not _wants_liftoff(sp):
+        if st.on_ground and not _wants_liftoff(sp):
             plant.step(dt, HOVER, True)  # idle on the ground: HOVER never lifts off
             return
-        plant.step(dt, self.controller.command_estimate(st, sp, dt), True)
+        pitch, roll, climb, yaw_rate = self.controller.normalized_command(st, sp, dt)
+        plant.step_normalized(dt, pitch, roll, climb, yaw_rate, True)
 
     def _posctl(self, sticks: Sticks, lp: LiveParams) -> Setpoint:
         """Sticks as velocity demands; each centred axis brakes, then holds where it stopped."""
@@ -178,7 +188,7 @@ class QuadPilot:
         else:
             vu = 0.0
             if self._lock_z is None and abs(vz) < BRAKED_Z_M_S:
-                self._lock_z = 0.0 if self.plant.on_ground else z
+                self._lock_z = 0.0 if st.on_ground else z
             pz = self._lock_z
         yaw: float | None = None
         if _active(sticks.r):

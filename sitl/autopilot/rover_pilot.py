@@ -20,6 +20,12 @@ from sitl.control.setpoint import Setpoint
 from sitl.plant.rover import RoverEstimate, RoverPlant
 from sitl.profiles import RoverParams
 
+# Members as module constants for the per-step code: on Python 3.11 every `FlightMode.X` goes
+# through EnumType's __getattr__ hook (~0.1 us a lookup).
+_OFFBOARD = FlightMode.OFFBOARD
+_MANUAL = FlightMode.MANUAL
+_POSCTL = FlightMode.POSCTL
+
 
 class RoverPilot:
     """Plant + onboard controller of one rover, driven one mode step at a time."""
@@ -37,10 +43,10 @@ class RoverPilot:
         self.controller = RoverOnboardController(params)
         self.state: RoverEstimate = self.plant.estimate()
 
-    def sense(self) -> RoverEstimate:
-        """Read the estimator (measured state, seeded noise) once per step."""
-        self.state = self.plant.estimate()
-        return self.state
+    def sense(self) -> None:
+        """Read the estimator (measured state, seeded noise) once per step, into ``state``
+        (one object, refreshed in place: read its values, do not keep it)."""
+        self.plant.estimate_into(self.state)
 
     @property
     def on_ground(self) -> bool:
@@ -69,9 +75,9 @@ class RoverPilot:
             self.plant.step(dt, 0.0, 0.0, False)
             return
         u_max, w_max = lp.ground_speed_max_m_s, lp.ground_yaw_rate_max_rad_s
-        if mode is FlightMode.OFFBOARD and offboard is not None:
+        if mode is _OFFBOARD and offboard is not None:
             u, w = self.controller.command_estimate(self.state, offboard, dt)
-        elif mode is FlightMode.MANUAL or mode is FlightMode.POSCTL:
+        elif mode is _MANUAL or mode is _POSCTL:
             u, w = rover_stick_command(sticks.x, sticks.r, u_max, w_max)
         else:  # AUTO.LOITER, or OFFBOARD without a setpoint yet: stop
             u = w = 0.0

@@ -35,6 +35,7 @@ from sitl.autopilot.failsafe import (
     BatteryLevel,
     BatteryMonitor,
     DisarmReason,
+    LinkEvent,
     LinkLossMonitor,
     setpoint_is_fresh,
 )
@@ -66,6 +67,14 @@ from sitl.control.setpoint import Setpoint
 from sitl.profiles import QuadParams, RoverParams
 
 INITIAL_MODE = FlightMode.POSCTL
+# Members as module constants for the per-step and per-snapshot code: on Python 3.11 every
+# `FlightMode.X` goes through EnumType's __getattr__ hook (~0.1 us a lookup).
+_OFFBOARD = FlightMode.OFFBOARD
+_MANUAL = FlightMode.MANUAL
+_AUTO_TAKEOFF = FlightMode.AUTO_TAKEOFF
+_AUTO_LAND = FlightMode.AUTO_LAND
+_ON_GROUND = LandedState.ON_GROUND
+_IN_AIR = LandedState.IN_AIR
 # Per-mode telemetry values as plain dicts: enum properties cost ~0.3 us per access.
 _CUSTOM_MODE = {m: m.custom_mode for m in FlightMode}
 _MODE_NAME = {m: m.px4_name for m in FlightMode}
@@ -129,6 +138,7 @@ class Autopilot:
         self._sticks = Sticks()
         self._link = LinkLossMonitor()
         self._battery = BatteryMonitor()
+        self._plant_battery = self._pilot.plant.battery  # read every step and every snapshot
         self._disarm_timer = AutoDisarmTimer()
         self._events: deque[tuple[int, str]] = deque(maxlen=MAX_QUEUED_EVENTS)
         self._pilot.enter(self._mode, self._lp)
@@ -174,7 +184,7 @@ class Autopilot:
             return None
         if not self._pilot.on_ground:
             return _R.DENIED, "Arming denied: not on the ground"
-        fraction = self._pilot.plant.battery.fraction
+        fraction = self._plant_battery.fraction
         if fraction < self._lp.bat_low_thr:
             return _R.DENIED, f"Arming denied: battery low ({fraction:.0%})"
         if self._mode not in ARMABLE_MODES:
@@ -326,7 +336,7 @@ class Autopilot:
 
     def inject_battery_fraction(self, fraction: float) -> None:
         """Fault injection: force the state of charge to ``fraction`` in [0, 1]."""
-        self._pilot.plant.battery.set_fraction(fraction)
+        self._plant_battery.set_fraction(fraction)
 
     def drain_events(self) -> list[tuple[int, str]]:
         """Queued (MAV_SEVERITY, text) STATUSTEXT events, oldest first; the queue is emptied."""
@@ -355,38 +365,30 @@ class Autopilot:
         pilot.fly(mode, dt, armed, self._offboard_sp if offboard_fresh else None,
                   self._sticks if sticks_fresh else CENTRED, lp)  # control from the last sense
         pilot.sense()  # the estimate at now_s: what telemetry and the next step use
-        if not armed or not self._quad:
+        if not armed or not isinstance(pilot, QuadPilot):
             return
-        if mode is FlightMode.AUTO_TAKEOFF and isinstance(pilot, QuadPilot) \
-                and pilot.takeoff_done():
+        if mode is _AUTO_TAKEOFF and pilot.takeoff_done():
             self._switch(FlightMode.AUTO_LOITER, "Takeoff complete: holding",
                          hold_point=pilot.takeoff_point)
-        reason = self._disarm_timer.update(now_s, pilot.on_ground, lp.disarm_land_s,
+        reason = self._disarm_timer.update(now_s, pilot.state.on_ground, lp.disarm_land_s,
                                            lp.disarm_preflight_s)
-        if reason is DisarmReason.LANDED:
-            self._do_disarm("Auto-disarmed after landing")
-        elif reason is DisarmReason.PREFLIGHT:
-            self._do_disarm("Auto-disarmed: no takeoff")
+        if reason is not None:
+            self._do_disarm("Auto-disarmed after landing" if reason is DisarmReason.LANDED
+                            else "Auto-disarmed: no takeoff")
 
     def _check_failsafes(self, now_s: float, offboard_fresh: bool, sticks_fresh: bool) -> None:
         lp = self._lp
         mode = self._mode
-        if mode is FlightMode.OFFBOARD and not offboard_fresh:
+        if mode is _OFFBOARD and not offboard_fresh:
             self._switch(FlightMode.AUTO_LOITER, "Failsafe: offboard lost, holding",
                          Severity.WARNING)
-        elif mode is FlightMode.MANUAL and self._armed and not sticks_fresh:
+        elif mode is _MANUAL and self._armed and not sticks_fresh:
             self._switch(FlightMode.AUTO_LOITER, "Failsafe: manual control lost, holding",
                          Severity.WARNING)
-        link = self._link
-        if link.seen:
-            if link.check(now_s, lp.dl_loss_s):
-                if not self._armed or lp.dll_action == DLL_ACT_DISABLED:
-                    self._emit(Severity.WARNING, "GCS link lost")
-                else:
-                    self._failsafe_action("GCS link lost", land=lp.dll_action != DLL_ACT_HOLD)
-            elif link.take_regained():
-                self._emit(Severity.INFO, "GCS link regained")
-        fraction = self._pilot.plant.battery.fraction
+        link_event = self._link.poll(now_s, lp.dl_loss_s)
+        if link_event is not None:
+            self._on_link_event(link_event)
+        fraction = self._plant_battery.fraction
         if fraction >= lp.bat_low_thr:
             return  # the common case; the monitor latches levels, it never needs an "ok"
         level = self._battery.check(fraction, lp.bat_low_thr, lp.bat_crit_thr)
@@ -398,18 +400,26 @@ class Autopilot:
             else:
                 self._emit(Severity.CRITICAL, f"Battery critical: {fraction:.0%} remaining")
 
+    def _on_link_event(self, event: LinkEvent) -> None:
+        if event is LinkEvent.REGAINED:
+            self._emit(Severity.INFO, "GCS link regained")
+        elif not self._armed or self._lp.dll_action == DLL_ACT_DISABLED:
+            self._emit(Severity.WARNING, "GCS link lost")
+        else:
+            self._failsafe_action("GCS link lost", land=self._lp.dll_action != DLL_ACT_HOLD)
+
     # --- telemetry -----------------------------------------------------------------------
     def _landed_state(self) -> LandedState:
         if not self._quad:
-            return LandedState.ON_GROUND
+            return _ON_GROUND
         on_ground = self._pilot.on_ground
-        if self._armed and self._mode is FlightMode.AUTO_TAKEOFF:
+        if self._armed and self._mode is _AUTO_TAKEOFF:
             return LandedState.TAKEOFF
         if on_ground:
-            return LandedState.ON_GROUND
-        if self._armed and self._mode is FlightMode.AUTO_LAND:
+            return _ON_GROUND
+        if self._armed and self._mode is _AUTO_LAND:
             return LandedState.LANDING
-        return LandedState.IN_AIR
+        return _IN_AIR
 
     @property
     def mode(self) -> FlightMode:
@@ -422,7 +432,7 @@ class Autopilot:
     def snapshot(self) -> VehicleSnapshot:
         """The state telemetry reports (the measurement of the last step; no new noise drawn)."""
         pilot = self._pilot
-        battery = pilot.plant.battery
+        battery = self._plant_battery
         mode = self._mode
         armed = self._armed
         if isinstance(pilot, QuadPilot):

@@ -30,14 +30,18 @@ from sitl.profiles import QuadParams
 
 MAX_CONTROL_DT_S = 1.0  # a larger gap means the caller lost track of time; refuse it
 
+# (vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref): velocity references (m/s), acceleration
+# feed-forward (m/s^2) and yaw-rate reference (rad/s), world ENU.
+_References = tuple[float, float, float, float, float, float, float]
+_NO_REFS: _References = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
 
 def _position_ref(
-    target: float | None, feed_forward: float | None, current: float, gain: float, limit: float
+    target: float, feed_forward: float | None, current: float, gain: float, limit: float
 ) -> float:
-    """Velocity reference of one axis: tanh-saturated position loop plus feed-forward."""
+    """Velocity reference of an axis with a position target: tanh-saturated position loop
+    plus feed-forward. (An axis without one takes its feed-forward, or zero.)"""
     ff = 0.0 if feed_forward is None else feed_forward
-    if target is None:
-        return ff
     if limit <= 0.0:
         return ff
     return ff + limit * math.tanh(gain * (target - current) / limit)
@@ -77,6 +81,10 @@ class QuadOnboardController:
         self._dn = 0.0
         self._obs_dt = -1.0
         self._k_obs = 0.0
+        # The references of the last setpoint that had no position or yaw target: they depend
+        # on nothing else, and the same setpoint is tracked for many steps.
+        self._refs_setpoint: Setpoint | None = None
+        self._refs = _NO_REFS
 
     def reset(self) -> None:
         """Forget the wind estimate."""
@@ -88,8 +96,10 @@ class QuadOnboardController:
         """Estimated disturbance acceleration (east, north), m/s^2: drag times the wind."""
         return self._de, self._dn
 
-    def _observe(self, state: QuadEstimate, vx: float, vy: float, dt: float) -> None:
-        """Low-pass the acceleration the model does not explain (what the wind adds)."""
+    def _observe(self, state: QuadEstimate, vx: float, vy: float, c: float, s: float,
+                 dt: float) -> None:
+        """Low-pass the acceleration the model does not explain (what the wind adds); ``c``,
+        ``s``: cos and sin of the estimate's yaw (the caller needs them too)."""
         if state.on_ground:
             self._de = self._dn = 0.0
             return
@@ -98,7 +108,6 @@ class QuadOnboardController:
             self._obs_dt = dt
         a_fwd = -GRAVITY_M_S2 * math.tan(state.pitch)
         a_left = -GRAVITY_M_S2 * math.tan(state.roll)
-        c, s = math.cos(state.yaw), math.sin(state.yaw)
         drag = self._drag
         innov_e = state.ax - (c * a_fwd - s * a_left - drag * vx)
         innov_n = state.ay - (s * a_fwd + c * a_left - drag * vy)
@@ -114,34 +123,34 @@ class QuadOnboardController:
 
     def command_estimate(self, state: QuadEstimate, setpoint: Setpoint, dt: float
                          ) -> QuadCommand:
-        """:meth:`command` from the plain-float estimate (the autopilot's per-step path).
+        """:meth:`command` from the plain-float estimate."""
+        return QuadCommand(*self.normalized_command(state, setpoint, dt))
+
+    def normalized_command(self, state: QuadEstimate, setpoint: Setpoint, dt: float
+                           ) -> tuple[float, float, float, float]:
+        """:meth:`command_estimate` as the four floats (pitch, roll, climb, yaw_rate), each in
+        [-1, 1]: the autopilot's per-step path, which hands them to
+        ``QuadrotorPlant.step_normalized`` without building a QuadCommand.
 
         Written with locals and inline clips (it runs every physics step of every quad); the
         arithmetic is operation for operation the law of the module docstring.
         """
         if not 0.0 < dt <= MAX_CONTROL_DT_S:
             raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
-        x, y, z = state.x, state.y, state.z
+        if setpoint is self._refs_setpoint:
+            vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref = self._refs
+        else:
+            vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref = self._references(state, setpoint)
         vx, vy, vz = state.vx, state.vy, state.vz
         yaw = state.yaw
-        pos, vel, acc = setpoint.position, setpoint.velocity, setpoint.acceleration
-        self._observe(state, vx, vy, dt)
+        c, s = math.cos(yaw), math.sin(yaw)
+        self._observe(state, vx, vy, c, s, dt)
 
-        # --- horizontal ---------------------------------------------------------------
-        k, lim = self._k_xy, self._lim_xy
-        vrx = _position_ref(pos[0], vel[0], x, k, lim)
-        vry = _position_ref(pos[1], vel[1], y, k, lim)
-        speed = math.hypot(vrx, vry)
-        v_max = self._v_max
-        if speed > v_max:
-            scale = v_max / speed
-            vrx *= scale
-            vry *= scale
+        # --- horizontal: velocity loop, then the tilt that gives the acceleration ---------
         ksd = self._ksd
         drag = self._drag
-        a_e = (acc[0] or 0.0) + ksd * (vrx - vx) + drag * vx - self._de
-        a_n = (acc[1] or 0.0) + ksd * (vry - vy) + drag * vy - self._dn
-        c, s = math.cos(yaw), math.sin(yaw)
+        a_e = ax_ff + ksd * (vrx - vx) + drag * vx - self._de
+        a_n = ay_ff + ksd * (vry - vy) + drag * vy - self._dn
         a_fwd = c * a_e + s * a_n
         a_left = -s * a_e + c * a_n
         biggest = max(abs(a_fwd), abs(a_left))
@@ -153,34 +162,58 @@ class QuadOnboardController:
         pitch_u = -math.atan(a_fwd / GRAVITY_M_S2) / tilt_max
         roll_u = -math.atan(a_left / GRAVITY_M_S2) / tilt_max
 
-        # --- vertical -------------------------------------------------------------------
-        up, down = self._up, self._down
-        z_target = pos[2]
-        z_limit = up if (z_target is not None and z_target >= z) else down
-        vrz = _position_ref(z_target, vel[2], z, self._k_z, z_limit)
-        vrz = -down if vrz < -down else (up if vrz > up else vrz)
-        vz_cmd = vz + self._tau_z * ((acc[2] or 0.0) + self._ksd_z * (vrz - vz))
-        climb_u = vz_cmd / (up if vz_cmd > 0.0 else down)
+        # --- vertical and yaw rate: their first-order lags inverted -----------------------
+        vz_cmd = vz + self._tau_z * (az_ff + self._ksd_z * (vrz - vz))
+        climb_u = vz_cmd / (self._up if vz_cmd > 0.0 else self._down)
+        yaw_rate = state.yaw_rate
+        r_cmd = yaw_rate + self._yaw_rate_loop * (r_ref - yaw_rate)
+        yaw_u = r_cmd / self._r_max
 
-        # --- yaw ------------------------------------------------------------------------
+        return (
+            -1.0 if pitch_u < -1.0 else (1.0 if pitch_u > 1.0 else pitch_u),
+            -1.0 if roll_u < -1.0 else (1.0 if roll_u > 1.0 else roll_u),
+            -1.0 if climb_u < -1.0 else (1.0 if climb_u > 1.0 else climb_u),
+            -1.0 if yaw_u < -1.0 else (1.0 if yaw_u > 1.0 else yaw_u),
+        )
+
+    def _references(self, state: QuadEstimate, setpoint: Setpoint) -> _References:
+        """What the loops track: the velocity references (position loops plus feed-forward,
+        clipped to the vehicle's speeds), the acceleration feed-forward and the yaw-rate
+        reference. Kept for the next steps when nothing in them depends on the state."""
+        px, py, pz = setpoint.position
+        fx, fy, fz = setpoint.velocity
+        acx, acy, acz = setpoint.acceleration
+        k, lim = self._k_xy, self._lim_xy
+        vrx = (0.0 if fx is None else fx) if px is None else _position_ref(px, fx, state.x, k,
+                                                                           lim)
+        vry = (0.0 if fy is None else fy) if py is None else _position_ref(py, fy, state.y, k,
+                                                                           lim)
+        speed = math.hypot(vrx, vry)
+        v_max = self._v_max
+        if speed > v_max:
+            scale = v_max / speed
+            vrx *= scale
+            vry *= scale
+        up, down = self._up, self._down
+        if pz is None:
+            vrz = 0.0 if fz is None else fz
+        else:
+            z = state.z
+            vrz = _position_ref(pz, fz, z, self._k_z, up if pz >= z else down)
+        vrz = -down if vrz < -down else (up if vrz > up else vrz)
         r_max = self._r_max
         r_ff = setpoint.yaw_rate or 0.0
-        if setpoint.yaw is not None:
-            err = wrap_pi(setpoint.yaw - yaw)
+        yaw_sp = setpoint.yaw
+        if yaw_sp is not None:
+            err = wrap_pi(yaw_sp - state.yaw)
             r_ref = r_ff + r_max * math.tanh(self._k_yaw * err / r_max)
         else:
             r_ref = r_ff
         r_ref = -r_max if r_ref < -r_max else (r_max if r_ref > r_max else r_ref)
-        yaw_rate = state.yaw_rate
-        r_cmd = yaw_rate + self._yaw_rate_loop * (r_ref - yaw_rate)
-        yaw_u = r_cmd / r_max
-
-        return QuadCommand(
-            pitch=-1.0 if pitch_u < -1.0 else (1.0 if pitch_u > 1.0 else pitch_u),
-            roll=-1.0 if roll_u < -1.0 else (1.0 if roll_u > 1.0 else roll_u),
-            climb=-1.0 if climb_u < -1.0 else (1.0 if climb_u > 1.0 else climb_u),
-            yaw_rate=-1.0 if yaw_u < -1.0 else (1.0 if yaw_u > 1.0 else yaw_u),
-        )
+        refs = (vrx, vry, acx or 0.0, acy or 0.0, vrz, acz or 0.0, r_ref)
+        if px is None and py is None and pz is None and yaw_sp is None:
+            self._refs_setpoint, self._refs = setpoint, refs
+        return refs
 
 
 def climb_command(params: QuadParams, climb_m_s: float, yaw_rate_rad_s: float = 0.0) -> QuadCommand:

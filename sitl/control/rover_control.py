@@ -22,11 +22,27 @@ from sitl.profiles import RoverParams
 MAX_CONTROL_DT_S = 1.0
 
 
+def _axis_ref(target: float | None, feed_forward: float | None, current: float,
+              speed_limit: float, gain: float) -> float | None:
+    """Velocity reference of one horizontal axis of the control point: the saturated position
+    loop plus feed-forward, the feed-forward alone (None: not commanded) without a target."""
+    if target is None:
+        return feed_forward
+    return (feed_forward or 0.0) + speed_limit * math.tanh(gain * (target - current))
+
+
 class RoverOnboardController:
     """Stateless tracker; ``command`` returns (u m/s, w rad/s) within the rover's limits."""
 
     def __init__(self, params: RoverParams) -> None:
         self.params = params
+        # The profile is frozen: read its values once, not at every step.
+        self._speed_limit = params.position_speed_limit_m_s
+        self._gain = params.position_gain_1_m
+        self._heading_gain = params.heading_gain_1_s
+        self._offset = params.control_point_offset_m
+        self._u_max = params.max_linear_m_s
+        self._w_max = params.max_angular_rad_s
 
     def reset(self) -> None:
         """Nothing to forget (the law is static); present for symmetry with the quad."""
@@ -39,30 +55,24 @@ class RoverOnboardController:
         """:meth:`command` from the plain-float estimate (the autopilot's per-step path)."""
         if not 0.0 < dt <= MAX_CONTROL_DT_S:
             raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
-        p = self.params
-        pos, vel = setpoint.position, setpoint.velocity
-        x, y = state.x, state.y
-        psi = state.heading
-        refs: list[float | None] = []
-        for target, ff, cur in ((pos[0], vel[0], x), (pos[1], vel[1], y)):
-            if target is not None:
-                refs.append(
-                    (ff or 0.0)
-                    + p.position_speed_limit_m_s * math.tanh(p.position_gain_1_m * (target - cur))
-                )
-            else:
-                refs.append(ff)
-        if refs[0] is None and refs[1] is None:
+        px, py, _ = setpoint.position
+        fx, fy, _ = setpoint.velocity
+        limit, gain = self._speed_limit, self._gain
+        rx = _axis_ref(px, fx, state.x, limit, gain)
+        ry = _axis_ref(py, fy, state.y, limit, gain)
+        if rx is None and ry is None:
             u = 0.0
             if setpoint.yaw is not None:
-                w = (setpoint.yaw_rate or 0.0) + p.heading_gain_1_s * wrap_pi(setpoint.yaw - psi)
+                w = (setpoint.yaw_rate or 0.0) + self._heading_gain * wrap_pi(
+                    setpoint.yaw - state.heading)
             else:
                 w = setpoint.yaw_rate or 0.0
         else:
-            rx = refs[0] or 0.0
-            ry = refs[1] or 0.0
+            rx = rx or 0.0
+            ry = ry or 0.0
+            psi = state.heading
             c, s = math.cos(psi), math.sin(psi)
             u = c * rx + s * ry
-            w = (-s * rx + c * ry) / p.control_point_offset_m
-        scale = max(abs(u) / p.max_linear_m_s, abs(w) / p.max_angular_rad_s, 1.0)
+            w = (-s * rx + c * ry) / self._offset
+        scale = max(abs(u) / self._u_max, abs(w) / self._w_max, 1.0)
         return u / scale, w / scale

@@ -72,19 +72,23 @@ class Battery:
     The charge never goes below 0; at 0 the voltage is the empty voltage.
     """
 
-    __slots__ = ("_charge_mah", "_current_a", "params")
+    __slots__ = ("_active_a", "_charge_mah", "_current_a", "_idle_a", "params")
 
     def __init__(self, params: BatteryParams) -> None:
         self.params = params
         self._charge_mah = params.capacity_mah * params.initial_fraction
         self._current_a = params.current_idle_a
+        # The (frozen) params' currents as slots: step runs every physics step.
+        self._active_a = params.current_active_a
+        self._idle_a = params.current_idle_a
 
     def step(self, dt: float, motors_on: bool) -> None:
         """Advance by dt seconds of sim time."""
-        p = self.params
-        self._current_a = p.current_active_a if motors_on else p.current_idle_a
+        current = self._active_a if motors_on else self._idle_a
+        self._current_a = current
         # 1 A for 1 s is 1/3.6 mAh.
-        self._charge_mah = max(0.0, self._charge_mah - self._current_a * dt / 3.6)
+        charge = self._charge_mah - current * dt / 3.6
+        self._charge_mah = charge if charge > 0.0 else 0.0  # max(0, charge), NaN -> 0 too
 
     def set_fraction(self, fraction: float) -> None:
         """Force the state of charge (fault injection: a low or dead battery)."""

@@ -33,12 +33,21 @@ if TYPE_CHECKING:  # runtime import would be circular (profiles -> plant.battery
 
 GRAVITY_M_S2 = 9.80665
 MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coarse
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_isfinite = math.isfinite
 
 
 def wrap_pi(angle: float) -> float:
     """Angle in rad wrapped to [-pi, pi)."""
     return (angle + math.pi) % _TWO_PI - math.pi
+
+
+def _check_finite(pitch: float, roll: float, climb: float, yaw_rate: float) -> None:
+    if not (math.isfinite(pitch) and math.isfinite(roll) and math.isfinite(climb)
+            and math.isfinite(yaw_rate)):
+        raise ValueError(f"quad command components must be finite, got pitch={pitch!r} "
+                         f"roll={roll!r} climb={climb!r} yaw_rate={yaw_rate!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,28 +195,49 @@ class QuadrotorPlant:
         self._on_ground = self._z <= 0.0
         self._landed_time = 0.0
         self._time = 0.0
-        self._dt = -1.0
+        self._inv_drag = 1.0 / self._drag
+        self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_tilt = self._k_climb = self._k_yaw = self._e_drag = 0.0
+        self._half_dt = self._inv_dt = 0.0
 
     def _set_step(self, dt: float) -> None:
+        """Check a new step size and cache what depends on it (a step of the same size as
+        the last needs neither)."""
+        if not 0.0 < dt <= MAX_STEP_S:
+            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
         p = self.params
         self._k_tilt = 1.0 - math.exp(-dt / p.tilt_time_constant_s)
         self._k_climb = 1.0 - math.exp(-dt / p.climb_time_constant_s)
         self._k_yaw = 1.0 - math.exp(-dt / p.yaw_rate_time_constant_s)
         self._e_drag = math.exp(-self._drag * dt)
+        self._half_dt = 0.5 * dt
+        self._inv_dt = 1.0 / dt
         self._dt = dt
 
     def step(self, dt: float, command: QuadCommand, motors_on: bool) -> None:
         """Advance the plant by dt seconds of sim time (0 < dt <= 0.1) under ``command``."""
-        if not 0.0 < dt <= MAX_STEP_S:
-            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
+        self.step_normalized(dt, command.pitch, command.roll, command.climb, command.yaw_rate,
+                             motors_on)
+
+    def step_normalized(self, dt: float, pitch: float, roll: float, climb: float,
+                        yaw_rate: float, motors_on: bool) -> None:
+        """:meth:`step` with the command's components as plain floats (the meaning and the
+        finiteness QuadCommand requires), so that the autopilot's per-step path builds no
+        command object. Each component is clipped to [-1, 1] here.
+
+        State is read into locals and written back once: attribute access is most of the
+        cost of plain-float arithmetic in Python.
+        """
         if dt != self._dt:
             self._set_step(dt)
+        # One call for the common case: a sum of finite numbers is finite unless it overflows
+        # (then the components are checked one by one, as they are for inf or NaN).
+        if not _isfinite(pitch + roll + climb + yaw_rate):
+            _check_finite(pitch, roll, climb, yaw_rate)
         self._time += dt
         self.battery.step(dt, motors_on)
         wind_e, wind_n = self.wind.step(dt)
 
-        climb = command.climb
         climb = 1.0 if climb > 1.0 else (-1.0 if climb < -1.0 else climb)
         vz_target = climb * (self._vz_up if climb > 0.0 else self._vz_down)
         if vz_target > 0.0 and self._z >= self._alt_max:
@@ -223,52 +253,55 @@ class QuadrotorPlant:
 
         vx0, vy0, vz0 = self._vx, self._vy, self._vz
         roll0, pitch0 = self._roll, self._pitch
+        yaw0, yaw_rate0 = self._yaw, self._yaw_rate
         if motors_on:
-            pitch = command.pitch
             pitch = 1.0 if pitch > 1.0 else (-1.0 if pitch < -1.0 else pitch)
-            roll = command.roll
             roll = 1.0 if roll > 1.0 else (-1.0 if roll < -1.0 else roll)
-            yr = command.yaw_rate
-            yr = 1.0 if yr > 1.0 else (-1.0 if yr < -1.0 else yr)
-            self._pitch = pitch0 + (pitch * self._tilt_max - pitch0) * self._k_tilt
-            self._roll = roll0 + (roll * self._tilt_max - roll0) * self._k_tilt
-            self._vz = vz0 + (vz_target - vz0) * self._k_climb
-            self._yaw_rate += (yr * self._yaw_rate_max - self._yaw_rate) * self._k_yaw
+            yr = 1.0 if yaw_rate > 1.0 else (-1.0 if yaw_rate < -1.0 else yaw_rate)
+            tilt_max, k_tilt = self._tilt_max, self._k_tilt
+            pitch1 = pitch0 + (pitch * tilt_max - pitch0) * k_tilt
+            roll1 = roll0 + (roll * tilt_max - roll0) * k_tilt
+            vz1 = vz0 + (vz_target - vz0) * self._k_climb
+            yaw_rate1 = yaw_rate0 + (yr * self._yaw_rate_max - yaw_rate0) * self._k_yaw
             # Body FLU acceleration from the tilt, then rotated into ENU by the yaw.
-            a_fwd = -GRAVITY_M_S2 * math.tan(self._pitch)
-            a_left = -GRAVITY_M_S2 * math.tan(self._roll)
-            c, s = math.cos(self._yaw), math.sin(self._yaw)
+            a_fwd = -GRAVITY_M_S2 * math.tan(pitch1)
+            a_left = -GRAVITY_M_S2 * math.tan(roll1)
+            c, s = math.cos(yaw0), math.sin(yaw0)
             a_e = c * a_fwd - s * a_left
             a_n = s * a_fwd + c * a_left
         else:
             # No thrust: the airframe falls and its rates die out with the rotor drag.
+            pitch1, roll1 = pitch0, roll0
             a_e = a_n = 0.0
-            self._vz = vz0 + (-GRAVITY_M_S2 - self._drag * vz0) * dt
-            self._yaw_rate -= self._yaw_rate * self._k_yaw
+            vz1 = vz0 + (-GRAVITY_M_S2 - self._drag * vz0) * dt
+            yaw_rate1 = yaw_rate0 - yaw_rate0 * self._k_yaw
 
         # Exact solution of v' = a - drag (v - wind) over the step with a held constant.
         e = self._e_drag
-        inv_drag = 1.0 / self._drag
+        inv_drag = self._inv_drag
         veq_e = wind_e + a_e * inv_drag
         veq_n = wind_n + a_n * inv_drag
-        self._vx = veq_e + (vx0 - veq_e) * e
-        self._vy = veq_n + (vy0 - veq_n) * e
+        vx1 = veq_e + (vx0 - veq_e) * e
+        vy1 = veq_n + (vy0 - veq_n) * e
 
         # Trapezoidal position update: second-order accurate at no extra cost.
-        half = 0.5 * dt
-        self._x += (vx0 + self._vx) * half
-        self._y += (vy0 + self._vy) * half
-        self._z += (vz0 + self._vz) * half
-        self._yaw = wrap_pi(self._yaw + self._yaw_rate * dt)
-        inv_dt = 1.0 / dt
-        self._roll_rate = (self._roll - roll0) * inv_dt
-        self._pitch_rate = (self._pitch - pitch0) * inv_dt
-
-        if self._z <= 0.0:
+        half = self._half_dt
+        self._x += (vx0 + vx1) * half
+        self._y += (vy0 + vy1) * half
+        z1 = self._z + (vz0 + vz1) * half
+        self._yaw = (yaw0 + yaw_rate1 * dt + _PI) % _TWO_PI - _PI  # wrap_pi, inline
+        inv_dt = self._inv_dt
+        self._roll_rate = (roll1 - roll0) * inv_dt
+        self._pitch_rate = (pitch1 - pitch0) * inv_dt
+        self._z = z1
+        self._vx, self._vy, self._vz = vx1, vy1, vz1
+        self._roll, self._pitch, self._yaw_rate = roll1, pitch1, yaw_rate1
+        if z1 <= 0.0:
             self._touch_down()
-        self._ax = (self._vx - vx0) * inv_dt
-        self._ay = (self._vy - vy0) * inv_dt
-        self._az = (self._vz - vz0) * inv_dt
+            vx1 = vy1 = vz1 = 0.0
+        self._ax = (vx1 - vx0) * inv_dt
+        self._ay = (vy1 - vy0) * inv_dt
+        self._az = (vz1 - vz0) * inv_dt
 
     def _touch_down(self) -> None:
         """Ground contact: the skids stop the vehicle; it now rests level on the ground."""
@@ -313,6 +346,13 @@ class QuadrotorPlant:
 
     def estimate(self) -> QuadEstimate:
         """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
+        est = QuadEstimate.__new__(QuadEstimate)
+        self.estimate_into(est)
+        return est
+
+    def estimate_into(self, est: QuadEstimate) -> None:
+        """:meth:`estimate` written into ``est`` (every field): the autopilot refreshes its one
+        estimate in place every step instead of allocating a new one."""
         x, y, z = self._x, self._y, self._z
         vx, vy, vz = self._vx, self._vy, self._vz
         n = self.noise
@@ -322,9 +362,15 @@ class QuadrotorPlant:
         if n.velocity_std_m_s > 0.0:
             nx, ny, nz = n.sample(n.velocity_std_m_s, 3)
             vx, vy, vz = vx + nx, vy + ny, vz + nz
-        return QuadEstimate(x, y, z, vx, vy, vz, self._ax, self._ay, self._az, self._roll,
-                            self._pitch, self._yaw, self._roll_rate, self._pitch_rate,
-                            self._yaw_rate, self._on_ground, self._landed_time, self._time)
+        est.x, est.y, est.z = x, y, z
+        est.vx, est.vy, est.vz = vx, vy, vz
+        est.ax, est.ay, est.az = self._ax, self._ay, self._az
+        est.roll, est.pitch, est.yaw = self._roll, self._pitch, self._yaw
+        est.roll_rate, est.pitch_rate, est.yaw_rate = (self._roll_rate, self._pitch_rate,
+                                                       self._yaw_rate)
+        est.on_ground = self._on_ground
+        est.landed_time_s = self._landed_time
+        est.time_s = self._time
 
     @property
     def on_ground(self) -> bool:

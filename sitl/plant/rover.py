@@ -26,11 +26,20 @@ if TYPE_CHECKING:
     from sitl.profiles import RoverParams
 
 MAX_STEP_S = 0.1
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_isfinite = math.isfinite
 
 
 def _wrap_pi(angle: float) -> float:
     return (angle + math.pi) % _TWO_PI - math.pi
+
+
+def _check_finite(linear_m_s: float, angular_rad_s: float) -> None:
+    if not (math.isfinite(linear_m_s) and math.isfinite(angular_rad_s)):
+        raise ValueError(
+            f"rover command must be finite, got u={linear_m_s!r} w={angular_rad_s!r}"
+        )
 
 
 @dataclass(slots=True)
@@ -119,16 +128,21 @@ class RoverPlant:
             rng, params.position_noise_std_m, params.velocity_noise_std_m_s
         )
         self._a = params.control_point_offset_m
-        self._psi = _wrap_pi(float(heading))
+        self._u_max, self._w_max = params.max_linear_m_s, params.max_angular_rad_s
+        self._set_heading(_wrap_pi(float(heading)))
         # Store the axle centre; the control point is derived from it.
-        self._cx = float(position[0]) - self._a * math.cos(self._psi)
-        self._cy = float(position[1]) - self._a * math.sin(self._psi)
+        self._cx = float(position[0]) - self._a * self._cos_psi
+        self._cy = float(position[1]) - self._a * self._sin_psi
         self._u = self._w = 0.0
         self._time = 0.0
-        self._dt = -1.0
+        self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_u = self._k_w = self._du_max = self._dw_max = 0.0
 
     def _set_step(self, dt: float) -> None:
+        """Check a new step size and cache what depends on it (a step of the same size as
+        the last needs neither)."""
+        if not 0.0 < dt <= MAX_STEP_S:
+            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
         p = self.params
         self._k_u = 1.0 - math.exp(-dt / p.linear_time_constant_s)
         self._k_w = 1.0 - math.exp(-dt / p.angular_time_constant_s)
@@ -136,59 +150,68 @@ class RoverPlant:
         self._dw_max = p.max_angular_accel_rad_s2 * dt
         self._dt = dt
 
+    def _set_heading(self, psi: float) -> None:
+        # Its cosine and sine once per step: the estimate and the next step's arc use them.
+        self._psi = psi
+        self._cos_psi, self._sin_psi = math.cos(psi), math.sin(psi)
+
     def step(self, dt: float, linear_m_s: float, angular_rad_s: float, motors_on: bool) -> None:
         """Advance by dt s (0 < dt <= 0.1) with commanded forward speed (m/s) and turn rate
         (rad/s, CCW positive)."""
-        if not 0.0 < dt <= MAX_STEP_S:
-            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
-        if not (math.isfinite(linear_m_s) and math.isfinite(angular_rad_s)):
-            raise ValueError(
-                f"rover command must be finite, got u={linear_m_s!r} w={angular_rad_s!r}"
-            )
         if dt != self._dt:
             self._set_step(dt)
+        # One call for the common case: a sum of finite numbers is finite unless it overflows
+        # (then the components are checked one by one, as they are for inf or NaN).
+        if not _isfinite(linear_m_s + angular_rad_s):
+            _check_finite(linear_m_s, angular_rad_s)
         self._time += dt
         self.battery.step(dt, motors_on)
         if not motors_on:
             self._u = self._w = 0.0
             return
-        p = self.params
-        u_max, w_max = p.max_linear_m_s, p.max_angular_rad_s
+        u_max, w_max = self._u_max, self._w_max
         u_cmd = u_max if linear_m_s > u_max else (-u_max if linear_m_s < -u_max else linear_m_s)
         w_cmd = w_max if angular_rad_s > w_max else (
             -w_max if angular_rad_s < -w_max else angular_rad_s
         )
-        du = (u_cmd - self._u) * self._k_u
-        du = self._du_max if du > self._du_max else (-self._du_max if du < -self._du_max else du)
-        dw = (w_cmd - self._w) * self._k_w
-        dw = self._dw_max if dw > self._dw_max else (-self._dw_max if dw < -self._dw_max else dw)
         u0, w0 = self._u, self._w
-        self._u = u0 + du
-        self._w = w0 + dw
+        du_max, dw_max = self._du_max, self._dw_max
+        du = (u_cmd - u0) * self._k_u
+        du = du_max if du > du_max else (-du_max if du < -du_max else du)
+        dw = (w_cmd - w0) * self._k_w
+        dw = dw_max if dw > dw_max else (-dw_max if dw < -dw_max else dw)
+        u1 = u0 + du
+        w1 = w0 + dw
+        self._u, self._w = u1, w1
         # Integrate along an arc at the mean speeds: exact for constant u, w over the step.
-        u = 0.5 * (u0 + self._u)
-        w = 0.5 * (w0 + self._w)
+        u = 0.5 * (u0 + u1)
+        w = 0.5 * (w0 + w1)
         psi0 = self._psi
         dpsi = w * dt
         if abs(dpsi) > 1e-9:
             r = u / w
-            self._cx += r * (math.sin(psi0 + dpsi) - math.sin(psi0))
-            self._cy -= r * (math.cos(psi0 + dpsi) - math.cos(psi0))
+            self._cx += r * (math.sin(psi0 + dpsi) - self._sin_psi)
+            self._cy -= r * (math.cos(psi0 + dpsi) - self._cos_psi)
         else:
-            self._cx += u * dt * math.cos(psi0)
-            self._cy += u * dt * math.sin(psi0)
-        self._psi = _wrap_pi(psi0 + dpsi)
+            self._cx += u * dt * self._cos_psi
+            self._cy += u * dt * self._sin_psi
+        self._set_heading((psi0 + dpsi + _PI) % _TWO_PI - _PI)  # _wrap_pi, inline
 
     @property
     def state(self) -> RoverState:
         """The true state (a fresh snapshot)."""
-        return self._floats().to_state()
+        est = RoverEstimate.__new__(RoverEstimate)
+        self._true_into(est)
+        return est.to_state()
 
-    def _floats(self) -> RoverEstimate:
-        c, s = math.cos(self._psi), math.sin(self._psi)
+    def _true_into(self, est: RoverEstimate) -> None:
+        c, s = self._cos_psi, self._sin_psi
         a, u, w = self._a, self._u, self._w
-        return RoverEstimate(self._cx + a * c, self._cy + a * s, u * c - a * s * w,
-                             u * s + a * c * w, self._psi, w, u, self._cx, self._cy, self._time)
+        cx, cy = self._cx, self._cy
+        est.x, est.y = cx + a * c, cy + a * s
+        est.vx, est.vy = u * c - a * s * w, u * s + a * c * w
+        est.heading, est.yaw_rate, est.linear_m_s = self._psi, w, u
+        est.axle_x, est.axle_y, est.time_s = cx, cy, self._time
 
     def measured(self) -> RoverState:
         """The state with the configured white position/velocity noise on x and y (seeded)."""
@@ -196,7 +219,14 @@ class RoverPlant:
 
     def estimate(self) -> RoverEstimate:
         """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
-        est = self._floats()
+        est = RoverEstimate.__new__(RoverEstimate)
+        self.estimate_into(est)
+        return est
+
+    def estimate_into(self, est: RoverEstimate) -> None:
+        """:meth:`estimate` written into ``est`` (every field): the autopilot refreshes its one
+        estimate in place every step instead of allocating a new one."""
+        self._true_into(est)
         n = self.noise
         if n.position_std_m > 0.0:
             nx, ny = n.sample(n.position_std_m, 2)
@@ -206,7 +236,6 @@ class RoverPlant:
             nx, ny = n.sample(n.velocity_std_m_s, 2)
             est.vx += nx
             est.vy += ny
-        return est
 
     @property
     def time_s(self) -> float:

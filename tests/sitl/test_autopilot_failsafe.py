@@ -7,7 +7,13 @@ import pytest
 from test_autopilot_quad import DT, OFFBOARD, airborne, make_quad, run, streamer
 
 from sitl.autopilot import Autopilot, CommandResult, FlightMode, LandedState, Severity
-from sitl.autopilot.failsafe import AutoDisarmTimer, BatteryLevel, BatteryMonitor, LinkLossMonitor
+from sitl.autopilot.failsafe import (
+    AutoDisarmTimer,
+    BatteryLevel,
+    BatteryMonitor,
+    LinkEvent,
+    LinkLossMonitor,
+)
 from sitl.control.setpoint import Setpoint
 from sitl.profiles import load_profile
 
@@ -154,13 +160,15 @@ def test_rover_failsafes_stop_instead_of_landing() -> None:
 
 def test_detectors_report_each_episode_once() -> None:
     link = LinkLossMonitor()
-    assert not link.check(100.0, 10.0)  # never seen
+    assert link.poll(100.0, 10.0) is None  # never seen
     link.heartbeat(0.0)
-    assert not link.check(10.0, 10.0)
-    assert link.check(10.1, 10.0) and not link.check(11.0, 10.0)
+    assert link.poll(10.0, 10.0) is None
+    assert link.poll(10.1, 10.0) is LinkEvent.LOST and link.poll(11.0, 10.0) is None
+    assert link.lost
     link.heartbeat(12.0)
-    assert link.take_regained() and not link.take_regained()
-    assert link.check(22.5, 10.0)
+    assert not link.lost
+    assert link.poll(12.0, 10.0) is LinkEvent.REGAINED and link.poll(12.1, 10.0) is None
+    assert link.poll(22.5, 10.0) is LinkEvent.LOST
     bat = BatteryMonitor()
     assert bat.check(0.5, 0.15, 0.07) is None
     assert bat.check(0.14, 0.15, 0.07) is BatteryLevel.LOW
