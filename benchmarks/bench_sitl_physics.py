@@ -112,15 +112,16 @@ def run(kind: str, n: int, seconds: float, with_frames: bool) -> float:
     warmup_steps = round(WARMUP_S / dt)
     total_steps = warmup_steps + round(seconds / dt)
 
-    def stream(step: int, t: float) -> None:
-        if step % hb_every == 0:
-            for ap in aps:
-                ap.on_gcs_heartbeat(t)
-        if step % sp_every == 0:
-            for i, ap in enumerate(aps):
-                ap.on_offboard_setpoint(t, circle_setpoint(kind, t, i))
+    def send_setpoints(t: float) -> None:
+        for i, ap in enumerate(aps):
+            ap.on_offboard_setpoint(t, circle_setpoint(kind, t, i))
 
-    stream(0, 0.0)
+    def send_heartbeats(t: float) -> None:
+        for ap in aps:
+            ap.on_gcs_heartbeat(t)
+
+    send_heartbeats(0.0)
+    send_setpoints(0.0)
     for ap in aps:
         ap.set_mode(0.0, FlightMode.OFFBOARD.custom_mode)
         ap.arm(0.0)
@@ -129,7 +130,11 @@ def run(kind: str, n: int, seconds: float, with_frames: bool) -> float:
     for step in range(total_steps):
         if step == warmup_steps:
             cpu0 = time.process_time()
-        stream(step, t)
+        # The GCS's share of the loop is kept small (checks inline, calls only when due).
+        if step % sp_every == 0:
+            send_setpoints(t)
+        if step % hb_every == 0:
+            send_heartbeats(t)
         if with_frames:
             t = (step + 1) * dt
             for ap in aps:

@@ -71,7 +71,7 @@ class SpeedLimiter:
     State: carrot position (m) and velocity (m/s), world ENU. ``reset`` at each mode start.
     """
 
-    __slots__ = ("_ax", "_az", "_cvx", "_cvy", "_cvz", "_cx", "_cy", "_cz")
+    __slots__ = ("_ax", "_az", "_cvx", "_cvy", "_cvz", "_cx", "_cy", "_cz", "_within_limits")
 
     def __init__(self, accel_xy_m_s2: float = 1.0, accel_z_m_s2: float = 1.0) -> None:
         if not (accel_xy_m_s2 > 0.0 and accel_z_m_s2 > 0.0):
@@ -80,6 +80,9 @@ class SpeedLimiter:
         self._az = accel_z_m_s2
         self._cx = self._cy = self._cz = 0.0
         self._cvx = self._cvy = self._cvz = 0.0
+        # The last velocity-only setpoint found within the limits, and those limits: the same
+        # setpoint is limited at every step until the next one arrives.
+        self._within_limits: tuple[Setpoint, float, float, float] | None = None
 
     def reset(self, x: float, y: float, z: float,
               vx: float = 0.0, vy: float = 0.0, vz: float = 0.0) -> None:
@@ -102,16 +105,21 @@ class SpeedLimiter:
     ) -> Setpoint:
         """``sp`` limited to the speeds given (m/s); ``pos``/``vel`` are the vehicle's."""
         (px, py, pz) = sp.position
-        velocity, clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
         if px is None and py is None and pz is None:
             # Velocity only (what a GCS streams by default): the general path's outcome in
             # fewer steps, as this runs every physics step. The carrot follows the vehicle.
             self._cx, self._cy, self._cz = pos
             self._cvx, self._cvy, self._cvz = vel
+            within = self._within_limits
+            if (within is not None and within[0] is sp and within[1] == xy_max
+                    and within[2] == up_max and within[3] == down_max):
+                return sp
+            velocity, clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
             if not clipped:
+                self._within_limits = (sp, xy_max, up_max, down_max)
                 return sp
             return trusted_setpoint(sp.position, velocity, sp.acceleration, sp.yaw, sp.yaw_rate)
-        vx, vy, vz = velocity
+        (vx, vy, vz), clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
         out_x, out_y, out_z = px, py, pz
         acx, acy, acz = sp.acceleration
         passed_xy = passed_z = True  # axis groups that need no shaping this step
@@ -245,7 +253,14 @@ def rover_stick_command(
 def limit_drive(u: float, w: float, speed_max: float, yaw_rate_max: float) -> tuple[float, float]:
     """Scale (u, w) down together so |u| <= speed_max and |w| <= yaw_rate_max (keeps the path
     curvature, as the rover controller does)."""
-    scale = max(abs(u) / speed_max, abs(w) / yaw_rate_max, 1.0)
+    # max(|u| / speed_max, |w| / yaw_rate_max, 1) without max()'s argument parsing: a rover
+    # drives through this every step.
+    scale = abs(u) / speed_max
+    w_scale = abs(w) / yaw_rate_max
+    if w_scale > scale:
+        scale = w_scale
+    if scale < 1.0:
+        scale = 1.0
     if scale == 1.0:
         return u, w
     return u / scale, w / scale

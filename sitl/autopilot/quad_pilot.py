@@ -64,7 +64,7 @@ class QuadPilot:
         # Half the tilt-limited acceleration: the carrot never asks for more than the airframe
         # can give, so the vehicle tracks it closely and does not overshoot the speed limit.
         self.limiter = SpeedLimiter(0.5 * params.max_horizontal_accel_m_s2, 1.0)
-        self.state: QuadEstimate = self.plant.estimate()
+        self.state: QuadEstimate = self.plant.live_estimate()
         self._hold = hold_setpoint(self.position_xyz(), self.state.yaw)
         self._takeoff = self._hold
         self.takeoff_target_z = 0.0
@@ -77,9 +77,9 @@ class QuadPilot:
 
     # --- sensing -------------------------------------------------------------------------
     def sense(self) -> None:
-        """Read the estimator (measured state, seeded noise) once per step, into ``state``
-        (one object, refreshed in place: read its values, do not keep it)."""
-        self.plant.estimate_into(self.state)
+        """Read the estimator (measured state, seeded noise) once per step into ``state``,
+        a record the plant refreshes in place: read its values, do not keep it."""
+        self.state = self.plant.live_estimate()
 
     @property
     def on_ground(self) -> bool:

@@ -41,12 +41,12 @@ class RoverPilot:
     ) -> None:
         self.plant = RoverPlant(params, position=tuple(position[:2]), heading=yaw, rng=rng)
         self.controller = RoverOnboardController(params)
-        self.state: RoverEstimate = self.plant.estimate()
+        self.state: RoverEstimate = self.plant.live_estimate()
 
     def sense(self) -> None:
-        """Read the estimator (measured state, seeded noise) once per step, into ``state``
-        (one object, refreshed in place: read its values, do not keep it)."""
-        self.plant.estimate_into(self.state)
+        """Read the estimator (measured state, seeded noise) once per step into ``state``,
+        a record the plant refreshes in place: read its values, do not keep it."""
+        self.state = self.plant.live_estimate()
 
     @property
     def on_ground(self) -> bool:

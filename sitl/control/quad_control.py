@@ -29,6 +29,7 @@ from sitl.plant.quadrotor import GRAVITY_M_S2, QuadCommand, QuadEstimate, QuadSt
 from sitl.profiles import QuadParams
 
 MAX_CONTROL_DT_S = 1.0  # a larger gap means the caller lost track of time; refuse it
+_MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: the observer runs every step
 
 # (vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref): velocity references (m/s), acceleration
 # feed-forward (m/s^2) and yaw-rate reference (rad/s), world ENU.
@@ -79,7 +80,7 @@ class QuadOnboardController:
         self._tau_obs = params.wind_observer_time_constant_s
         self._de = 0.0
         self._dn = 0.0
-        self._obs_dt = -1.0
+        self._dt = math.nan  # no period yet (NaN equals no dt, so the first one is checked)
         self._k_obs = 0.0
         # The references of the last setpoint that had no position or yaw target: they depend
         # on nothing else, and the same setpoint is tracked for many steps.
@@ -96,18 +97,22 @@ class QuadOnboardController:
         """Estimated disturbance acceleration (east, north), m/s^2: drag times the wind."""
         return self._de, self._dn
 
-    def _observe(self, state: QuadEstimate, vx: float, vy: float, c: float, s: float,
-                 dt: float) -> None:
+    def _set_period(self, dt: float) -> None:
+        """Check a new control period and cache what depends on it (a period of the same
+        length as the last needs neither)."""
+        if not 0.0 < dt <= MAX_CONTROL_DT_S:
+            raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
+        self._k_obs = 1.0 - math.exp(-dt / self._tau_obs)
+        self._dt = dt
+
+    def _observe(self, state: QuadEstimate, vx: float, vy: float, c: float, s: float) -> None:
         """Low-pass the acceleration the model does not explain (what the wind adds); ``c``,
-        ``s``: cos and sin of the estimate's yaw (the caller needs them too)."""
+        ``s``: cos and sin of the estimate's yaw."""
         if state.on_ground:
             self._de = self._dn = 0.0
             return
-        if dt != self._obs_dt:
-            self._k_obs = 1.0 - math.exp(-dt / self._tau_obs)
-            self._obs_dt = dt
-        a_fwd = -GRAVITY_M_S2 * math.tan(state.pitch)
-        a_left = -GRAVITY_M_S2 * math.tan(state.roll)
+        a_fwd = _MINUS_G * state.tan_pitch
+        a_left = _MINUS_G * state.tan_roll
         drag = self._drag
         innov_e = state.ax - (c * a_fwd - s * a_left - drag * vx)
         innov_n = state.ay - (s * a_fwd + c * a_left - drag * vy)
@@ -135,16 +140,15 @@ class QuadOnboardController:
         Written with locals and inline clips (it runs every physics step of every quad); the
         arithmetic is operation for operation the law of the module docstring.
         """
-        if not 0.0 < dt <= MAX_CONTROL_DT_S:
-            raise ValueError(f"control dt must be in (0, {MAX_CONTROL_DT_S}] s, got {dt!r}")
+        if dt != self._dt:
+            self._set_period(dt)
         if setpoint is self._refs_setpoint:
             vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref = self._refs
         else:
             vrx, vry, ax_ff, ay_ff, vrz, az_ff, r_ref = self._references(state, setpoint)
         vx, vy, vz = state.vx, state.vy, state.vz
-        yaw = state.yaw
-        c, s = math.cos(yaw), math.sin(yaw)
-        self._observe(state, vx, vy, c, s, dt)
+        c, s = state.cos_yaw, state.sin_yaw
+        self._observe(state, vx, vy, c, s)
 
         # --- horizontal: velocity loop, then the tilt that gives the acceleration ---------
         ksd = self._ksd
@@ -153,7 +157,10 @@ class QuadOnboardController:
         a_n = ay_ff + ksd * (vry - vy) + drag * vy - self._dn
         a_fwd = c * a_e + s * a_n
         a_left = -s * a_e + c * a_n
-        biggest = max(abs(a_fwd), abs(a_left))
+        biggest = abs(a_fwd)  # max(|a_fwd|, |a_left|) without max()'s argument parsing
+        left = abs(a_left)
+        if left > biggest:
+            biggest = left
         a_max = self._a_max
         if biggest > a_max:  # keep the direction of the demand, shorten it to the tilt
             a_fwd *= a_max / biggest

@@ -74,5 +74,11 @@ class RoverOnboardController:
             c, s = math.cos(psi), math.sin(psi)
             u = c * rx + s * ry
             w = (-s * rx + c * ry) / self._offset
-        scale = max(abs(u) / self._u_max, abs(w) / self._w_max, 1.0)
+        # max(|u| / u_max, |w| / w_max, 1) without max()'s argument parsing (every step).
+        scale = abs(u) / self._u_max
+        w_scale = abs(w) / self._w_max
+        if w_scale > scale:
+            scale = w_scale
+        if scale < 1.0:
+            scale = 1.0
         return u / scale, w / scale

@@ -270,6 +270,10 @@ FLAT_FIELDS: Mapping[int, FieldsBuilder] = {
 FLAT_CLASSES: tuple[Any, ...] = tuple(common.mavlink_map[m] for m in FLAT_FIELDS)
 
 
+# Streams in step: [next due time s, interval s, message ids in send order].
+_Group = list[Any]
+
+
 class IntervalScheduler:
     """Which streamed messages are due, by sim time.
 
@@ -286,15 +290,22 @@ class IntervalScheduler:
         self._defaults = {m: (1.0 / r if r > 0 else 0.0) for m, r in default_rates_hz.items()}
         self._interval: dict[int, float] = dict(self._defaults)
         self._next_due: dict[int, float] = dict.fromkeys(self._interval, 0.0)
-        self._streamed: list[tuple[int, float]] = []
-        self._list_streamed()
+        self._groups: list[_Group] = []
+        self._group_streams()
         #: No stream is due before this sim time (s); callers may skip `due` until then.
         self.earliest_due_s = 0.0
 
-    def _list_streamed(self) -> None:
-        """(message id, interval) of the streams that are on, in the order they are sent:
-        `due` walks this instead of every interval (it runs at every telemetry instant)."""
-        self._streamed = [(m, i) for m, i in self._interval.items() if i > 0.0]
+    def _group_streams(self) -> None:
+        """The streams that are on, grouped by (next due time, interval): streams in step (the
+        50 Hz ones, say) stay in step, so `due`, which runs at every telemetry instant, looks
+        at each group once. A group's message ids are in send order (`_interval`'s)."""
+        groups: dict[tuple[float, float], _Group] = {}
+        for msg_id, interval in self._interval.items():
+            if interval > 0.0:
+                key = (self._next_due[msg_id], interval)
+                groups.setdefault(key, [key[0], interval, []])[2].append(msg_id)
+        self._groups = list(groups.values())
+        self._send_order = {m: i for i, m in enumerate(self._interval)}
 
     def interval_s(self, msg_id: int) -> float:
         """Current interval in sim seconds (0 = not streamed)."""
@@ -305,14 +316,17 @@ class IntervalScheduler:
         sim time). Returns False for a message this vehicle cannot stream."""
         if msg_id not in BUILDERS or not math.isfinite(interval_us):
             return False
+        for due_at, _, members in self._groups:  # the groups' due times, before regrouping
+            for member in members:
+                self._next_due[member] = due_at
         if interval_us < 0:
             self._interval[msg_id] = 0.0
         elif interval_us == 0:
             self._interval[msg_id] = self._defaults.get(msg_id, 0.0)
         else:
             self._interval[msg_id] = max(interval_us * 1e-6, 1e-3)  # at most 1 kHz
-        self._list_streamed()
         self._next_due[msg_id] = now_s
+        self._group_streams()
         self.earliest_due_s = min(self.earliest_due_s, now_s)
         return True
 
@@ -322,19 +336,24 @@ class IntervalScheduler:
         if now_s < self.earliest_due_s:
             return []
         out: list[int] = []
+        several = False
         earliest = math.inf
-        next_due = self._next_due
         due_by = now_s + 1e-9
-        for msg_id, interval in self._streamed:
-            due_at = next_due[msg_id]
+        for group in self._groups:
+            due_at = group[0]
             if due_at <= due_by:
-                out.append(msg_id)
+                if out:
+                    several = True
+                out += group[2]
+                interval = group[1]
                 due_at += interval
                 if due_at < now_s:
                     due_at = now_s + interval
-                next_due[msg_id] = due_at
+                group[0] = due_at
             if due_at < earliest:
                 earliest = due_at
+        if several:
+            out.sort(key=self._send_order.__getitem__)
         self.earliest_due_s = earliest
         return out
 

@@ -32,6 +32,7 @@ if TYPE_CHECKING:  # runtime import would be circular (profiles -> plant.battery
     from sitl.profiles import QuadParams
 
 GRAVITY_M_S2 = 9.80665
+_MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: these run every physics step
 MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coarse
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -111,10 +112,15 @@ class QuadEstimate:
     physics step. Same meaning, units and frame as :class:`QuadState` (world ENU; x, y, z in m,
     vx, vy, vz in m/s, ax, ay, az in m/s^2; angles in rad, rates in rad/s), without the numpy
     arrays, whose creation costs more than the rest of a step.
+
+    Also the attitude as the controller uses it: cos_yaw and sin_yaw of yaw, tan_roll and
+    tan_pitch of roll and pitch. The plant has them from its own step, which spares the
+    controller recomputing them every step.
     """
 
-    __slots__ = ("ax", "ay", "az", "landed_time_s", "on_ground", "pitch", "pitch_rate", "roll",
-                 "roll_rate", "time_s", "vx", "vy", "vz", "x", "y", "yaw", "yaw_rate", "z")
+    __slots__ = ("ax", "ay", "az", "cos_yaw", "landed_time_s", "on_ground", "pitch",
+                 "pitch_rate", "roll", "roll_rate", "sin_yaw", "tan_pitch", "tan_roll", "time_s",
+                 "vx", "vy", "vz", "x", "y", "yaw", "yaw_rate", "z")
 
     def __init__(self, x: float, y: float, z: float, vx: float, vy: float, vz: float,
                  ax: float, ay: float, az: float, roll: float, pitch: float, yaw: float,
@@ -128,6 +134,8 @@ class QuadEstimate:
         self.on_ground = on_ground
         self.landed_time_s = landed_time_s
         self.time_s = time_s
+        self.cos_yaw, self.sin_yaw = math.cos(yaw), math.sin(yaw)
+        self.tan_roll, self.tan_pitch = math.tan(roll), math.tan(pitch)
 
     @classmethod
     def from_state(cls, s: QuadState) -> QuadEstimate:
@@ -185,16 +193,12 @@ class QuadrotorPlant:
         self._alt_max = params.altitude_max_m
         self._liftoff = params.liftoff_climb_fraction
         self._drag = params.drag_1_s
-        self._x, self._y, self._z = (float(v) for v in position)
-        self._vx = self._vy = self._vz = 0.0
-        self._ax = self._ay = self._az = 0.0
-        self._roll = self._pitch = 0.0
-        self._roll_rate = self._pitch_rate = 0.0
-        self._yaw = wrap_pi(float(yaw))
-        self._yaw_rate = 0.0
-        self._on_ground = self._z <= 0.0
-        self._landed_time = 0.0
-        self._time = 0.0
+        x, y, z = (float(v) for v in position)
+        # The true state as a record: without measurement noise it is the estimate as well,
+        # which then costs nothing per step (see live_estimate).
+        self._truth = QuadEstimate(x, y, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                   wrap_pi(float(yaw)), 0.0, 0.0, 0.0, z <= 0.0, 0.0, 0.0)
+        self._noisy_estimate = QuadEstimate.__new__(QuadEstimate)
         self._inv_drag = 1.0 / self._drag
         self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_tilt = self._k_climb = self._k_yaw = self._e_drag = 0.0
@@ -234,26 +238,27 @@ class QuadrotorPlant:
         # (then the components are checked one by one, as they are for inf or NaN).
         if not _isfinite(pitch + roll + climb + yaw_rate):
             _check_finite(pitch, roll, climb, yaw_rate)
-        self._time += dt
+        st = self._truth
+        st.time_s += dt
         self.battery.step(dt, motors_on)
         wind_e, wind_n = self.wind.step(dt)
 
         climb = 1.0 if climb > 1.0 else (-1.0 if climb < -1.0 else climb)
         vz_target = climb * (self._vz_up if climb > 0.0 else self._vz_down)
-        if vz_target > 0.0 and self._z >= self._alt_max:
+        if vz_target > 0.0 and st.z >= self._alt_max:
             vz_target = 0.0  # the firmware refuses to climb above its ceiling
 
-        if self._on_ground:
+        if st.on_ground:
             # A small climb demand (noise in a ground-level hold) must not make it hop.
             if not (motors_on and climb > self._liftoff):
                 self._rest_on_ground(dt)
                 return
-            self._on_ground = False  # lift-off
-            self._landed_time = 0.0
+            st.on_ground = False  # lift-off
+            st.landed_time_s = 0.0
 
-        vx0, vy0, vz0 = self._vx, self._vy, self._vz
-        roll0, pitch0 = self._roll, self._pitch
-        yaw0, yaw_rate0 = self._yaw, self._yaw_rate
+        vx0, vy0, vz0 = st.vx, st.vy, st.vz
+        roll0, pitch0 = st.roll, st.pitch
+        yaw0, yaw_rate0 = st.yaw, st.yaw_rate
         if motors_on:
             pitch = 1.0 if pitch > 1.0 else (-1.0 if pitch < -1.0 else pitch)
             roll = 1.0 if roll > 1.0 else (-1.0 if roll < -1.0 else roll)
@@ -264,16 +269,18 @@ class QuadrotorPlant:
             vz1 = vz0 + (vz_target - vz0) * self._k_climb
             yaw_rate1 = yaw_rate0 + (yr * self._yaw_rate_max - yaw_rate0) * self._k_yaw
             # Body FLU acceleration from the tilt, then rotated into ENU by the yaw.
-            a_fwd = -GRAVITY_M_S2 * math.tan(pitch1)
-            a_left = -GRAVITY_M_S2 * math.tan(roll1)
-            c, s = math.cos(yaw0), math.sin(yaw0)
+            st.tan_pitch = tan_pitch = math.tan(pitch1)
+            st.tan_roll = tan_roll = math.tan(roll1)
+            a_fwd = _MINUS_G * tan_pitch
+            a_left = _MINUS_G * tan_roll
+            c, s = st.cos_yaw, st.sin_yaw  # of yaw0
             a_e = c * a_fwd - s * a_left
             a_n = s * a_fwd + c * a_left
         else:
             # No thrust: the airframe falls and its rates die out with the rotor drag.
             pitch1, roll1 = pitch0, roll0
             a_e = a_n = 0.0
-            vz1 = vz0 + (-GRAVITY_M_S2 - self._drag * vz0) * dt
+            vz1 = vz0 + (_MINUS_G - self._drag * vz0) * dt
             yaw_rate1 = yaw_rate0 - yaw_rate0 * self._k_yaw
 
         # Exact solution of v' = a - drag (v - wind) over the step with a held constant.
@@ -286,58 +293,48 @@ class QuadrotorPlant:
 
         # Trapezoidal position update: second-order accurate at no extra cost.
         half = self._half_dt
-        self._x += (vx0 + vx1) * half
-        self._y += (vy0 + vy1) * half
-        z1 = self._z + (vz0 + vz1) * half
-        self._yaw = (yaw0 + yaw_rate1 * dt + _PI) % _TWO_PI - _PI  # wrap_pi, inline
+        st.x += (vx0 + vx1) * half
+        st.y += (vy0 + vy1) * half
+        z1 = st.z + (vz0 + vz1) * half
+        st.yaw = yaw1 = (yaw0 + yaw_rate1 * dt + _PI) % _TWO_PI - _PI  # wrap_pi, inline
+        st.cos_yaw, st.sin_yaw = math.cos(yaw1), math.sin(yaw1)
         inv_dt = self._inv_dt
-        self._roll_rate = (roll1 - roll0) * inv_dt
-        self._pitch_rate = (pitch1 - pitch0) * inv_dt
-        self._z = z1
-        self._vx, self._vy, self._vz = vx1, vy1, vz1
-        self._roll, self._pitch, self._yaw_rate = roll1, pitch1, yaw_rate1
+        st.roll_rate = (roll1 - roll0) * inv_dt
+        st.pitch_rate = (pitch1 - pitch0) * inv_dt
+        st.z = z1
+        st.vx, st.vy, st.vz = vx1, vy1, vz1
+        st.roll, st.pitch, st.yaw_rate = roll1, pitch1, yaw_rate1
         if z1 <= 0.0:
             self._touch_down()
             vx1 = vy1 = vz1 = 0.0
-        self._ax = (vx1 - vx0) * inv_dt
-        self._ay = (vy1 - vy0) * inv_dt
-        self._az = (vz1 - vz0) * inv_dt
+        st.ax = (vx1 - vx0) * inv_dt
+        st.ay = (vy1 - vy0) * inv_dt
+        st.az = (vz1 - vz0) * inv_dt
 
     def _touch_down(self) -> None:
         """Ground contact: the skids stop the vehicle; it now rests level on the ground."""
-        self._z = 0.0
-        self._vx = self._vy = self._vz = 0.0
-        self._roll = self._pitch = 0.0
-        self._yaw_rate = 0.0
-        self._on_ground = True
-        self._landed_time = 0.0
+        st = self._truth
+        st.z = 0.0
+        st.vx = st.vy = st.vz = 0.0
+        st.roll = st.pitch = st.tan_roll = st.tan_pitch = 0.0
+        st.yaw_rate = 0.0
+        st.on_ground = True
+        st.landed_time_s = 0.0
 
     def _rest_on_ground(self, dt: float) -> None:
-        self._z = 0.0
-        self._vx = self._vy = self._vz = 0.0
-        self._ax = self._ay = self._az = 0.0
-        self._roll = self._pitch = 0.0
-        self._roll_rate = self._pitch_rate = 0.0
-        self._yaw_rate = 0.0
-        self._landed_time += dt
+        st = self._truth
+        st.z = 0.0
+        st.vx = st.vy = st.vz = 0.0
+        st.ax = st.ay = st.az = 0.0
+        st.roll = st.pitch = st.tan_roll = st.tan_pitch = 0.0
+        st.roll_rate = st.pitch_rate = 0.0
+        st.yaw_rate = 0.0
+        st.landed_time_s += dt
 
     @property
     def state(self) -> QuadState:
         """The true state (a fresh snapshot; later steps do not change it)."""
-        return QuadState(
-            position=np.array((self._x, self._y, self._z)),
-            velocity=np.array((self._vx, self._vy, self._vz)),
-            roll=self._roll,
-            pitch=self._pitch,
-            yaw=self._yaw,
-            yaw_rate=self._yaw_rate,
-            on_ground=self._on_ground,
-            landed_time_s=self._landed_time,
-            roll_rate=self._roll_rate,
-            pitch_rate=self._pitch_rate,
-            acceleration=np.array((self._ax, self._ay, self._az)),
-            time_s=self._time,
-        )
+        return self._truth.to_state()
 
     def measured(self) -> QuadState:
         """The state as the vehicle's estimator would report it: position and velocity with the
@@ -347,14 +344,24 @@ class QuadrotorPlant:
     def estimate(self) -> QuadEstimate:
         """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
         est = QuadEstimate.__new__(QuadEstimate)
-        self.estimate_into(est)
+        self._measure_into(est)
         return est
 
-    def estimate_into(self, est: QuadEstimate) -> None:
-        """:meth:`estimate` written into ``est`` (every field): the autopilot refreshes its one
-        estimate in place every step instead of allocating a new one."""
-        x, y, z = self._x, self._y, self._z
-        vx, vy, vz = self._vx, self._vy, self._vz
+    def live_estimate(self) -> QuadEstimate:
+        """:meth:`estimate` without a new object per call, for the autopilot's every step: a
+        record that later calls and steps update in place (read it, do not keep it). Without
+        measurement noise it is the plant's own state record, so a step costs no copy."""
+        n = self.noise
+        if n.position_std_m > 0.0 or n.velocity_std_m_s > 0.0:
+            self._measure_into(self._noisy_estimate)
+            return self._noisy_estimate
+        return self._truth
+
+    def _measure_into(self, est: QuadEstimate) -> None:
+        """The true state with the measurement noise, into every field of ``est``."""
+        st = self._truth
+        x, y, z = st.x, st.y, st.z
+        vx, vy, vz = st.vx, st.vy, st.vz
         n = self.noise
         if n.position_std_m > 0.0:
             nx, ny, nz = n.sample(n.position_std_m, 3)
@@ -364,18 +371,19 @@ class QuadrotorPlant:
             vx, vy, vz = vx + nx, vy + ny, vz + nz
         est.x, est.y, est.z = x, y, z
         est.vx, est.vy, est.vz = vx, vy, vz
-        est.ax, est.ay, est.az = self._ax, self._ay, self._az
-        est.roll, est.pitch, est.yaw = self._roll, self._pitch, self._yaw
-        est.roll_rate, est.pitch_rate, est.yaw_rate = (self._roll_rate, self._pitch_rate,
-                                                       self._yaw_rate)
-        est.on_ground = self._on_ground
-        est.landed_time_s = self._landed_time
-        est.time_s = self._time
+        est.ax, est.ay, est.az = st.ax, st.ay, st.az
+        est.roll, est.pitch, est.yaw = st.roll, st.pitch, st.yaw
+        est.roll_rate, est.pitch_rate, est.yaw_rate = st.roll_rate, st.pitch_rate, st.yaw_rate
+        est.cos_yaw, est.sin_yaw = st.cos_yaw, st.sin_yaw
+        est.tan_roll, est.tan_pitch = st.tan_roll, st.tan_pitch
+        est.on_ground = st.on_ground
+        est.landed_time_s = st.landed_time_s
+        est.time_s = st.time_s
 
     @property
     def on_ground(self) -> bool:
-        return self._on_ground
+        return self._truth.on_ground
 
     @property
     def time_s(self) -> float:
-        return self._time
+        return self._truth.time_s

@@ -129,12 +129,17 @@ class RoverPlant:
         )
         self._a = params.control_point_offset_m
         self._u_max, self._w_max = params.max_linear_m_s, params.max_angular_rad_s
-        self._set_heading(_wrap_pi(float(heading)))
-        # Store the axle centre; the control point is derived from it.
-        self._cx = float(position[0]) - self._a * self._cos_psi
-        self._cy = float(position[1]) - self._a * self._sin_psi
-        self._u = self._w = 0.0
-        self._time = 0.0
+        psi = _wrap_pi(float(heading))
+        c, s = math.cos(psi), math.sin(psi)
+        # The true state as a record: the axle centre, heading and speeds it integrates, and
+        # the control point derived from them after every step. Without measurement noise
+        # the record is the estimate as well (see live_estimate).
+        st = self._truth = RoverEstimate.__new__(RoverEstimate)
+        st.axle_x = float(position[0]) - self._a * c
+        st.axle_y = float(position[1]) - self._a * s
+        st.heading, st.linear_m_s, st.yaw_rate, st.time_s = psi, 0.0, 0.0, 0.0
+        self._derive_control_point(c, s)
+        self._noisy_estimate = RoverEstimate.__new__(RoverEstimate)
         self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_u = self._k_w = self._du_max = self._dw_max = 0.0
 
@@ -150,10 +155,15 @@ class RoverPlant:
         self._dw_max = p.max_angular_accel_rad_s2 * dt
         self._dt = dt
 
-    def _set_heading(self, psi: float) -> None:
-        # Its cosine and sine once per step: the estimate and the next step's arc use them.
-        self._psi = psi
-        self._cos_psi, self._sin_psi = math.cos(psi), math.sin(psi)
+    def _derive_control_point(self, c: float, s: float) -> None:
+        """The control point's position and velocity from the axle's; ``c``, ``s``: cos and sin
+        of the heading, kept for the next step's arc."""
+        st = self._truth
+        a, u, w = self._a, st.linear_m_s, st.yaw_rate
+        cx, cy = st.axle_x, st.axle_y
+        st.x, st.y = cx + a * c, cy + a * s
+        st.vx, st.vy = u * c - a * s * w, u * s + a * c * w
+        self._cos_psi, self._sin_psi = c, s
 
     def step(self, dt: float, linear_m_s: float, angular_rad_s: float, motors_on: bool) -> None:
         """Advance by dt s (0 < dt <= 0.1) with commanded forward speed (m/s) and turn rate
@@ -164,17 +174,19 @@ class RoverPlant:
         # (then the components are checked one by one, as they are for inf or NaN).
         if not _isfinite(linear_m_s + angular_rad_s):
             _check_finite(linear_m_s, angular_rad_s)
-        self._time += dt
+        st = self._truth
+        st.time_s += dt
         self.battery.step(dt, motors_on)
         if not motors_on:
-            self._u = self._w = 0.0
+            st.linear_m_s = st.yaw_rate = 0.0
+            self._derive_control_point(self._cos_psi, self._sin_psi)
             return
         u_max, w_max = self._u_max, self._w_max
         u_cmd = u_max if linear_m_s > u_max else (-u_max if linear_m_s < -u_max else linear_m_s)
         w_cmd = w_max if angular_rad_s > w_max else (
             -w_max if angular_rad_s < -w_max else angular_rad_s
         )
-        u0, w0 = self._u, self._w
+        u0, w0 = st.linear_m_s, st.yaw_rate
         du_max, dw_max = self._du_max, self._dw_max
         du = (u_cmd - u0) * self._k_u
         du = du_max if du > du_max else (-du_max if du < -du_max else du)
@@ -182,36 +194,26 @@ class RoverPlant:
         dw = dw_max if dw > dw_max else (-dw_max if dw < -dw_max else dw)
         u1 = u0 + du
         w1 = w0 + dw
-        self._u, self._w = u1, w1
+        st.linear_m_s, st.yaw_rate = u1, w1
         # Integrate along an arc at the mean speeds: exact for constant u, w over the step.
         u = 0.5 * (u0 + u1)
         w = 0.5 * (w0 + w1)
-        psi0 = self._psi
+        psi0 = st.heading
         dpsi = w * dt
         if abs(dpsi) > 1e-9:
             r = u / w
-            self._cx += r * (math.sin(psi0 + dpsi) - self._sin_psi)
-            self._cy -= r * (math.cos(psi0 + dpsi) - self._cos_psi)
+            st.axle_x += r * (math.sin(psi0 + dpsi) - self._sin_psi)
+            st.axle_y -= r * (math.cos(psi0 + dpsi) - self._cos_psi)
         else:
-            self._cx += u * dt * self._cos_psi
-            self._cy += u * dt * self._sin_psi
-        self._set_heading((psi0 + dpsi + _PI) % _TWO_PI - _PI)  # _wrap_pi, inline
+            st.axle_x += u * dt * self._cos_psi
+            st.axle_y += u * dt * self._sin_psi
+        psi1 = st.heading = (psi0 + dpsi + _PI) % _TWO_PI - _PI  # _wrap_pi, inline
+        self._derive_control_point(math.cos(psi1), math.sin(psi1))
 
     @property
     def state(self) -> RoverState:
         """The true state (a fresh snapshot)."""
-        est = RoverEstimate.__new__(RoverEstimate)
-        self._true_into(est)
-        return est.to_state()
-
-    def _true_into(self, est: RoverEstimate) -> None:
-        c, s = self._cos_psi, self._sin_psi
-        a, u, w = self._a, self._u, self._w
-        cx, cy = self._cx, self._cy
-        est.x, est.y = cx + a * c, cy + a * s
-        est.vx, est.vy = u * c - a * s * w, u * s + a * c * w
-        est.heading, est.yaw_rate, est.linear_m_s = self._psi, w, u
-        est.axle_x, est.axle_y, est.time_s = cx, cy, self._time
+        return self._truth.to_state()
 
     def measured(self) -> RoverState:
         """The state with the configured white position/velocity noise on x and y (seeded)."""
@@ -220,13 +222,25 @@ class RoverPlant:
     def estimate(self) -> RoverEstimate:
         """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
         est = RoverEstimate.__new__(RoverEstimate)
-        self.estimate_into(est)
+        self._measure_into(est)
         return est
 
-    def estimate_into(self, est: RoverEstimate) -> None:
-        """:meth:`estimate` written into ``est`` (every field): the autopilot refreshes its one
-        estimate in place every step instead of allocating a new one."""
-        self._true_into(est)
+    def live_estimate(self) -> RoverEstimate:
+        """:meth:`estimate` without a new object per call, for the autopilot's every step: a
+        record that later calls and steps update in place (read it, do not keep it). Without
+        measurement noise it is the plant's own state record, so a step costs no copy."""
+        n = self.noise
+        if n.position_std_m > 0.0 or n.velocity_std_m_s > 0.0:
+            self._measure_into(self._noisy_estimate)
+            return self._noisy_estimate
+        return self._truth
+
+    def _measure_into(self, est: RoverEstimate) -> None:
+        """The true state with the measurement noise, into every field of ``est``."""
+        st = self._truth
+        est.x, est.y, est.vx, est.vy = st.x, st.y, st.vx, st.vy
+        est.heading, est.yaw_rate, est.linear_m_s = st.heading, st.yaw_rate, st.linear_m_s
+        est.axle_x, est.axle_y, est.time_s = st.axle_x, st.axle_y, st.time_s
         n = self.noise
         if n.position_std_m > 0.0:
             nx, ny = n.sample(n.position_std_m, 2)
@@ -239,4 +253,4 @@ class RoverPlant:
 
     @property
     def time_s(self) -> float:
-        return self._time
+        return self._truth.time_s

@@ -127,7 +127,10 @@ def _reference_due(interval: dict[int, float], next_due: dict[int, float], now_s
     return out
 
 
-def test_scheduler_due_equals_the_definition_across_interval_changes() -> None:
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_scheduler_due_equals_the_definition_across_interval_changes(seed: int) -> None:
+    """Streams in step are scheduled as groups: changes of one stream's interval (to one that
+    others have too, in another phase, or off and on) must not change what is due when."""
     rates = tm.default_rates(
         heartbeat_hz=1.0, attitude_hz=50.0, local_position_hz=50.0, global_position_hz=30.0,
         gps_raw_hz=5.0, sys_status_hz=2.0, extended_sys_state_hz=0.0, battery_hz=1.0,
@@ -135,12 +138,12 @@ def test_scheduler_due_equals_the_definition_across_interval_changes() -> None:
     sched = tm.IntervalScheduler(rates)
     interval = {m: (1.0 / r if r > 0 else 0.0) for m, r in rates.items()}
     next_due = dict.fromkeys(interval, 0.0)
-    rnd = random.Random(11)
+    rnd = random.Random(seed)
     for step in range(1, 6001):
         now = step * 0.005
-        if rnd.random() < 0.01:  # SET_MESSAGE_INTERVAL: stop, default, or a new interval
+        if rnd.random() < 0.02:  # SET_MESSAGE_INTERVAL: stop, default, or a new interval
             msg_id = rnd.choice([*tm.BUILDERS])
-            us = rnd.choice([-1.0, 0.0, rnd.uniform(500.0, 300_000.0)])
+            us = rnd.choice([-1.0, 0.0, 20_000.0, 200_000.0, rnd.uniform(500.0, 300_000.0)])
             assert sched.set_interval_us(msg_id, us, now)
             interval[msg_id] = (0.0 if us < 0 else
                                 (1.0 / rates[msg_id] if rates.get(msg_id, 0.0) > 0 else 0.0)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot.guidance import SpeedLimiter
 from sitl.autopilot.types import LandedState, VehicleSnapshot
 from sitl.control.quad_control import QuadOnboardController
 from sitl.control.rover_control import RoverOnboardController
@@ -124,6 +125,98 @@ def test_quad_controller_commands_the_same_from_estimate_or_state() -> None:
         cmd = c1.command(state, sp, 0.005)
         assert c2.command_estimate(QuadEstimate.from_state(state), sp, 0.005) == cmd
         plant.step(0.005, cmd, True)
+
+
+QUAD_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "roll", "pitch", "yaw",
+               "roll_rate", "pitch_rate", "yaw_rate", "on_ground", "landed_time_s", "time_s",
+               "cos_yaw", "sin_yaw", "tan_roll", "tan_pitch")
+ROVER_FIELDS = ("x", "y", "vx", "vy", "heading", "yaw_rate", "linear_m_s", "axle_x", "axle_y",
+                "time_s")
+
+
+def fields(est: object, names: tuple[str, ...]) -> tuple[object, ...]:
+    return tuple(getattr(est, n) for n in names)
+
+
+def quad_commands() -> list[tuple[QuadCommand, bool]]:
+    """Climb, fly and turn, motors off in the air (a fall to the ground), rest, climb again."""
+    fly = QuadCommand(pitch=-0.4, roll=0.3, climb=0.9, yaw_rate=0.6)
+    return ([(fly, True)] * 400 + [(QuadCommand(pitch=0.5, yaw_rate=-1.0), False)] * 300
+            + [(QuadCommand(climb=0.05), True)] * 50 + [(fly, True)] * 100)
+
+
+@pytest.mark.parametrize("noisy", [False, True])
+def test_quad_live_estimate_is_the_estimate_in_a_record_refreshed_in_place(noisy: bool) -> None:
+    params = noisy_quad_params() if noisy else load_profile("ardrone2", {})
+    assert isinstance(params, QuadParams)
+    a = QuadrotorPlant(params, (1.0, 2.0, 0.0), 0.3, np.random.default_rng(4))
+    b = QuadrotorPlant(params, (1.0, 2.0, 0.0), 0.3, np.random.default_rng(4))
+    record = a.live_estimate()
+    assert fields(record, QUAD_FIELDS) == fields(b.estimate(), QUAD_FIELDS)
+    touched_down = False
+    for cmd, motors in quad_commands():
+        a.step(0.005, cmd, motors)
+        b.step(0.005, cmd, motors)
+        live = a.live_estimate()
+        assert live is record  # no new object per step
+        assert fields(live, QUAD_FIELDS) == fields(b.estimate(), QUAD_FIELDS)  # same draws
+        # The attitude's trigonometry is the angles' own, through touchdown and ground rest.
+        assert (live.cos_yaw, live.sin_yaw) == (math.cos(live.yaw), math.sin(live.yaw))
+        assert (live.tan_roll, live.tan_pitch) == (math.tan(live.roll), math.tan(live.pitch))
+        touched_down |= live.on_ground
+    assert touched_down and not a.on_ground
+
+
+def test_rover_live_estimate_is_the_estimate_in_a_record_refreshed_in_place() -> None:
+    for overrides in ({}, {"position_noise_std_m": 0.02, "velocity_noise_std_m_s": 0.02}):
+        params = load_profile("pioneer3dx", overrides)
+        assert isinstance(params, RoverParams)
+        a = RoverPlant(params, (0.0, 1.0), 0.4, np.random.default_rng(9))
+        b = RoverPlant(params, (0.0, 1.0), 0.4, np.random.default_rng(9))
+        record = a.live_estimate()
+        assert fields(record, ROVER_FIELDS) == fields(b.estimate(), ROVER_FIELDS)
+        for k in range(300):
+            u, w, motors = (0.5, 0.8, True) if k < 250 else (0.5, 0.8, False)
+            a.step(0.005, u, w, motors)
+            b.step(0.005, u, w, motors)
+            assert a.live_estimate() is record
+            assert fields(record, ROVER_FIELDS) == fields(b.estimate(), ROVER_FIELDS)
+
+
+def test_quad_controller_and_limiter_give_the_same_for_a_kept_or_a_fresh_setpoint() -> None:
+    """Both keep what they derived from the last velocity-only setpoint while it is the same
+    object: a new object with the same values each step must command exactly the same."""
+    params = load_profile("ardrone2", {})
+    assert isinstance(params, QuadParams)
+    plant = QuadrotorPlant(params, (0.0, 0.0, 1.0), 0.0, np.random.default_rng(2))
+    kept_ctrl, fresh_ctrl = QuadOnboardController(params), QuadOnboardController(params)
+    kept_lim, fresh_lim = SpeedLimiter(0.5, 1.0), SpeedLimiter(0.5, 1.0)
+    phases: list[dict[str, object]] = [
+        {"velocity": (1.0, -0.5, 0.3), "acceleration": (0.1, 0.0, None)},
+        {"velocity": (4.0, 0.0, 0.0)},  # clipped by the limiter
+        {"position": (2.0, 1.0, 2.0), "yaw": 1.0},  # position and yaw: nothing kept
+        {"velocity": (1.0, -0.5, 0.3), "yaw_rate": 0.4},
+        {"velocity": (0.5, 0.2, 0.0), "yaw": 2.0},  # a yaw target: nothing kept either
+    ]
+    kept = Setpoint()
+    for k in range(1000):
+        phase = phases[k // 200]
+        if k % 200 == 0:
+            kept = Setpoint(**phase)  # type: ignore[arg-type]
+        fresh = Setpoint(**phase)  # type: ignore[arg-type]
+        # MPC_XY_VEL_MAX lowered for a while: the kept setpoint is clipped then, not after.
+        xy_max = 0.8 if 100 <= k < 150 or 700 <= k < 800 else 3.0
+        st = plant.live_estimate()
+        pos, vel = (st.x, st.y, st.z), (st.vx, st.vy, st.vz)
+        a = kept_lim.limit(kept, pos, vel, 0.005, xy_max, 1.0, 1.0)
+        b = fresh_lim.limit(fresh, pos, vel, 0.005, xy_max, 1.0, 1.0)
+        assert (a.position, a.velocity, a.acceleration, a.yaw, a.yaw_rate) == (
+            b.position, b.velocity, b.acceleration, b.yaw, b.yaw_rate)
+        assert kept_lim.carrot == fresh_lim.carrot
+        cmd = kept_ctrl.normalized_command(st, a, 0.005)
+        assert cmd == fresh_ctrl.normalized_command(st, b, 0.005)
+        plant.step_normalized(0.005, *cmd, True)
+    assert plant.state.position[2] > 1.5
 
 
 def test_rover_estimate_and_controller_match_the_state_path() -> None:

@@ -3,13 +3,13 @@ through every mode, failsafe and fault the autopilot implements reproduces the t
 modes and STATUSTEXTs recorded from the code before its hot paths were optimised.
 
 The flight: noisy estimates and gusty wind (so the seeded random streams are exercised and
-their order is checked), arming, takeoff, OFFBOARD with velocity (+ acceleration), far
-position (the carrot) and position + velocity (trajectory) setpoints, a parameter change in
-flight, offboard loss, POSCTL sticks with braking and locking, MANUAL and its input loss, land
-and auto-disarm, idling on the ground and the preflight auto-disarm, a denied disarm in the
-air, a vehicle killed in flight (it falls), low and critical battery, GCS link loss; for
-rovers sticks, position, velocity, yaw-only and yaw-rate-only setpoints, offboard and manual
-loss, link loss.
+their order is checked), arming, takeoff, OFFBOARD with velocity (too fast, then with an
+acceleration feed-forward), far position (the carrot) and position + velocity (trajectory)
+setpoints, a parameter change in flight, offboard loss, POSCTL sticks with braking and
+locking, MANUAL and its input loss, land and auto-disarm, idling on the ground and the
+preflight auto-disarm, a denied disarm in the air, a vehicle killed in flight (it falls), low
+and critical battery, GCS link loss; for rovers sticks, position, velocity, yaw-only and
+yaw-rate-only setpoints, offboard and manual loss, link loss.
 
 The recorded values live in ``step_regression.json`` next to this file; regenerate them (only
 after an intended behaviour change) with
@@ -96,6 +96,8 @@ def quad_script(ap: Autopilot, step: int, t: float, *, heartbeat_until: float = 
 
 
 def _quad_offboard(t: float, snap: VehicleSnapshot) -> Setpoint:
+    if t < 6.0:  # faster than MPC_XY_VEL_MAX: clipped
+        return Setpoint(velocity=(4.0, 1.0, 0.2))
     if t < 11.0:  # velocity with acceleration feed-forward, climbing to 2.5 m
         w = 0.6
         vx, vy = math.cos(w * t), math.sin(w * t)
