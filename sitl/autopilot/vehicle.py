@@ -410,9 +410,10 @@ class Autopilot:
 
     # --- telemetry -----------------------------------------------------------------------
     def _landed_state(self) -> LandedState:
-        if not self._quad:
+        pilot = self._pilot
+        if not isinstance(pilot, QuadPilot):
             return _ON_GROUND
-        on_ground = self._pilot.on_ground
+        on_ground = pilot.state.on_ground
         if self._armed and self._mode is _AUTO_TAKEOFF:
             return LandedState.TAKEOFF
         if on_ground:
@@ -447,7 +448,8 @@ class Autopilot:
             velocity = (r.vx, r.vy, 0.0)
             roll = pitch = roll_rate = pitch_rate = 0.0
             yaw, yaw_rate = r.heading, r.yaw_rate
-        return VehicleSnapshot(
+        # _make: a NamedTuple's own constructor goes through a Python __new__ called from C.
+        return VehicleSnapshot._make((
             self._now,
             self.kind,
             armed,
@@ -468,4 +470,4 @@ class Autopilot:
             self._home,
             not armed and self._arming_refusal(self._now) is None,
             self._alive,
-        )
+        ))

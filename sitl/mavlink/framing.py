@@ -23,19 +23,24 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common
 
-_HEADER = struct.Struct("<BBBBBBBHB")
+# The header after the magic byte (the CRC covers exactly that, the payload and crc_extra).
+_HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")
 _CRC = struct.Struct("<H")
-_MAGIC_V2 = common.PROTOCOL_MARKER_V2
+_MAGIC_V2 = bytes((common.PROTOCOL_MARKER_V2,))
+_CRC_INIT = 0xFFFF
 
 
-def _x25crc(data: bytes) -> int:
-    return int(common.x25crc(data).crc)
+def _x25crc(data: bytes, crc: int) -> int:
+    acc = common.x25crc()
+    acc.crc = crc
+    acc.accumulate(data)
+    return int(acc.crc)
 
 
-#: pymavlink's CRC-16/MCRF4XX over ``data`` from the initial 0xFFFF: the fastcrc function
-#: pymavlink itself uses when it is installed, called directly (pymavlink's x25crc wrapper
-#: object costs ~0.3 us a frame), otherwise pymavlink's x25crc.
-_crc16: Callable[[bytes], int] = getattr(common, "mcrf4xx", None) or _x25crc
+#: pymavlink's CRC-16/MCRF4XX of ``data`` continued from ``crc`` (0xFFFF to start): the
+#: fastcrc function pymavlink itself uses when it is installed, called directly (pymavlink's
+#: x25crc wrapper object costs ~0.3 us a frame), otherwise pymavlink's x25crc.
+_crc16: Callable[[bytes, int], int] = getattr(common, "mcrf4xx", None) or _x25crc
 
 
 class FramingError(ValueError):
@@ -93,9 +98,10 @@ class FlatCodec:
         payload = lay.payload.pack(*fields)
         # MAVLink 2 drops trailing zero bytes of the payload but always keeps one.
         body = payload.rstrip(b"\x00") or payload[:1]
-        head = _HEADER.pack(_MAGIC_V2, len(body), 0, 0, seq, sysid, compid,
-                            lay.id_low, lay.id_high)
-        return head + body + _CRC.pack(_crc16(head[1:] + body + lay.crc_extra))
+        covered = _HEADER_AFTER_MAGIC.pack(len(body), 0, 0, seq, sysid, compid, lay.id_low,
+                                           lay.id_high) + body
+        crc = _crc16(lay.crc_extra, _crc16(covered, _CRC_INIT))
+        return _MAGIC_V2 + covered + _CRC.pack(crc)
 
 
 def signs_outgoing(codec: Any) -> bool:

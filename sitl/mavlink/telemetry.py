@@ -77,11 +77,16 @@ def _ms(t_s: float) -> int:
     return int(t_s * 1000.0) & 0xFFFFFFFF
 
 
+# round() of a float without round()'s lookup of __round__ (a bound method per call).
+_round_float = float.__round__
+
+
 def _clamp_int(value: float, lo: int, hi: int) -> int:
-    # Comparisons instead of max(min()), and round's own refusal of inf and NaN instead of an
-    # isfinite call: this runs ~10 times per telemetry tick per vehicle.
+    # Comparisons instead of max(min()), and the rounding's own refusal of inf and NaN instead
+    # of an isfinite call: this runs ~10 times per telemetry tick per vehicle. ``value`` is a
+    # float (every caller scales by a float).
     try:
-        r = round(value)
+        r = _round_float(value)
     except (OverflowError, ValueError):  # inf, NaN: a diverged state still makes a valid frame
         return 0
     return lo if r < lo else (hi if r > hi else r)
@@ -167,8 +172,8 @@ def global_position_int_fields(s: VehicleSnapshot, ctx: TelemetryContext) -> tup
     rel_mm = (s.position[2] - s.home_position[2]) * 1000.0
     return (
         _ms(s.time_boot_s), lat, lon, alt, _clamp_int(rel_mm, -(2**31), 2**31 - 1),
-        _clamp_int(vn * 100, -32768, 32767), _clamp_int(ve * 100, -32768, 32767),
-        _clamp_int(-vu * 100, -32768, 32767), _heading_cdeg(s.yaw),
+        _clamp_int(vn * 100.0, -32768, 32767), _clamp_int(ve * 100.0, -32768, 32767),
+        _clamp_int(-vu * 100.0, -32768, 32767), _heading_cdeg(s.yaw),
     )
 
 

@@ -70,45 +70,49 @@ class Battery:
 
     ``step(dt, motors_on)`` drains ``current * dt``; with motors on the (larger) active current.
     The charge never goes below 0; at 0 the voltage is the empty voltage.
+
+    ``fraction`` (remaining charge as a fraction of capacity, in [0, 1]) and ``current_a``
+    (current drawn during the last step, A) are attributes that step and set_fraction keep
+    current, not properties: the autopilot reads them every step, and a property call costs
+    several times an attribute. Read them; change the charge with set_fraction.
     """
 
-    __slots__ = ("_active_a", "_charge_mah", "_current_a", "_idle_a", "params")
+    __slots__ = ("_active_a", "_capacity_mah", "_charge_mah", "_idle_a", "current_a",
+                 "fraction", "params")
 
     def __init__(self, params: BatteryParams) -> None:
         self.params = params
-        self._charge_mah = params.capacity_mah * params.initial_fraction
-        self._current_a = params.current_idle_a
+        self._capacity_mah = params.capacity_mah
         # The (frozen) params' currents as slots: step runs every physics step.
         self._active_a = params.current_active_a
         self._idle_a = params.current_idle_a
+        self.current_a = params.current_idle_a
+        self._charge_mah = self.fraction = 0.0
+        self._set_charge(params.capacity_mah * params.initial_fraction)
+
+    def _set_charge(self, charge_mah: float) -> None:
+        self._charge_mah = charge_mah
+        self.fraction = charge_mah / self._capacity_mah
 
     def step(self, dt: float, motors_on: bool) -> None:
         """Advance by dt seconds of sim time."""
         current = self._active_a if motors_on else self._idle_a
-        self._current_a = current
+        self.current_a = current
         # 1 A for 1 s is 1/3.6 mAh.
         charge = self._charge_mah - current * dt / 3.6
-        self._charge_mah = charge if charge > 0.0 else 0.0  # max(0, charge), NaN -> 0 too
+        charge = charge if charge > 0.0 else 0.0  # max(0, charge), NaN -> 0 too
+        self._charge_mah = charge  # _set_charge, inline: this runs every physics step
+        self.fraction = charge / self._capacity_mah
 
     def set_fraction(self, fraction: float) -> None:
         """Force the state of charge (fault injection: a low or dead battery)."""
         if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
             raise ValueError(f"battery fraction must be in [0, 1], got {fraction!r}")
-        self._charge_mah = self.params.capacity_mah * fraction
-
-    @property
-    def fraction(self) -> float:
-        """Remaining charge as a fraction of capacity, in [0, 1]."""
-        return self._charge_mah / self.params.capacity_mah
+        self._set_charge(self._capacity_mah * fraction)
 
     @property
     def consumed_mah(self) -> float:
-        return self.params.capacity_mah - self._charge_mah
-
-    @property
-    def current_a(self) -> float:
-        """Current drawn during the last step, A."""
-        return self._current_a
+        return self._capacity_mah - self._charge_mah
 
     @property
     def voltage_v(self) -> float:
@@ -119,6 +123,6 @@ class Battery:
     @property
     def remaining_s(self) -> float:
         """Time to empty at the current drawn in the last step, s (inf when no current)."""
-        if self._current_a <= 0.0:
+        if self.current_a <= 0.0:
             return math.inf
-        return self._charge_mah * 3.6 / self._current_a
+        return self._charge_mah * 3.6 / self.current_a
