@@ -77,11 +77,18 @@ def _ms(t_s: float) -> int:
     return int(t_s * 1000.0) & 0xFFFFFFFF
 
 
+# round() of a float without round()'s lookup of __round__ (a bound method per call).
+_round_float = float.__round__
+
+
 def _clamp_int(value: float, lo: int, hi: int) -> int:
-    # Comparisons instead of max(min()): this runs ~10 times per telemetry tick per vehicle.
-    if not math.isfinite(value):
+    # Comparisons instead of max(min()), and the rounding's own refusal of inf and NaN instead
+    # of an isfinite call: this runs ~10 times per telemetry tick per vehicle. ``value`` is a
+    # float (every caller scales by a float).
+    try:
+        r = _round_float(value)
+    except (OverflowError, ValueError):  # inf, NaN: a diverged state still makes a valid frame
         return 0
-    r = round(value)
     return lo if r < lo else (hi if r > hi else r)
 
 
@@ -165,8 +172,8 @@ def global_position_int_fields(s: VehicleSnapshot, ctx: TelemetryContext) -> tup
     rel_mm = (s.position[2] - s.home_position[2]) * 1000.0
     return (
         _ms(s.time_boot_s), lat, lon, alt, _clamp_int(rel_mm, -(2**31), 2**31 - 1),
-        _clamp_int(vn * 100, -32768, 32767), _clamp_int(ve * 100, -32768, 32767),
-        _clamp_int(-vu * 100, -32768, 32767), _heading_cdeg(s.yaw),
+        _clamp_int(vn * 100.0, -32768, 32767), _clamp_int(ve * 100.0, -32768, 32767),
+        _clamp_int(-vu * 100.0, -32768, 32767), _heading_cdeg(s.yaw),
     )
 
 
@@ -268,6 +275,10 @@ FLAT_FIELDS: Mapping[int, FieldsBuilder] = {
 FLAT_CLASSES: tuple[Any, ...] = tuple(common.mavlink_map[m] for m in FLAT_FIELDS)
 
 
+# Streams in step: [next due time s, interval s, message ids in send order].
+_Group = list[Any]
+
+
 class IntervalScheduler:
     """Which streamed messages are due, by sim time.
 
@@ -284,8 +295,22 @@ class IntervalScheduler:
         self._defaults = {m: (1.0 / r if r > 0 else 0.0) for m, r in default_rates_hz.items()}
         self._interval: dict[int, float] = dict(self._defaults)
         self._next_due: dict[int, float] = dict.fromkeys(self._interval, 0.0)
+        self._groups: list[_Group] = []
+        self._group_streams()
         #: No stream is due before this sim time (s); callers may skip `due` until then.
         self.earliest_due_s = 0.0
+
+    def _group_streams(self) -> None:
+        """The streams that are on, grouped by (next due time, interval): streams in step (the
+        50 Hz ones, say) stay in step, so `due`, which runs at every telemetry instant, looks
+        at each group once. A group's message ids are in send order (`_interval`'s)."""
+        groups: dict[tuple[float, float], _Group] = {}
+        for msg_id, interval in self._interval.items():
+            if interval > 0.0:
+                key = (self._next_due[msg_id], interval)
+                groups.setdefault(key, [key[0], interval, []])[2].append(msg_id)
+        self._groups = list(groups.values())
+        self._send_order = {m: i for i, m in enumerate(self._interval)}
 
     def interval_s(self, msg_id: int) -> float:
         """Current interval in sim seconds (0 = not streamed)."""
@@ -296,6 +321,9 @@ class IntervalScheduler:
         sim time). Returns False for a message this vehicle cannot stream."""
         if msg_id not in BUILDERS or not math.isfinite(interval_us):
             return False
+        for due_at, _, members in self._groups:  # the groups' due times, before regrouping
+            for member in members:
+                self._next_due[member] = due_at
         if interval_us < 0:
             self._interval[msg_id] = 0.0
         elif interval_us == 0:
@@ -303,6 +331,7 @@ class IntervalScheduler:
         else:
             self._interval[msg_id] = max(interval_us * 1e-6, 1e-3)  # at most 1 kHz
         self._next_due[msg_id] = now_s
+        self._group_streams()
         self.earliest_due_s = min(self.earliest_due_s, now_s)
         return True
 
@@ -312,18 +341,24 @@ class IntervalScheduler:
         if now_s < self.earliest_due_s:
             return []
         out: list[int] = []
+        several = False
         earliest = math.inf
-        for msg_id, interval in self._interval.items():
-            if interval <= 0.0:
-                continue
-            due_at = self._next_due[msg_id]
-            if due_at <= now_s + 1e-9:
-                out.append(msg_id)
+        due_by = now_s + 1e-9
+        for group in self._groups:
+            due_at = group[0]
+            if due_at <= due_by:
+                if out:
+                    several = True
+                out += group[2]
+                interval = group[1]
                 due_at += interval
                 if due_at < now_s:
                     due_at = now_s + interval
-                self._next_due[msg_id] = due_at
-            earliest = min(earliest, due_at)
+                group[0] = due_at
+            if due_at < earliest:
+                earliest = due_at
+        if several:
+            out.sort(key=self._send_order.__getitem__)
         self.earliest_due_s = earliest
         return out
 

@@ -32,13 +32,23 @@ if TYPE_CHECKING:  # runtime import would be circular (profiles -> plant.battery
     from sitl.profiles import QuadParams
 
 GRAVITY_M_S2 = 9.80665
+_MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: these run every physics step
 MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coarse
+_PI = math.pi
 _TWO_PI = 2.0 * math.pi
+_isfinite = math.isfinite
 
 
 def wrap_pi(angle: float) -> float:
     """Angle in rad wrapped to [-pi, pi)."""
     return (angle + math.pi) % _TWO_PI - math.pi
+
+
+def _check_finite(pitch: float, roll: float, climb: float, yaw_rate: float) -> None:
+    if not (math.isfinite(pitch) and math.isfinite(roll) and math.isfinite(climb)
+            and math.isfinite(yaw_rate)):
+        raise ValueError(f"quad command components must be finite, got pitch={pitch!r} "
+                         f"roll={roll!r} climb={climb!r} yaw_rate={yaw_rate!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,10 +112,15 @@ class QuadEstimate:
     physics step. Same meaning, units and frame as :class:`QuadState` (world ENU; x, y, z in m,
     vx, vy, vz in m/s, ax, ay, az in m/s^2; angles in rad, rates in rad/s), without the numpy
     arrays, whose creation costs more than the rest of a step.
+
+    Also the attitude as the controller uses it: cos_yaw and sin_yaw of yaw, tan_roll and
+    tan_pitch of roll and pitch. The plant has them from its own step, which spares the
+    controller recomputing them every step.
     """
 
-    __slots__ = ("ax", "ay", "az", "landed_time_s", "on_ground", "pitch", "pitch_rate", "roll",
-                 "roll_rate", "time_s", "vx", "vy", "vz", "x", "y", "yaw", "yaw_rate", "z")
+    __slots__ = ("ax", "ay", "az", "cos_yaw", "landed_time_s", "on_ground", "pitch",
+                 "pitch_rate", "roll", "roll_rate", "sin_yaw", "tan_pitch", "tan_roll", "time_s",
+                 "vx", "vy", "vz", "x", "y", "yaw", "yaw_rate", "z")
 
     def __init__(self, x: float, y: float, z: float, vx: float, vy: float, vz: float,
                  ax: float, ay: float, az: float, roll: float, pitch: float, yaw: float,
@@ -119,6 +134,8 @@ class QuadEstimate:
         self.on_ground = on_ground
         self.landed_time_s = landed_time_s
         self.time_s = time_s
+        self.cos_yaw, self.sin_yaw = math.cos(yaw), math.sin(yaw)
+        self.tan_roll, self.tan_pitch = math.tan(roll), math.tan(pitch)
 
     @classmethod
     def from_state(cls, s: QuadState) -> QuadEstimate:
@@ -176,135 +193,148 @@ class QuadrotorPlant:
         self._alt_max = params.altitude_max_m
         self._liftoff = params.liftoff_climb_fraction
         self._drag = params.drag_1_s
-        self._x, self._y, self._z = (float(v) for v in position)
-        self._vx = self._vy = self._vz = 0.0
-        self._ax = self._ay = self._az = 0.0
-        self._roll = self._pitch = 0.0
-        self._roll_rate = self._pitch_rate = 0.0
-        self._yaw = wrap_pi(float(yaw))
-        self._yaw_rate = 0.0
-        self._on_ground = self._z <= 0.0
-        self._landed_time = 0.0
-        self._time = 0.0
-        self._dt = -1.0
+        x, y, z = (float(v) for v in position)
+        # The true state as a record: without measurement noise it is the estimate as well,
+        # which then costs nothing per step (see live_estimate).
+        self._truth = QuadEstimate(x, y, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                   wrap_pi(float(yaw)), 0.0, 0.0, 0.0, z <= 0.0, 0.0, 0.0)
+        self._noisy_estimate = QuadEstimate.__new__(QuadEstimate)
+        self._inv_drag = 1.0 / self._drag
+        self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_tilt = self._k_climb = self._k_yaw = self._e_drag = 0.0
+        self._half_dt = self._inv_dt = 0.0
 
     def _set_step(self, dt: float) -> None:
+        """Check a new step size and cache what depends on it (a step of the same size as
+        the last needs neither)."""
+        if not 0.0 < dt <= MAX_STEP_S:
+            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
         p = self.params
         self._k_tilt = 1.0 - math.exp(-dt / p.tilt_time_constant_s)
         self._k_climb = 1.0 - math.exp(-dt / p.climb_time_constant_s)
         self._k_yaw = 1.0 - math.exp(-dt / p.yaw_rate_time_constant_s)
         self._e_drag = math.exp(-self._drag * dt)
+        self._half_dt = 0.5 * dt
+        self._inv_dt = 1.0 / dt
         self._dt = dt
 
     def step(self, dt: float, command: QuadCommand, motors_on: bool) -> None:
         """Advance the plant by dt seconds of sim time (0 < dt <= 0.1) under ``command``."""
-        if not 0.0 < dt <= MAX_STEP_S:
-            raise ValueError(f"dt must be in (0, {MAX_STEP_S}] s, got {dt!r}")
+        self.step_normalized(dt, command.pitch, command.roll, command.climb, command.yaw_rate,
+                             motors_on)
+
+    def step_normalized(self, dt: float, pitch: float, roll: float, climb: float,
+                        yaw_rate: float, motors_on: bool) -> None:
+        """:meth:`step` with the command's components as plain floats (the meaning and the
+        finiteness QuadCommand requires), so that the autopilot's per-step path builds no
+        command object. Each component is clipped to [-1, 1] here.
+
+        State is read into locals and written back once: attribute access is most of the
+        cost of plain-float arithmetic in Python.
+        """
         if dt != self._dt:
             self._set_step(dt)
-        self._time += dt
+        # One call for the common case: a sum of finite numbers is finite unless it overflows
+        # (then the components are checked one by one, as they are for inf or NaN).
+        if not _isfinite(pitch + roll + climb + yaw_rate):
+            _check_finite(pitch, roll, climb, yaw_rate)
+        st = self._truth
+        st.time_s += dt
         self.battery.step(dt, motors_on)
         wind_e, wind_n = self.wind.step(dt)
 
-        climb = command.climb
         climb = 1.0 if climb > 1.0 else (-1.0 if climb < -1.0 else climb)
         vz_target = climb * (self._vz_up if climb > 0.0 else self._vz_down)
-        if vz_target > 0.0 and self._z >= self._alt_max:
+        if vz_target > 0.0 and st.z >= self._alt_max:
             vz_target = 0.0  # the firmware refuses to climb above its ceiling
 
-        if self._on_ground:
+        if st.on_ground:
             # A small climb demand (noise in a ground-level hold) must not make it hop.
             if not (motors_on and climb > self._liftoff):
                 self._rest_on_ground(dt)
                 return
-            self._on_ground = False  # lift-off
-            self._landed_time = 0.0
+            st.on_ground = False  # lift-off
+            st.landed_time_s = 0.0
 
-        vx0, vy0, vz0 = self._vx, self._vy, self._vz
-        roll0, pitch0 = self._roll, self._pitch
+        vx0, vy0, vz0 = st.vx, st.vy, st.vz
+        roll0, pitch0 = st.roll, st.pitch
+        yaw0, yaw_rate0 = st.yaw, st.yaw_rate
         if motors_on:
-            pitch = command.pitch
             pitch = 1.0 if pitch > 1.0 else (-1.0 if pitch < -1.0 else pitch)
-            roll = command.roll
             roll = 1.0 if roll > 1.0 else (-1.0 if roll < -1.0 else roll)
-            yr = command.yaw_rate
-            yr = 1.0 if yr > 1.0 else (-1.0 if yr < -1.0 else yr)
-            self._pitch = pitch0 + (pitch * self._tilt_max - pitch0) * self._k_tilt
-            self._roll = roll0 + (roll * self._tilt_max - roll0) * self._k_tilt
-            self._vz = vz0 + (vz_target - vz0) * self._k_climb
-            self._yaw_rate += (yr * self._yaw_rate_max - self._yaw_rate) * self._k_yaw
+            yr = 1.0 if yaw_rate > 1.0 else (-1.0 if yaw_rate < -1.0 else yaw_rate)
+            tilt_max, k_tilt = self._tilt_max, self._k_tilt
+            pitch1 = pitch0 + (pitch * tilt_max - pitch0) * k_tilt
+            roll1 = roll0 + (roll * tilt_max - roll0) * k_tilt
+            vz1 = vz0 + (vz_target - vz0) * self._k_climb
+            yaw_rate1 = yaw_rate0 + (yr * self._yaw_rate_max - yaw_rate0) * self._k_yaw
             # Body FLU acceleration from the tilt, then rotated into ENU by the yaw.
-            a_fwd = -GRAVITY_M_S2 * math.tan(self._pitch)
-            a_left = -GRAVITY_M_S2 * math.tan(self._roll)
-            c, s = math.cos(self._yaw), math.sin(self._yaw)
+            st.tan_pitch = tan_pitch = math.tan(pitch1)
+            st.tan_roll = tan_roll = math.tan(roll1)
+            a_fwd = _MINUS_G * tan_pitch
+            a_left = _MINUS_G * tan_roll
+            c, s = st.cos_yaw, st.sin_yaw  # of yaw0
             a_e = c * a_fwd - s * a_left
             a_n = s * a_fwd + c * a_left
         else:
             # No thrust: the airframe falls and its rates die out with the rotor drag.
+            pitch1, roll1 = pitch0, roll0
             a_e = a_n = 0.0
-            self._vz = vz0 + (-GRAVITY_M_S2 - self._drag * vz0) * dt
-            self._yaw_rate -= self._yaw_rate * self._k_yaw
+            vz1 = vz0 + (_MINUS_G - self._drag * vz0) * dt
+            yaw_rate1 = yaw_rate0 - yaw_rate0 * self._k_yaw
 
         # Exact solution of v' = a - drag (v - wind) over the step with a held constant.
         e = self._e_drag
-        inv_drag = 1.0 / self._drag
+        inv_drag = self._inv_drag
         veq_e = wind_e + a_e * inv_drag
         veq_n = wind_n + a_n * inv_drag
-        self._vx = veq_e + (vx0 - veq_e) * e
-        self._vy = veq_n + (vy0 - veq_n) * e
+        vx1 = veq_e + (vx0 - veq_e) * e
+        vy1 = veq_n + (vy0 - veq_n) * e
 
         # Trapezoidal position update: second-order accurate at no extra cost.
-        half = 0.5 * dt
-        self._x += (vx0 + self._vx) * half
-        self._y += (vy0 + self._vy) * half
-        self._z += (vz0 + self._vz) * half
-        self._yaw = wrap_pi(self._yaw + self._yaw_rate * dt)
-        inv_dt = 1.0 / dt
-        self._roll_rate = (self._roll - roll0) * inv_dt
-        self._pitch_rate = (self._pitch - pitch0) * inv_dt
-
-        if self._z <= 0.0:
+        half = self._half_dt
+        st.x += (vx0 + vx1) * half
+        st.y += (vy0 + vy1) * half
+        z1 = st.z + (vz0 + vz1) * half
+        st.yaw = yaw1 = (yaw0 + yaw_rate1 * dt + _PI) % _TWO_PI - _PI  # wrap_pi, inline
+        st.cos_yaw, st.sin_yaw = math.cos(yaw1), math.sin(yaw1)
+        inv_dt = self._inv_dt
+        st.roll_rate = (roll1 - roll0) * inv_dt
+        st.pitch_rate = (pitch1 - pitch0) * inv_dt
+        st.z = z1
+        st.vx, st.vy, st.vz = vx1, vy1, vz1
+        st.roll, st.pitch, st.yaw_rate = roll1, pitch1, yaw_rate1
+        if z1 <= 0.0:
             self._touch_down()
-        self._ax = (self._vx - vx0) * inv_dt
-        self._ay = (self._vy - vy0) * inv_dt
-        self._az = (self._vz - vz0) * inv_dt
+            vx1 = vy1 = vz1 = 0.0
+        st.ax = (vx1 - vx0) * inv_dt
+        st.ay = (vy1 - vy0) * inv_dt
+        st.az = (vz1 - vz0) * inv_dt
 
     def _touch_down(self) -> None:
         """Ground contact: the skids stop the vehicle; it now rests level on the ground."""
-        self._z = 0.0
-        self._vx = self._vy = self._vz = 0.0
-        self._roll = self._pitch = 0.0
-        self._yaw_rate = 0.0
-        self._on_ground = True
-        self._landed_time = 0.0
+        st = self._truth
+        st.z = 0.0
+        st.vx = st.vy = st.vz = 0.0
+        st.roll = st.pitch = st.tan_roll = st.tan_pitch = 0.0
+        st.yaw_rate = 0.0
+        st.on_ground = True
+        st.landed_time_s = 0.0
 
     def _rest_on_ground(self, dt: float) -> None:
-        self._z = 0.0
-        self._vx = self._vy = self._vz = 0.0
-        self._ax = self._ay = self._az = 0.0
-        self._roll = self._pitch = 0.0
-        self._roll_rate = self._pitch_rate = 0.0
-        self._yaw_rate = 0.0
-        self._landed_time += dt
+        st = self._truth
+        st.z = 0.0
+        st.vx = st.vy = st.vz = 0.0
+        st.ax = st.ay = st.az = 0.0
+        st.roll = st.pitch = st.tan_roll = st.tan_pitch = 0.0
+        st.roll_rate = st.pitch_rate = 0.0
+        st.yaw_rate = 0.0
+        st.landed_time_s += dt
 
     @property
     def state(self) -> QuadState:
         """The true state (a fresh snapshot; later steps do not change it)."""
-        return QuadState(
-            position=np.array((self._x, self._y, self._z)),
-            velocity=np.array((self._vx, self._vy, self._vz)),
-            roll=self._roll,
-            pitch=self._pitch,
-            yaw=self._yaw,
-            yaw_rate=self._yaw_rate,
-            on_ground=self._on_ground,
-            landed_time_s=self._landed_time,
-            roll_rate=self._roll_rate,
-            pitch_rate=self._pitch_rate,
-            acceleration=np.array((self._ax, self._ay, self._az)),
-            time_s=self._time,
-        )
+        return self._truth.to_state()
 
     def measured(self) -> QuadState:
         """The state as the vehicle's estimator would report it: position and velocity with the
@@ -313,8 +343,25 @@ class QuadrotorPlant:
 
     def estimate(self) -> QuadEstimate:
         """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
-        x, y, z = self._x, self._y, self._z
-        vx, vy, vz = self._vx, self._vy, self._vz
+        est = QuadEstimate.__new__(QuadEstimate)
+        self._measure_into(est)
+        return est
+
+    def live_estimate(self) -> QuadEstimate:
+        """:meth:`estimate` without a new object per call, for the autopilot's every step: a
+        record that later calls and steps update in place (read it, do not keep it). Without
+        measurement noise it is the plant's own state record, so a step costs no copy."""
+        n = self.noise
+        if n.position_std_m > 0.0 or n.velocity_std_m_s > 0.0:
+            self._measure_into(self._noisy_estimate)
+            return self._noisy_estimate
+        return self._truth
+
+    def _measure_into(self, est: QuadEstimate) -> None:
+        """The true state with the measurement noise, into every field of ``est``."""
+        st = self._truth
+        x, y, z = st.x, st.y, st.z
+        vx, vy, vz = st.vx, st.vy, st.vz
         n = self.noise
         if n.position_std_m > 0.0:
             nx, ny, nz = n.sample(n.position_std_m, 3)
@@ -322,14 +369,21 @@ class QuadrotorPlant:
         if n.velocity_std_m_s > 0.0:
             nx, ny, nz = n.sample(n.velocity_std_m_s, 3)
             vx, vy, vz = vx + nx, vy + ny, vz + nz
-        return QuadEstimate(x, y, z, vx, vy, vz, self._ax, self._ay, self._az, self._roll,
-                            self._pitch, self._yaw, self._roll_rate, self._pitch_rate,
-                            self._yaw_rate, self._on_ground, self._landed_time, self._time)
+        est.x, est.y, est.z = x, y, z
+        est.vx, est.vy, est.vz = vx, vy, vz
+        est.ax, est.ay, est.az = st.ax, st.ay, st.az
+        est.roll, est.pitch, est.yaw = st.roll, st.pitch, st.yaw
+        est.roll_rate, est.pitch_rate, est.yaw_rate = st.roll_rate, st.pitch_rate, st.yaw_rate
+        est.cos_yaw, est.sin_yaw = st.cos_yaw, st.sin_yaw
+        est.tan_roll, est.tan_pitch = st.tan_roll, st.tan_pitch
+        est.on_ground = st.on_ground
+        est.landed_time_s = st.landed_time_s
+        est.time_s = st.time_s
 
     @property
     def on_ground(self) -> bool:
-        return self._on_ground
+        return self._truth.on_ground
 
     @property
     def time_s(self) -> float:
-        return self._time
+        return self._truth.time_s
