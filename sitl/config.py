@@ -5,6 +5,10 @@ error is turned into a `ConfigError` whose message names the file, the field and
 allowed. Units are in the field names. Positions are world ENU metres (x east, y north, z up)
 relative to the set's origin (`origin.lat_deg/lon_deg/alt_m`, the point published as the
 LOCAL_POSITION_NED origin; each vehicle's home is where it starts).
+
+A vehicle may change parameters of its profile with ``profile_overrides`` (keys of
+`sitl.profiles`, e.g. ``profile_overrides = { wind_east_m_s = 1.5, position_noise_std_m =
+0.02 }``), checked against the profile's keys and ranges like a profile file.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from sitl.faults import LinkFaultSpec, VehicleFaultSpec
+from sitl.profiles import ProfileError, QuadParams, RoverParams, load_profile
 
 VehicleKind = Literal["quad", "rover"]
 ProfileName = Literal["ardrone2", "pioneer3dx", "fast_rover"]
@@ -97,6 +102,9 @@ class VehicleModel(_Strict):
     faults: FaultsModel = Field(default_factory=FaultsModel)
     signing_key_hex: str | None = None
     params: dict[str, float] = Field(default_factory=dict)
+    # Profile parameters that differ from the named profile: one set can give each vehicle its
+    # own wind or sensor noise without a profile file per variant.
+    profile_overrides: dict[str, float] = Field(default_factory=dict)
 
     @field_validator("signing_key_hex")
     @classmethod
@@ -110,7 +118,15 @@ class VehicleModel(_Strict):
         if self.profile is not None and PROFILE_KIND[self.profile] != self.kind:
             allowed = sorted(p for p, k in PROFILE_KIND.items() if k == self.kind)
             raise ValueError(f"profile {self.profile!r} is not a {self.kind}; allowed: {allowed}")
+        try:
+            self.profile_params()
+        except ProfileError as exc:
+            raise ValueError(f"profile_overrides: {exc}") from None
         return self
+
+    def profile_params(self) -> QuadParams | RoverParams:
+        """The vehicle's profile with its `profile_overrides` applied."""
+        return load_profile(self.profile_name, self.profile_overrides)
 
     @property
     def profile_name(self) -> str:

@@ -34,7 +34,6 @@ from sitl.faults import derive_seed
 from sitl.mavlink.endpoint import VehicleEndpoint
 from sitl.mavlink.telemetry import TelemetryContext, default_rates
 from sitl.mavlink.transport import TransportOpener, open_loop_udp, open_udp
-from sitl.profiles import load_profile
 
 #: Catch-ups longer than this leave the sockets unread as long: at 40x, 20 ms of catch-up held
 #: a GCS's commands for 0.8 s of sim time, longer than its command timeout.
@@ -99,7 +98,7 @@ class Simulation:
         origin = config.origin
         for i, v in enumerate(config.vehicles):
             sysid = i + 1
-            params = load_profile(v.profile_name, {})
+            params = v.profile_params()
             autopilot = Autopilot(
                 v.kind, params, position=v.position_enu_m, yaw=v.yaw_rad,
                 rng=np.random.default_rng(derive_seed(seed, i, "vehicle")),

@@ -89,9 +89,11 @@ async def run_emulator_in_loop(
     *,
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
+    profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
 ) -> AsyncIterator[EmulatorRun]:
     """Run the emulator with `vehicles` on the running virtual-time loop until the block exits
-    (lockstep, see the module docstring).
+    (lockstep, see the module docstring). `faults` and `profile_overrides` as in
+    `vehicle_set_toml`.
 
     Raises ConfigError for a vehicle the emulator does not know, or when the running loop is
     not a `lockstep.VirtualTimeLoop` (on another loop the emulator would run on the wall clock
@@ -105,8 +107,8 @@ async def run_emulator_in_loop(
     if not isinstance(asyncio.get_running_loop(), lockstep.VirtualTimeLoop):
         raise ConfigError("lockstep needs the virtual-time event loop (lockstep.run)")
     n = len(vehicles)
-    config_path, _ = _write_config(workdir, vehicle_set_toml(vehicles, PX4_BIND_PORT,
-                                                             PX4_REMOTE_PORT, faults))
+    config_path, _ = _write_config(workdir, vehicle_set_toml(
+        vehicles, PX4_BIND_PORT, PX4_REMOTE_PORT, faults, profile_overrides))
     try:
         config = load_vehicle_set(config_path)
     except EmulatorConfigError as exc:
@@ -155,6 +157,8 @@ def _toml_value(value: Any) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, Mapping):  # an inline table (keys are plain identifiers here)
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -163,10 +167,14 @@ def vehicle_set_toml(
     base_bind_port: int,
     base_remote_port: int,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
+    profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
 ) -> str:
     """The emulator's vehicle-set file for `vehicles` (on the ground under their initial
     positions). `faults` maps a vehicle index to its `[vehicles.faults]` table, e.g.
-    ``{1: {"downlink": {"outages_s": [[20.0, 22.0]]}}}`` (sim seconds since emulator start)."""
+    ``{1: {"downlink": {"outages_s": [[20.0, 22.0]]}}}`` (sim seconds since emulator start);
+    `profile_overrides` maps a vehicle index to parameters of its profile that differ, e.g.
+    ``{0: {"wind_east_m_s": 2.0, "position_noise_std_m": 0.02}}`` (the emulator checks the keys
+    and ranges: a bad one is a ConfigError naming it)."""
     _check_vehicles(vehicles)
     lines = ["# Written by nsf-gcs for this run.",
              f"base_bind_port = {base_bind_port}", f"base_remote_port = {base_remote_port}",
@@ -175,6 +183,9 @@ def vehicle_set_toml(
         x, y, _ = v.initial_position_m
         lines += ["[[vehicles]]", f'kind = "{v.kind}"', f'profile = "{v.profile}"',
                   f"position_enu_m = {_toml_value([x, y, 0.0])}"]  # fmt: skip
+        overrides = (profile_overrides or {}).get(j, {})
+        if overrides:
+            lines.append(f"profile_overrides = {_toml_value(dict(overrides))}")
         vehicle_faults = (faults or {}).get(j, {})
         # Scalars (death_time_s) before the sub-tables: a key after a [header] would land in it.
         for key, value in vehicle_faults.items():
@@ -216,6 +227,7 @@ async def run_emulator(
     speedup: float = 1.0,
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
+    profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
     start_timeout_s: float = 20.0,
 ) -> AsyncIterator[EmulatorRun]:
     """Run `nsf-sitl` with `vehicles` until the block exits; yields where each vehicle is.
@@ -225,7 +237,8 @@ async def run_emulator(
     """
     n = len(vehicles)
     base = free_port_block(2 * n)
-    config, log_path = _write_config(workdir, vehicle_set_toml(vehicles, base, base + n, faults))
+    config, log_path = _write_config(workdir, vehicle_set_toml(vehicles, base, base + n, faults,
+                                                               profile_overrides))
     cmd = [sys.executable, "-m", "sitl.cli", str(config), "--speedup", f"{speedup:g}",
            "--seed", str(seed)]  # fmt: skip
     with open(log_path, "wb") as log:  # noqa: ASYNC230 - opening a local log file is instant

@@ -45,6 +45,7 @@ async def fly(
     speedup: float = 1.0,
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
+    profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
     say: Callable[[str], None] | None = None,
     progress: ProgressFn | None = None,
     plots: bool = True,
@@ -59,7 +60,9 @@ async def fly(
     (virtual-time) event loop, where simulated time is the loop's time (`speedup` is then the
     loop's business: its pacing), otherwise as a subprocess at `speedup` x real time. Without
     `sitl` the vehicles are reached at their configured URLs (and a `speedup` other than 1
-    means an external emulator at that speed-up). `backend` overrides ``[runtime] backend``.
+    means an external emulator at that speed-up). `faults` and `profile_overrides` (wind,
+    sensor noise, ... by vehicle index) go to the built-in emulator (see `vehicle_set_toml`).
+    `backend` overrides ``[runtime] backend``.
     `operator` is the channel the console acts through (`handle_signals` puts SIGINT, SIGTERM
     and SIGHUP on it too); `on_runner` is called with the runner once the links are open.
     Settings that do not fit together give exit 2 before anything starts.
@@ -74,7 +77,8 @@ async def fly(
     with _landing_signals(operator, handle_signals):
         try:
             async with _maybe_emulator(flight, out_dir, sitl, lockstep, speedup, seed,
-                                       faults) as (urls, source_check):  # fmt: skip
+                                       faults, profile_overrides,
+                                       ) as (urls, source_check):  # fmt: skip
                 clock = _clock(lockstep, follow=sitl or speedup != 1.0, speedup=speedup)
                 outcome = await _fly_on_links(
                     flight.linked(urls), out_dir, clock, chosen, own_emulator=sitl,
@@ -133,13 +137,16 @@ def _landing_signals(operator: OperatorChannel, enabled: bool) -> Iterator[None]
 async def _maybe_emulator(flight: Flight, out_dir: Path, sitl: bool, lockstep: bool,
                           speedup: float, seed: int,
                           faults: Mapping[int, Mapping[str, Any]] | None,
+                          profile_overrides: Mapping[int, Mapping[str, float]] | None,
                           ) -> AsyncIterator[tuple[dict[int, str], SourceCheck | None]]:
     if not sitl:
         yield {}, None
         return
     vehicles = [v.config for v in flight.vehicles]  # sysid order: emulator vehicle j = sysid j+1
-    emulator = (run_emulator_in_loop(vehicles, out_dir, seed=seed, faults=faults) if lockstep
-                else run_emulator(vehicles, out_dir, speedup=speedup, seed=seed, faults=faults))
+    emulator = (run_emulator_in_loop(vehicles, out_dir, seed=seed, faults=faults,
+                                     profile_overrides=profile_overrides) if lockstep
+                else run_emulator(vehicles, out_dir, speedup=speedup, seed=seed, faults=faults,
+                                  profile_overrides=profile_overrides))
     async with emulator as emulated:
         yield {e.sysid: e.gcs_url for e in emulated}, emulated.exit_reason
 
