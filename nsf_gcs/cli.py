@@ -5,6 +5,8 @@
     nsf-gcs console MISSION.toml [...] [--sitl] ...   the same flight in the operator console
     nsf-gcs demo            the paper's Table 1 flown on the built-in emulator
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
+    nsf-gcs campaign CAMPAIGN.toml --out DIR [--workers N] [--scheduler ADDRESS] [--case ID]
+                many seeded flights on all cores or a Dask cluster: a table and a report
 
 Exit codes (`nsf_gcs.mission.outcome.ExitCode`): 0 flown (or simulated) within the pass
 criteria; 1 flown but outside them (or aborted by the safety supervisor); 2 bad configuration or
@@ -73,7 +75,28 @@ def _parser() -> argparse.ArgumentParser:
     _timing_options(demo, realtime_default=DEMO_REALTIME_SPEEDUP)
     demo.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
                       help="vehicle link: our MAVLink stack (default) or MAVSDK")
+    _campaign_parser(commands)
     return parser
+
+
+def _campaign_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    campaign = commands.add_parser(
+        "campaign", help="fly a campaign of seeded cases (lockstep SITL or offline) on all "
+                         "cores or a Dask cluster; one table and a report")
+    campaign.add_argument("campaign", help="campaign TOML file, or the name of a shipped one")
+    campaign.add_argument("--out", type=Path, required=True,
+                          help="results folder (a re-run into it skips finished cases)")
+    where = campaign.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="worker processes of the local cluster (default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="a running Dask scheduler (tcp://host:8786) instead of a local "
+                            "cluster; its workers need nsf-gcs installed")
+    campaign.add_argument("--case", default=None, metavar="ID",
+                          help="fly only this case, here, with plots and logs in "
+                               "OUT/replay/ID, and compare it with the campaign's result")
+    campaign.add_argument("--dry-run", action="store_true",
+                          help="list the cases (and which are done) without flying")
 
 
 def _timing_options(parser: argparse.ArgumentParser, realtime_default: float) -> None:
@@ -257,9 +280,19 @@ def _console(mission_paths: Sequence[Path], out_dir: Path | None,
     return int(outcome.code)
 
 
+def _campaign(args: argparse.Namespace) -> int:
+    # Imported here: Dask and the campaign's modules load only for this command.
+    from nsf_gcs.campaign.cli import campaign_command
+
+    return campaign_command(args.campaign, args.out, workers=args.workers,
+                            scheduler=args.scheduler, case=args.case, dry_run=args.dry_run)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.command == "campaign":
+            return _campaign(args)
         if args.command == "run":
             return _fly(args.mission, args.out, args)
         if args.command == "console":

@@ -1,0 +1,112 @@
+"""Running cases on Dask distributed: a local cluster of processes or a remote scheduler,
+through the same code (a `Client`, futures, `as_completed`).
+
+Each case is one task (`worker.fly_case`). A case whose task fails (its worker process died,
+or it raised) is submitted once more; a second failure records it as failed. The retry is ours,
+not the scheduler's, so it is the same rule on every cluster; our local cluster tells its
+scheduler to give up on a task at the first lost worker (``allowed-failures = 0``) and to
+give each single-threaded worker one task at a time (``worker-saturation = 1.0``), so a worker
+that dies takes exactly its own case with it. For a remote scheduler, start it with the same two
+settings (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` and
+``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``): otherwise it retries a lost case up to
+its own limit (3) first.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import dask
+from distributed import Client, Future, LocalCluster, as_completed
+
+from nsf_gcs.campaign.cases import CaseSpec
+from nsf_gcs.campaign.worker import CaseResult, fly_case
+
+__all__ = ["LOCAL_SCHEDULER_CONFIG", "MAX_ATTEMPTS", "connect", "default_workers",
+           "local_cluster", "run_cases"]
+
+log = logging.getLogger(__name__)
+
+MAX_ATTEMPTS = 2  # a case is retried once
+LOCAL_SCHEDULER_CONFIG: dict[str, Any] = {
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.scheduler.worker-saturation": 1.0,
+}
+
+OnDone = Callable[[CaseSpec, CaseResult, int], None]
+OnFailed = Callable[[CaseSpec, str, int], None]
+
+
+def default_workers() -> int:
+    """One worker per core this process may run on (a lockstep flight keeps one core busy)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def local_cluster(workers: int) -> LocalCluster:
+    """A cluster of `workers` single-threaded worker processes on this machine (each under a
+    nanny that restarts it when it dies), with the scheduler settings above."""
+    with dask.config.set(LOCAL_SCHEDULER_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+
+
+@contextlib.contextmanager
+def connect(workers: int | None = None, scheduler: str | None = None) -> Iterator[Client]:
+    """A client of the scheduler at `scheduler`, or of a new local cluster of `workers`
+    processes (default: one per core), closed on exit."""
+    if scheduler is not None:
+        with Client(scheduler, timeout="30s") as client:
+            yield client
+        return
+    with local_cluster(workers or default_workers()) as cluster, Client(cluster) as client:
+        yield client
+
+
+def _submit(client: Client, spec: CaseSpec, attempt: int) -> Future:
+    # The key names the case and the attempt: on a shared scheduler's dashboard a case is
+    # recognizable, and a retry is a new task rather than the failed one's result.
+    return client.submit(fly_case, spec, key=f"case-{spec.case_id}-{attempt}", pure=False)
+
+
+def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
+              on_failed: OnFailed) -> None:  # fmt: skip
+    """Fly `specs` on `client`'s workers; `on_done(spec, result, attempts)` as each finishes
+    and `on_failed(spec, error, attempts)` for one that failed `MAX_ATTEMPTS` times, in the
+    order they end."""
+    pending: dict[Any, tuple[CaseSpec, int]] = {}  # by task key
+
+    def submit(spec: CaseSpec, attempt: int) -> Future:
+        future = _submit(client, spec, attempt)
+        pending[future.key] = (spec, attempt)
+        return future
+
+    finished = as_completed([submit(spec, 1) for spec in specs])
+    try:
+        for future in finished:
+            spec, attempt = pending.pop(future.key)
+            try:
+                result = future.result()
+            except Exception as exc:  # the worker died, or the case raised: the case's failure
+                error = f"{type(exc).__name__}: {exc}"
+                if attempt < MAX_ATTEMPTS:
+                    log.warning("case %s failed (attempt %d: %s); retrying", spec.case_id,
+                                attempt, error, exc_info=True)  # fmt: skip
+                    finished.add(submit(spec, attempt + 1))
+                else:
+                    log.error("case %s failed %d times, recorded as failed: %s", spec.case_id,
+                              attempt, error, exc_info=True)  # fmt: skip
+                    on_failed(spec, error, attempt)
+            else:
+                on_done(spec, result, attempt)
+            finally:
+                future.release()
+    finally:
+        # Interrupted (or a callback raised): nothing more runs for this campaign.
+        client.cancel([f for f in finished.futures])
