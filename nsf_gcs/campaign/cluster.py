@@ -69,10 +69,10 @@ def connect(workers: int | None = None, scheduler: str | None = None) -> Iterato
         yield client
 
 
-def _submit(client: Client, spec: CaseSpec, attempt: int) -> Future:
+def _key(spec: CaseSpec, attempt: int) -> str:
     # The key names the case and the attempt: on a shared scheduler's dashboard a case is
     # recognizable, and a retry is a new task rather than the failed one's result.
-    return client.submit(fly_case, spec, key=f"case-{spec.case_id}-{attempt}", pure=False)
+    return f"case-{spec.case_id}-{attempt}"
 
 
 def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
@@ -83,11 +83,16 @@ def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
     pending: dict[Any, tuple[CaseSpec, int]] = {}  # by task key
 
     def submit(spec: CaseSpec, attempt: int) -> Future:
-        future = _submit(client, spec, attempt)
+        future = client.submit(fly_case, spec, key=_key(spec, attempt), pure=False)
         pending[future.key] = (spec, attempt)
         return future
 
-    finished = as_completed([submit(spec, 1) for spec in specs])
+    # The first attempts in one graph: the scheduler sees them as one large group from the
+    # start and queues them, handing each worker one case at a time (submitted one by one,
+    # the first few would be assigned two per worker before it notices).
+    first = client.map(fly_case, list(specs), key=[_key(s, 1) for s in specs], pure=False)
+    pending.update({f.key: (spec, 1) for f, spec in zip(first, specs, strict=True)})
+    finished = as_completed(first)
     try:
         for future in finished:
             spec, attempt = pending.pop(future.key)

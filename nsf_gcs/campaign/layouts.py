@@ -83,6 +83,7 @@ def start_positions(mission: Mission, layout: str, seed: int, *,
             x[i, 2] = 0.0
         elif airborne and x[i, 2] <= 0.0:
             x[i, 2] = _takeoff_altitude(mission)
+    x = np.round(x, 6) + 0.0  # micrometres: readable mission data (and no -0.0)
     return {v.name: (float(p[0]), float(p[1]), float(p[2]))
             for v, p in zip(robots, x, strict=True)}  # fmt: skip
 

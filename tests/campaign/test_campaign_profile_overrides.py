@@ -19,8 +19,6 @@ from nsf_gcs.mission.outcome import ExitCode
 from sitl.config import ConfigError as VehicleSetError
 from sitl.config import validate_vehicle_set
 
-pytestmark = pytest.mark.realtime  # lockstep.run makes its own virtual-time loop
-
 
 def _vehicle_set(overrides: dict[str, object], kind: str = "quad") -> dict[str, object]:
     return {"vehicles": [{"kind": kind, "profile_overrides": overrides}]}
