@@ -1,12 +1,13 @@
 """Campaign throughput: cases per minute on a local Dask cluster of 1 and of 2 worker processes.
 
-The same 16 cases (the shipped small example: Table 1 shortened to 20 s, a grid of start layout x
-packet loss x latency x wind, lockstep SITL flights) are flown into a fresh folder with 1 worker
-and with 2, alternately, `--runs` times each (default 3): the figure is the median over the runs
-of cases / wall minute from the call to the last case written, the cluster's start included (a
-case ends whatever the machine does: lockstep makes every run fly the same flights). The
-speed-up of 2 workers over 1 (target >= 1.7x) is the ratio of the medians. On a shared machine
-the figures move with its load; the alternation puts both settings under the same load.
+The same 32 cases (the shipped small example, two seeds per point: Table 1 shortened to 20 s, a
+grid of start layout x packet loss x latency x wind, lockstep SITL flights) are flown into a
+fresh folder with 1 worker and with 2, alternately, `--runs` times each (default 3): the figure
+is the median over the runs of cases / wall minute from the call to the last case written, the
+cluster's start included (a case ends whatever the machine does: lockstep makes every run fly
+the same flights). The speed-up of 2 workers over 1 (target >= 1.7x) is the ratio of the
+medians. On a shared machine the figures move with its load (the 1-minute load average is
+printed with each run); the alternation puts both settings under the same load.
 
 With `--study`, it then flies the full paper study (configs/campaigns/paper_study.toml, 600
 cases) once on all cores and prints its wall time; `--study-subset N` flies only the first N of
@@ -44,15 +45,24 @@ def _cases_per_minute(campaign: Campaign, workers: int) -> tuple[float, int]:
     return 60.0 * run.flown / wall, run.flown
 
 
+def _load() -> str:
+    try:
+        return Path("/proc/loadavg").read_text(encoding="utf-8").split()[0]
+    except OSError:
+        return "?"
+
+
 def _throughput(runs: int) -> None:
-    campaign = load_campaign(campaign_path("small_example"))
+    small = load_campaign(campaign_path("small_example"))
+    # Two seeds per point: enough cases that the cluster's start is not most of the figure.
+    campaign = dataclasses.replace(small, info=small.info.model_copy(update={"replicates": 2}))
     figures: dict[int, list[float]] = {1: [], 2: []}
     for k in range(runs):
         for workers in (1, 2):
             rate, flown = _cases_per_minute(campaign, workers)
             figures[workers].append(rate)
-            print(f"run {k + 1}: {workers} worker(s): {flown} cases, {rate:.1f} cases/min",
-                  flush=True)
+            print(f"run {k + 1}: {workers} worker(s): {flown} cases, {rate:.1f} cases/min "
+                  f"(load average after: {_load()})", flush=True)
     one, two = statistics.median(figures[1]), statistics.median(figures[2])
     print(f"median of {runs} runs: 1 worker {one:.1f} cases/min, 2 workers {two:.1f} "
           f"cases/min: {two / one:.2f}x (target >= 1.7x); min {min(figures[1]):.1f} / "
