@@ -59,10 +59,16 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="output directory (default: runs/<mission name>)")
     _flight_options(run)
+    run.add_argument("--control", type=Path, default=None, metavar="SOCKET",
+                     help="serve the flight's status and take operator requests on this Unix "
+                          "socket (what `nsf-gcs console --attach SOCKET` connects to)")
     console = commands.add_parser(
         "console", help="fly missions like `run`, in the operator console (a terminal UI)")
-    console.add_argument("mission", type=mission_path, nargs="+",
+    console.add_argument("mission", type=mission_path, nargs="*",
                          help="mission TOML file(s) or shipped mission name(s)")
+    console.add_argument("--attach", type=Path, default=None, metavar="SOCKET",
+                         help="watch a flight already flying (`nsf-gcs run --control SOCKET`) "
+                              "instead of starting one; q detaches and leaves it alone")
     console.add_argument("--out", type=Path, default=None,
                          help="output directory (default: runs/<mission name>)")
     _flight_options(console)
@@ -128,32 +134,52 @@ def _flight_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
+    from nsf_gcs.mission.simulate import INITIAL_MODES
+
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="simulated time in s (default: the mission's duration_s)")
-    parser.add_argument("--initial", choices=("configured", "reference", "perturbed", "random"),
-                        default=None, help="initial formation (default: the mission's)")
-    parser.add_argument("--seed", type=int, default=None, help="seed for perturbed/random")
+    parser.add_argument("--initial", choices=INITIAL_MODES, default=None,
+                        help="start: configured, reference, perturbed, random (in the air), "
+                             "lined_up (on the ground in a line; quads take off first), "
+                             "collinear (the line, quads hovering), swapped (vertices dealt to "
+                             "the wrong vehicles of the same kind); default: the mission's")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed for perturbed/random/swapped")
+    parser.add_argument("--spacing", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: distance between neighbours in m")
+    parser.add_argument("--heading", type=float, default=None, metavar="DEG",
+                        help="lined_up/collinear: direction of the line, degrees from +x")
+    parser.add_argument("--line-distance", type=float, default=None, metavar="M",
+                        help="lined_up/collinear: from the reference's start centroid to the "
+                             "middle of the line, in m (the line's right-hand side)")
+    parser.add_argument("--altitude", type=float, default=None, metavar="M",
+                        help="collinear: the quads' hover altitude in m")
+    parser.add_argument("--assignment", choices=("fixed", "auto"), default=None,
+                        help="roles: as configured, or re-dealt among same-kind vehicles to "
+                             "suit the start (default: the mission's [formation] assignment)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
 def _simulate(mission_file: Path, args: argparse.Namespace) -> int:
     # Imported here so that `nsf-gcs --help` does not pay for matplotlib.
-    from nsf_gcs.mission.offline import run_offline
+    from nsf_gcs.mission.offline import StartLayout, run_offline_all
 
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
+    for flag, value in (("--spacing", args.spacing), ("--altitude", args.altitude)):
+        if value is not None and not value > 0:
+            raise ConfigError(f"{flag} must be > 0 m, got {value}")
+    if args.line_distance is not None and not args.line_distance >= 0:
+        raise ConfigError(f"--line-distance must be >= 0 m, got {args.line_distance}")
     mission = load_mission(mission_file)
-    parts = mission.split()  # several [[formations]]: each simulated alone, in out/<name>
-    passed = True
-    for part in parts:
-        out = args.out if len(parts) == 1 else args.out / part.mission.name
-        summary = run_offline(
-            part, out, duration_s=args.duration, initial=args.initial, seed=args.seed,
-            plots=not args.no_plots,
-        )
-        print(simulation_report(summary, out))
-        passed &= summary.passed
-    return ExitCode.OK if passed else ExitCode.CRITERIA
+    layout = StartLayout(args.initial, args.seed, args.spacing, args.heading,
+                         args.line_distance, args.altitude)
+    # several [[formations]]: flown together (each avoiding the others), results in out/<name>
+    runs = run_offline_all(mission, args.out, duration_s=args.duration, layout=layout,
+                           plots=not args.no_plots, assignment=args.assignment)
+    for run in runs:
+        print(simulation_report(run.summary, run.out_dir))
+    return ExitCode.OK if all(run.summary.passed for run in runs) else ExitCode.CRITERIA
 
 
 class _Display:
@@ -231,7 +257,8 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
     flying = fly(
         flight, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
         seed=args.seed or 0, say=display.say, progress=display.progress,
-        plots=not args.no_plots, handle_signals=True, backend=args.backend)
+        plots=not args.no_plots, handle_signals=True, backend=args.backend,
+        control_socket=getattr(args, "control", None))
     if timing.lockstep:
         import lockstep
 
@@ -252,32 +279,45 @@ def _default_out(flight: Flight) -> Path:
 
 def _console(mission_paths: Sequence[Path], out_dir: Path | None,
              args: argparse.Namespace) -> int:  # fmt: skip
+    """The console around a `run` child with the same options, or attached to a flight."""
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         raise ConfigError("nsf-gcs console needs a terminal; use `nsf-gcs run` headless")
-    flight = load_flight(mission_paths)
+    # Imported here: nothing headless loads Textual.
+    from nsf_gcs.tui.console import FormationConsole
+    from nsf_gcs.tui.flight_source import FlightSource
+
+    if args.attach is not None:
+        if mission_paths:
+            raise ConfigError("nsf-gcs console: give missions or --attach SOCKET, not both")
+        return FormationConsole(FlightSource.attached(args.attach)).run() or 0
+    if not mission_paths:
+        raise ConfigError("nsf-gcs console: give the mission file(s) to fly, or --attach")
+    flight = load_flight(mission_paths)  # refused here, before any child starts
     # An operator watches: lockstep is paced at real time unless --speedup says otherwise.
     timing = _timing(args, flight, lockstep_pace=1.0)
     out = out_dir or _default_out(flight)
-    # Imported here: nothing headless loads Textual.
-    from nsf_gcs.tui.console import FormationConsole
+    source = FlightSource.child(_run_arguments(mission_paths, args, timing), out)
+    code = FormationConsole(source).run()
+    summary = out / "summary.json"
+    print(f"nsf-gcs console: exit {code}; results in {out}"
+          + ("" if summary.is_file() else " (no summary: the flight did not start)"))
+    return int(ExitCode.INTERRUPTED if code is None else code)
 
-    app = FormationConsole(flight, out, sitl=args.sitl, lockstep=timing.lockstep,
-                           speedup=timing.speedup or 1.0, seed=args.seed or 0,
-                           backend=args.backend, plots=not args.no_plots)  # fmt: skip
-    if timing.lockstep:
-        import lockstep
 
-        code = app.run(loop=lockstep.VirtualTimeLoop(max_speedup=timing.speedup))
-    else:
-        code = app.run()
-    outcome = app.outcome
-    if outcome is None or outcome.summary is None:  # closed before anything was flown
-        print("nsf-gcs console: closed before the flight started", file=sys.stderr)
-        return ExitCode.INTERRUPTED if code is None else code
-    if outcome.code is ExitCode.BAD_CONFIG:
-        print(f"nsf-gcs: error: {outcome.reason}", file=sys.stderr)
-    print(flight_report(outcome.summary, out))
-    return int(outcome.code)
+def _run_arguments(mission_paths: Sequence[Path], args: argparse.Namespace,
+                   timing: _Timing) -> list[str]:  # fmt: skip
+    """The `nsf-gcs run` options that fly what the console was asked to."""
+    out = [str(p) for p in mission_paths]
+    if args.sitl:
+        out += ["--sitl", "--lockstep" if timing.lockstep else "--realtime"]
+    if timing.speedup is not None:
+        out += ["--speedup", f"{timing.speedup:g}"]
+    out += ["--seed", str(args.seed or 0)]
+    if args.no_plots:
+        out.append("--no-plots")
+    if args.backend is not None:
+        out += ["--backend", args.backend]
+    return out
 
 
 def _campaign(args: argparse.Namespace) -> int:

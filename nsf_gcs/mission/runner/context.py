@@ -87,6 +87,21 @@ class FlightContext:
     hold_clock_s: float = 0.0
     holding: bool = False  # a hold (of any cause) is on
     operator_holding: bool = False  # the operator's hold is on (until resumed)
+    # For the operator's display: the hold on now (why, since when, its limit), and why the
+    # flight is ending when it ends early.
+    hold_cause: str = ""
+    hold_since: float = 0.0
+    hold_limit_s: float | None = None
+    ending: str | None = None
+    # Formations the operator acted on alone: held (since when, clock s), or out of the flight
+    # (a vehicle of theirs landed or returned); and the time formations were held that way.
+    held_formations: dict[str, float] = field(default_factory=dict)
+    formations_out: set[str] = field(default_factory=set)
+    formation_hold_s: float = 0.0
+    # Per formation, the role assignment's note (`assignment = "auto"` may re-deal R1..R3).
+    assignments: dict[str, str] = field(default_factory=dict)
+    # Commands the operator's vehicle actions started (kept so they are not collected).
+    background: set[asyncio.Task[None]] = field(default_factory=set)
     last_errors: dict[str, float] = field(default_factory=dict)
 
     @property

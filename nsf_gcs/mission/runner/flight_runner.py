@@ -20,10 +20,9 @@ import gc
 import logging
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
-from nsf_gcs.mission.flight import Flight, VehiclePlan
+from nsf_gcs.mission.flight import Flight
 from nsf_gcs.mission.flight_results import FlightRecorder, FormationInfo
 from nsf_gcs.mission.outcome import ExitCode, FlightOutcome
 from nsf_gcs.mission.runner import departure, formation_flight
@@ -36,40 +35,38 @@ from nsf_gcs.mission.runner.context import (
     ProgressFn,
 )
 from nsf_gcs.mission.runner.landing import land_and_disarm
-from nsf_gcs.mission.runner.loop_setup import build_loop, build_slots, recording_sampler
+from nsf_gcs.mission.runner.loop_setup import (
+    build_loop,
+    build_slots,
+    build_tables,
+    recording_sampler,
+)
 from nsf_gcs.mission.runner.operator import OperatorChannel
 from nsf_gcs.mission.runner.reporting import flight_summary, write_flight_plots
+from nsf_gcs.mission.runner.status_view import flight_status
+from nsf_gcs.mission.runner.vehicle_actions import act_on_vehicle, resume_held_formations
 from nsf_gcs.mission.setup import robot_names
+from nsf_gcs.mission.status import FlightStatus
 from nsf_gcs.mission.summary import WallTime
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.clock import Clock
-from nsf_gcs.runtime.control_loop import FormationSlot
-from nsf_gcs.runtime.telemetry import VehicleTelemetry
+from nsf_gcs.runtime.control_loop import FormationSlot, ReferenceTable
 
-__all__ = ["FlightRunner", "FlightStatus", "VehicleStatus"]
+__all__ = ["FlightRunner"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
 _PROGRESS_PERIOD_S = 0.5
 _DRIVEN = (FlightPhase.FORMUP, FlightPhase.TRACK)
 
 
-@dataclass(frozen=True)
-class VehicleStatus:
-    plan: VehiclePlan
-    telemetry: VehicleTelemetry
-
-
-@dataclass(frozen=True)
-class FlightStatus:
-    """What an operator's display shows of a running flight (read at any time)."""
-
-    phase: FlightPhase
-    clock_s: float
-    errors: Mapping[str, float]  # the latest tracking errors (empty before tracking)
-    vehicles: tuple[VehicleStatus, ...]
-    formation_phases: Mapping[str, str]  # what the loop does with each formation
-    holding: bool
-    operator_holding: bool
+def _formation_info(ctx: FlightContext, name: str,
+                    slot: FormationSlot | None = None) -> FormationInfo:  # fmt: skip
+    """The recorder's description of formation `name` (its safety tasks' limits once its
+    controller exists)."""
+    f = next(f for f in ctx.flight.formations if f.name == name)
+    limits = {} if slot is None else {t.name: t.limit_m for t in slot.controller.safety_tasks}
+    return FormationInfo(f.name, f.name, robot_names(f.mission), f.ground,
+                         1.0 / ctx.runtime.control_rate_hz, limits)
 
 
 class FlightRunner:
@@ -86,6 +83,7 @@ class FlightRunner:
                                  source_check or (lambda: None))  # fmt: skip
         self.progress = progress
         self.plots = plots
+        self.outcome: FlightOutcome | None = None  # once the flight is over
         self.operator.attach(self)
 
     @property
@@ -93,14 +91,8 @@ class FlightRunner:
         return self.ctx.phase
 
     def status(self) -> FlightStatus:
-        ctx = self.ctx
-        loop = ctx.loop
-        return FlightStatus(
-            ctx.phase, ctx.clock.now(), dict(ctx.last_errors),
-            tuple(VehicleStatus(p, ctx.vehicles[p.sysid].telemetry) for p in ctx.flight.vehicles
-                  if p.sysid in ctx.vehicles),
-            {s.name: s.phase.value for s in loop.formations} if loop is not None else {},
-            ctx.holding, ctx.operator_holding)
+        """What an operator's display shows now (see `nsf_gcs.mission.status`)."""
+        return flight_status(self.ctx, self.outcome)
 
     # --- operator requests (through the OperatorChannel) -------------------------------------
     def operator_hold(self) -> str | None:
@@ -118,21 +110,24 @@ class FlightRunner:
         return None
 
     def operator_resume(self) -> str | None:
-        if not self.ctx.operator_holding:
-            return "no operator hold is on"
-        self.ctx.operator_holding = False
-        return None
+        if self.ctx.operator_holding:
+            self.ctx.operator_holding = False  # the hold's wait notices and resumes
+            return None
+        if resume_held_formations(self.ctx):
+            return None
+        return "no operator hold is on"
+
+    def operator_vehicle(self, sysid: int, action: str) -> str | None:
+        return act_on_vehicle(self.ctx, sysid, action)
 
     # --- the flight --------------------------------------------------------------------------
     async def fly(self) -> FlightOutcome:
         """The whole flight; never raises for flight problems (the outcome says why)."""
         ctx = self.ctx
         flight = ctx.flight
-        dt = 1.0 / flight.runtime.control_rate_hz
-        recorder = FlightRecorder(ctx.out_dir, [
-            FormationInfo(f.name, f.name, robot_names(f.mission), f.ground, dt)
-            for f in flight.formations])  # fmt: skip
-        slots = build_slots(flight, ctx.vehicles)
+        recorder = FlightRecorder(ctx.out_dir, [_formation_info(ctx, f.name)
+                                                for f in flight.formations])  # fmt: skip
+        tables = build_tables(flight)
         outcome = FlightOutcome(ExitCode.VEHICLE_FAILURE, "not flown")
         # Everything allocated so far (modules, configs, reference tables) lives for the whole
         # flight: out of the collector's sight, a full collection scans only what the flight
@@ -142,26 +137,32 @@ class FlightRunner:
         gc.freeze()
         wall_start, clock_start = time.monotonic(), ctx.clock.now()
         try:
-            outcome = await self._fly(slots, recorder)
+            outcome = await self._fly(tables, recorder)
         finally:
             gc.unfreeze()  # back under the collector (a process may fly again)
             recorder.close()
         wall = WallTime(time.monotonic() - wall_start, ctx.clock.now() - clock_start)
         outcome.summary = flight_summary(ctx, outcome, recorder, wall)
+        self.outcome = outcome
         if self.plots:
             await write_flight_plots(ctx, recorder)
         return outcome
 
-    async def _fly(self, slots: list[FormationSlot], recorder: FlightRecorder) -> FlightOutcome:
+    async def _fly(self, tables: dict[str, ReferenceTable],
+                   recorder: FlightRecorder) -> FlightOutcome:  # fmt: skip
         ctx = self.ctx
         try:
             await departure.connect(ctx)
             await departure.preflight(ctx)
+            departure.assign_roles(ctx)
         except Interrupted:
             return FlightOutcome(ExitCode.INTERRUPTED, f"interrupted: {self.operator.land_reason}")
         except MissionAborted as exc:
             ctx.note(f"mission not started: {exc}")
             return FlightOutcome(exc.code, str(exc))
+        slots = build_slots(ctx.flight, ctx.vehicles, tables)
+        for slot in slots:
+            recorder.update_info(_formation_info(ctx, slot.name, slot))
         ctx.loop = build_loop(ctx.flight, ctx.clock, slots, ctx.inbox,
                               recording_sampler(recorder, ctx.last_errors))  # fmt: skip
         stop_loop = asyncio.Event()
@@ -192,10 +193,12 @@ class FlightRunner:
             return FlightOutcome(ExitCode.OK, "mission completed")
         except Interrupted:
             reason = self.operator.land_reason
-            ctx.note(f"interrupted ({reason}): landing")
+            ctx.ending = f"interrupted ({reason}): landing"
+            ctx.note(ctx.ending)
             return FlightOutcome(ExitCode.INTERRUPTED, f"interrupted: {reason}")
         except MissionAborted as exc:
-            ctx.note(f"abort: {exc}")
+            ctx.ending = f"abort: {exc}"
+            ctx.note(ctx.ending)
             return FlightOutcome(exc.code, str(exc))
 
     async def _report_progress(self) -> None:

@@ -62,6 +62,11 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
         assert isinstance(cause, LoopEvent)
         raise MissionAborted(f"{cause.message}; link-loss policy: land", ExitCode.VEHICLE_FAILURE)
     ctx.holding = True
+    ctx.hold_since = start
+    if isinstance(cause, OperatorHold):
+        ctx.hold_cause, ctx.hold_limit_s = "operator", rt.operator_hold_max_s
+    else:
+        ctx.hold_cause, ctx.hold_limit_s = cause.message, rt.link_loss_abort_s
     try:
         if isinstance(cause, OperatorHold):
             await _operator_pause(ctx)  # then as after any hold: links, OFFBOARD, resume
@@ -82,7 +87,8 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
     finally:
         ctx.holding = False
     for slot in loop.formations:
-        loop.resume(slot)
+        if slot.name not in ctx.held_formations:  # the operator's own holds stay on
+            loop.resume(slot)
     held = ctx.clock.now() - start
     ctx.hold_clock_s += held
     ctx.note(f"resumed after holding {held:.2f} s")
