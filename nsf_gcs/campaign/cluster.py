@@ -53,8 +53,10 @@ def local_cluster(workers: int) -> LocalCluster:
     """A cluster of `workers` single-threaded worker processes on this machine (each under a
     nanny that restarts it when it dies), with the scheduler settings above."""
     with dask.config.set(LOCAL_SCHEDULER_CONFIG):
+        # The scheduler's HTTP server starts even without a dashboard: on a free port, so
+        # that campaigns side by side (or a user's own cluster on 8787) do not collide.
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+                            dashboard_address=":0", silence_logs=logging.ERROR)  # fmt: skip
 
 
 @contextlib.contextmanager
