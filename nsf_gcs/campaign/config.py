@@ -29,6 +29,7 @@ from nsf_gcs.mission.errors import ConfigError
 from nsf_gcs.mission.library import mission_path
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
+from nsf_gcs.mission.validation import problem_lines
 
 __all__ = ["MAX_CASES", "Campaign", "CampaignFile", "campaign_from_mapping", "load_campaign"]
 
@@ -105,19 +106,8 @@ class Campaign:
         return self.info.name
 
 
-def _describe(error: Mapping[str, Any]) -> str:
-    loc = [p for p in error.get("loc", ()) if not (isinstance(p, str) and (
-        p in ("float", "str", "int", "RangeSpec") or p.startswith(("list[", "function-",
-                                                                   "tuple["))))]  # fmt: skip
-    where = ""
-    for part in loc:
-        where += f"[{part}]" if isinstance(part, int) else (f".{part}" if where else str(part))
-    message = str(error.get("msg", "invalid value")).removeprefix("Value error, ")
-    if error.get("type") == "extra_forbidden":
-        message = "unknown field (check the spelling; units are part of field names, e.g. _s)"
-    elif error.get("type") == "missing":
-        message = "required field is missing"
-    return f"{where or '(top level)'}: {message}"
+#: Model names pydantic puts in an error's location where a field may be one of them.
+_MODELS = ("RangeSpec",)
 
 
 def _levels(spec: Any) -> list[Level]:
@@ -137,7 +127,7 @@ def _domain(name: str, spec: Any, design: str) -> Domain:
             span = RangeSpec.model_validate(spec)
         except ValidationError as exc:
             raise ValueError("a range is { min = a, max = b } (and levels = n in a grid): "
-                             + "; ".join(_describe(e) for e in exc.errors())) from None
+                             + "; ".join(problem_lines(exc, _MODELS))) from None
         if design == "grid" and span.levels is None:
             raise ValueError("a range in a grid needs `levels = n` (evenly spaced values); "
                              "or give the levels as a list")
@@ -232,11 +222,7 @@ def campaign_from_mapping(data: Mapping[str, Any], source: str = "<campaign>",
     try:
         parsed = CampaignFile.model_validate(dict(data))
     except ValidationError as exc:
-        lines: list[str] = []
-        for error in exc.errors(include_url=False):
-            line = _describe(error)
-            if line not in lines:
-                lines.append(line)
+        lines = problem_lines(exc, _MODELS)
         raise ConfigError(f"{source}: invalid campaign:\n  " + "\n  ".join(lines)) from None
     try:
         domains = _domains(parsed)

@@ -16,40 +16,11 @@ from pydantic import ValidationError
 
 from nsf_gcs.mission.errors import ConfigError
 from nsf_gcs.mission.model import Mission
+from nsf_gcs.mission.validation import problem_lines
 
 __all__ = ["ConfigError", "load_mission", "mission_from_mapping"]
 
 MAX_FILE_BYTES = 1_000_000  # a mission file is a few kB; refuse to parse anything huge
-
-
-def _field_path(loc: tuple[int | str, ...]) -> str:
-    path = ""
-    for part in loc:
-        if isinstance(part, int):
-            path += f"[{part}]"
-        else:
-            path += f".{part}" if path else str(part)
-    return path or "(top level)"
-
-
-def _describe(error: Mapping[str, Any]) -> str:
-    loc = tuple(error.get("loc", ()))
-    # pydantic adds the union member / validator name to loc ("float", "str", "function-after");
-    # they mean nothing to the operator.
-    noise = ("function-", "tagged-", "float", "str", "int", "dict[", "tuple[")
-    loc = tuple(p for p in loc if not (isinstance(p, str) and p.startswith(noise)))
-    message = str(error.get("msg", "invalid value"))
-    message = message.removeprefix("Value error, ")
-    kind = error.get("type", "")
-    if kind == "extra_forbidden":
-        message = "unknown field (check the spelling; units are part of field names, e.g. _s, _m)"
-    elif kind == "missing":
-        message = "required field is missing"
-    given = error.get("input")
-    shown = "" if kind in ("missing", "extra_forbidden") or isinstance(given, dict) else (
-        f" (got {given!r})"
-    )
-    return f"{_field_path(loc)}: {message}{shown}"
 
 
 def mission_from_mapping(data: Mapping[str, Any], source: str = "<mission>") -> Mission:
@@ -57,12 +28,7 @@ def mission_from_mapping(data: Mapping[str, Any], source: str = "<mission>") -> 
     try:
         return Mission.model_validate(dict(data))
     except ValidationError as exc:
-        # One line per problem; unions report one error per member, keep each message once.
-        lines: list[str] = []
-        for error in exc.errors(include_url=False):
-            line = _describe(error)
-            if line not in lines:
-                lines.append(line)
+        lines = problem_lines(exc)
         raise ConfigError(f"{source}: invalid mission:\n  " + "\n  ".join(lines)) from None
 
 
