@@ -14,10 +14,11 @@ import math
 import random
 import socket
 import time
-from collections.abc import AsyncIterator, Callable, Mapping
+from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import pytest
+from loop_choice import pytest_asyncio_loop_factories
 from pymavlink.dialects.v20 import common
 
 import lockstep
@@ -25,14 +26,7 @@ from sitl.config import VehicleSetConfig, validate_vehicle_set
 from sitl.runner import Simulation, run_vehicles, run_vehicles_on_loop
 
 HOST = "127.0.0.1"
-
-
-def pytest_asyncio_loop_factories(
-    config: pytest.Config, item: pytest.Item
-) -> Mapping[str, Callable[[], asyncio.AbstractEventLoop]]:
-    if item.get_closest_marker("realtime") is not None:
-        return {"realtime": asyncio.new_event_loop}
-    return {"lockstep": lockstep.VirtualTimeLoop}
+__all__ = ["pytest_asyncio_loop_factories"]  # a hook (tests/loop_choice.py): found by name here
 
 
 def free_port_block(n: int, tries: int = 50) -> int:
