@@ -14,10 +14,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
+from nsf_gcs.mission.simulate import INITIAL_MODES
+
 __all__ = ["FACTORS", "LAYOUTS", "NO_OUTAGE", "SETPOINTS", "Domain", "Factor", "Level"]
 
 Level = float | int | str
-LAYOUTS: Final = ("configured", "reference", "perturbed", "random", "lined_up", "collinear")
+LAYOUTS: Final = INITIAL_MODES  # the offline simulation's start layouts (campaign.layouts)
 SETPOINTS: Final = ("velocity", "position_velocity", "manual")
 NO_OUTAGE: Final = "none"
 

@@ -94,7 +94,12 @@ def test_layouts(name: str) -> None:
     assert np.all(lined[:, 2] == 0.0) and np.all(lined[:, 1] == lined[0, 1])
     assert np.min(np.diff(lined[:, 0])) >= 2.0 - 1e-9
     flat = np.array([start_positions(mission, "collinear", 0)[v.name] for v in robots])
-    assert np.linalg.norm(np.cross(flat[1] - flat[0], flat[2] - flat[0])) < 1e-5
+    # The line seen from above (quads hover over it, rovers stand on it): collinear in 3D
+    # only when every robot is a quad.
+    (ax, ay), (bx, by) = flat[1, :2] - flat[0, :2], flat[2, :2] - flat[0, :2]
+    assert abs(ax * by - ay * bx) < 1e-5
+    if not any(v.ground for v in robots):
+        assert np.linalg.norm(np.cross(flat[1] - flat[0], flat[2] - flat[0])) < 1e-5
     for layout in ("random", "perturbed", "reference", "configured", "collinear"):
         starts = start_positions(mission, layout, 3, airborne=True)
         for vehicle in robots:
