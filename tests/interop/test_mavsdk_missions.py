@@ -43,16 +43,26 @@ async def test_mission_flies_within_criteria_through_mavsdk(name: str, tmp_path:
     assert notes[-1] == "landed and disarmed"
 
 
-async def test_table1_from_quads_lined_up_on_the_ground_through_mavsdk(tmp_path: Path) -> None:
-    """The field layout (three quads in a row, 2 m apart, on the ground): the safety tasks and
-    the role assignment acquire the formation through MAVSDK as through our own stack."""
+#: Table 1's configured starts, and the real starts flown instead (as in tests/sitl_gcs).
+CONFIGURED = ("[1.5, 0.5, 1.0]", "[-1.5, 2.0, 1.0]", "[-1.0, -2.0, 1.0]")
+REAL_STARTS = {
+    "lined-up": ("[-2.0, -3.0, 0.0]", "[0.0, -3.0, 0.0]", "[2.0, -3.0, 0.0]"),  # on the ground
+    "collinear": ("[-3.0, 0.0, 1.5]", "[0.0, 0.0, 1.5]", "[3.0, 0.0, 1.5]"),  # hovering in a line
+    "swapped": ("[-1.0, -2.0, 1.0]", "[1.5, 0.5, 1.0]", "[-1.5, 2.0, 1.0]"),  # wrong vertices
+}
+
+
+@pytest.mark.parametrize("start", list(REAL_STARTS))
+async def test_table1_from_a_real_start_through_mavsdk(tmp_path: Path, start: str) -> None:
+    """The field layouts: the safety tasks and the role assignment acquire the formation
+    through MAVSDK as through our own stack."""
     text = (MISSIONS / "table1_3uav.toml").read_text(encoding="utf-8")
-    for old, new in (("[1.5, 0.5, 1.0]", "[-2.0, -3.0, 0.0]"),
-                     ("[-1.5, 2.0, 1.0]", "[0.0, -3.0, 0.0]"),
-                     ("[-1.0, -2.0, 1.0]", "[2.0, -3.0, 0.0]")):
-        text = text.replace(old, new)
-    (tmp_path / "lined_up.toml").write_text(text, encoding="utf-8")
-    mission = load_mission(tmp_path / "lined_up.toml")
+    for i, old in enumerate(CONFIGURED):  # through placeholders: a swap reuses the values
+        text = text.replace(old, f"<start {i}>")
+    for i, new in enumerate(REAL_STARTS[start]):
+        text = text.replace(f"<start {i}>", new)
+    (tmp_path / "start.toml").write_text(text, encoding="utf-8")
+    mission = load_mission(tmp_path / "start.toml")
     notes: list[str] = []
     outcome = await fly(build_flight([mission]), tmp_path / "out", sitl=True, speedup=SPEEDUP,
                         plots=False, say=notes.append, backend="mavsdk")
