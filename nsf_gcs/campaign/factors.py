@@ -12,15 +12,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, get_args
 
+from nsf_gcs.mission.model import SetpointName
 from nsf_gcs.mission.simulate import INITIAL_MODES
 
 __all__ = ["FACTORS", "LAYOUTS", "NO_OUTAGE", "SETPOINTS", "Domain", "Factor", "Level"]
 
 Level = float | int | str
 LAYOUTS: Final = INITIAL_MODES  # the offline simulation's start layouts (campaign.layouts)
-SETPOINTS: Final = ("velocity", "position_velocity", "manual")
+SETPOINTS: Final = get_args(SetpointName)
 NO_OUTAGE: Final = "none"
 
 

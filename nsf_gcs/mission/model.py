@@ -294,6 +294,11 @@ class SafetyConfig(_Strict):
         return self
 
 
+#: `[runtime] setpoint`: the setpoint kinds the control loop sends (runtime.control_loop's
+#: SetpointKind); campaigns vary over the same names.
+SetpointName = Literal["velocity", "position_velocity", "manual"]
+
+
 class RuntimeConfig(_Strict):
     """How the GCS flies the mission on MAVLink vehicles (``nsf-gcs run``).
 
@@ -304,7 +309,7 @@ class RuntimeConfig(_Strict):
     # velocity: SET_POSITION_TARGET_LOCAL_NED velocities; position_velocity: the integrated
     # position reference plus the velocity as feed-forward; manual: the GCS runs the AR.Drone
     # dynamic compensator and sends MANUAL_CONTROL to the quads (rovers get velocities).
-    setpoint: Literal["velocity", "position_velocity", "manual"] = "velocity"
+    setpoint: SetpointName = "velocity"
     # Send the derivative of the commanded velocities as acceleration feed-forward to quads:
     # without it the quad's velocity loop lags its command by ~0.5 s.
     acceleration_feedforward: bool = True
