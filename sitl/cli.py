@@ -24,13 +24,13 @@ from pathlib import Path
 from typing import Any
 
 from sitl.config import (
-    ConfigError,
     VehicleSetConfig,
+    VehicleSetError,
     load_vehicle_set,
     parse_vehicles_spec,
     validate_vehicle_set,
 )
-from sitl.profiles import ProfileError
+from sitl.errors import SitlError
 from sitl.runner import Simulation
 
 #: The shipped vehicle sets and profiles (package data; the repository's configs/vehicles).
@@ -81,13 +81,13 @@ def _parse_window(text: str, option: str) -> tuple[float, float]:
             raise ValueError
         return float(start), float(end)
     except ValueError:
-        raise ConfigError(f"{option} {text!r}: expected START:END in sim seconds") from None
+        raise VehicleSetError(f"{option} {text!r}: expected START:END in sim seconds") from None
 
 
 def build_config(args: argparse.Namespace) -> VehicleSetConfig:
-    """The vehicle set the arguments describe; ConfigError on any problem."""
+    """The vehicle set the arguments describe; VehicleSetError on any problem."""
     if (args.config is None) == (args.vehicles is None):
-        raise ConfigError("give either a vehicle-set file or --vehicles (exactly one)")
+        raise VehicleSetError("give either a vehicle-set file or --vehicles (exactly one)")
     if args.config is not None:
         path = _resolve_config_path(args.config)
         data = load_vehicle_set(path).model_dump()
@@ -114,11 +114,11 @@ def build_config(args: argparse.Namespace) -> VehicleSetConfig:
                 raise ValueError
             deaths[int(idx)] = float(when)
         except ValueError:
-            raise ConfigError(f"--kill {item!r}: expected INDEX@TIME, e.g. 1@30") from None
+            raise VehicleSetError(f"--kill {item!r}: expected INDEX@TIME, e.g. 1@30") from None
     n = len(data["vehicles"])
     for idx in deaths:
         if not 0 <= idx < n:
-            raise ConfigError(f"--kill {idx}: vehicle index must be in 0..{n - 1}")
+            raise VehicleSetError(f"--kill {idx}: vehicle index must be in 0..{n - 1}")
     for i, vehicle in enumerate(data["vehicles"]):
         faults = dict(vehicle.get("faults") or {})
         for direction in ("uplink", "downlink"):
@@ -158,13 +158,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if not (0.0 < args.speedup <= 1000.0):
-            raise ConfigError(f"--speedup {args.speedup}: must be in (0, 1000]")
+            raise VehicleSetError(f"--speedup {args.speedup}: must be in (0, 1000]")
         if args.duration is not None and not args.duration > 0.0:
-            raise ConfigError(f"--duration {args.duration}: must be > 0 s")
+            raise VehicleSetError(f"--duration {args.duration}: must be > 0 s")
         config = build_config(args)
         # Construction builds every autopilot: bad profiles or parameter overrides fail here.
         sim = Simulation(config, speedup=args.speedup, seed=args.seed)
-    except (ConfigError, ProfileError, ValueError) as err:  # ParamError is a ValueError
+    except SitlError as err:  # a bad set, profile, kind or parameter; anything else is a bug
         print(f"nsf-sitl: {err}", file=sys.stderr)
         return 2
     return asyncio.run(_serve(sim, args.duration))

@@ -16,10 +16,12 @@ import math
 import time
 from collections.abc import Callable
 
+from sitl.errors import SitlError
+
 MAX_SPEEDUP = 1000.0
 
 
-class ClockError(ValueError):
+class ClockError(SitlError, ValueError):
     """A clock was configured with an invalid speed-up."""
 
 

@@ -1,10 +1,14 @@
 """Vehicle-set configuration: TOML files in configs/vehicles/set_*.toml or a `--vehicles` spec.
 
 Validated with pydantic (`extra="forbid"`), so a typo in a field name is an error, and every
-error is turned into a `ConfigError` whose message names the file, the field and what is
+error is turned into a `VehicleSetError` whose message names the file, the field and what is
 allowed. Units are in the field names. Positions are world ENU metres (x east, y north, z up)
 relative to the set's origin (`origin.lat_deg/lon_deg/alt_m`, the point published as the
 LOCAL_POSITION_NED origin; each vehicle's home is where it starts).
+
+A vehicle's `kind` is what a ground station sees (`quad` or `rover`); its `profile` picks the
+emulator's vehicle kind (sitl.kinds.registry): every kind's profiles belong to one of those
+two, so a new kind of ground vehicle is a `kind = "rover"` with one of its profiles.
 
 A vehicle may change parameters of its profile with ``profile_overrides`` (keys of
 `sitl.profiles`, e.g. ``profile_overrides = { wind_east_m_s = 1.5, position_noise_std_m =
@@ -16,19 +20,20 @@ from __future__ import annotations
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from sitl.errors import SitlError
 from sitl.faults import LinkFaultSpec, VehicleFaultSpec
-from sitl.profiles import ProfileError, QuadParams, RoverParams, load_profile
-
-VehicleKind = Literal["quad", "rover"]
-ProfileName = Literal["ardrone2", "pioneer3dx", "fast_rover"]
-
-#: Which vehicle kind each profile of the plant layer describes, and the default per kind.
-PROFILE_KIND: dict[str, str] = {"ardrone2": "quad", "pioneer3dx": "rover", "fast_rover": "rover"}
-DEFAULT_PROFILE: dict[str, str] = {"quad": "ardrone2", "rover": "pioneer3dx"}
+from sitl.kinds.plugin import KindPlugin, VehicleClass
+from sitl.kinds.registry import (
+    default_profile,
+    kind_of_profile,
+    profiles_of_class,
+    vehicle_classes,
+)
+from sitl.profiles import ProfileError, load_profile
 
 Rate = Annotated[float, Field(ge=0.0, le=1.0)]
 SimSeconds = Annotated[float, Field(ge=0.0, le=60.0)]
@@ -36,7 +41,7 @@ Port = Annotated[int, Field(ge=1024, le=65535)]
 RateHz = Annotated[float, Field(ge=0.0, le=1000.0)]
 
 
-class ConfigError(ValueError):
+class VehicleSetError(SitlError, ValueError):
     """A vehicle-set configuration is invalid; the message says where and why."""
 
 
@@ -95,8 +100,8 @@ class FaultsModel(_Strict):
 class VehicleModel(_Strict):
     """One vehicle of a set."""
 
-    kind: VehicleKind
-    profile: ProfileName | None = None
+    kind: VehicleClass
+    profile: str | None = None
     position_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_rad: Annotated[float, Field(ge=-7.0, le=7.0)] = 0.0
     faults: FaultsModel = Field(default_factory=FaultsModel)
@@ -115,22 +120,34 @@ class VehicleModel(_Strict):
 
     @model_validator(mode="after")
     def _profile_matches_kind(self) -> VehicleModel:
-        if self.profile is not None and PROFILE_KIND[self.profile] != self.kind:
-            allowed = sorted(p for p, k in PROFILE_KIND.items() if k == self.kind)
-            raise ValueError(f"profile {self.profile!r} is not a {self.kind}; allowed: {allowed}")
+        if self.profile is not None:
+            owner = kind_of_profile(self.profile)
+            allowed = profiles_of_class(self.kind)
+            if owner is None:
+                raise ValueError(f"unknown profile {self.profile!r}; allowed: {allowed}")
+            if owner.vehicle_class != self.kind:
+                raise ValueError(f"profile {self.profile!r} is not a {self.kind}; "
+                                 f"allowed: {allowed}")
         try:
             self.profile_params()
         except ProfileError as exc:
             raise ValueError(f"profile_overrides: {exc}") from None
         return self
 
-    def profile_params(self) -> QuadParams | RoverParams:
-        """The vehicle's profile with its `profile_overrides` applied."""
+    def profile_params(self) -> Any:
+        """The vehicle's profile with its `profile_overrides` applied (its kind's params)."""
         return load_profile(self.profile_name, self.profile_overrides)
 
     @property
     def profile_name(self) -> str:
-        return self.profile if self.profile is not None else DEFAULT_PROFILE[self.kind]
+        return self.profile if self.profile is not None else default_profile(self.kind)
+
+    @property
+    def plugin(self) -> KindPlugin:
+        """The emulator's vehicle kind: the one its profile belongs to."""
+        owner = kind_of_profile(self.profile_name)
+        assert owner is not None  # checked at validation
+        return owner
 
     @property
     def signing_key(self) -> bytes | None:
@@ -195,11 +212,11 @@ def _format_errors(source: str, err: ValidationError) -> str:
 
 
 def validate_vehicle_set(data: object, source: str = "<config>") -> VehicleSetConfig:
-    """Validate already-parsed data; raises ConfigError naming `source` and the fields."""
+    """Validate already-parsed data; raises VehicleSetError naming `source` and the fields."""
     try:
         return VehicleSetConfig.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(_format_errors(source, err)) from None
+        raise VehicleSetError(_format_errors(source, err)) from None
 
 
 def load_vehicle_set(path: str | Path) -> VehicleSetConfig:
@@ -208,32 +225,34 @@ def load_vehicle_set(path: str | Path) -> VehicleSetConfig:
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as err:
-        raise ConfigError(f"{p}: cannot read vehicle set ({err.strerror or err})") from None
+        raise VehicleSetError(f"{p}: cannot read vehicle set ({err.strerror or err})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{p}: not valid TOML ({err})") from None
+        raise VehicleSetError(f"{p}: not valid TOML ({err})") from None
     return validate_vehicle_set(data, str(p))
 
 
 def parse_vehicles_spec(spec: str, *, spacing_m: float = 3.0) -> list[dict[str, object]]:
     """Turn `quad,quad:ardrone2,rover:fast_rover` into vehicle dicts, placed `spacing_m` apart
-    along east. Raises ConfigError naming the bad item and the allowed kinds/profiles."""
+    along east. Raises VehicleSetError naming the bad item and the allowed kinds/profiles."""
     items = [s.strip() for s in spec.split(",")]
     if not spec.strip() or any(not s for s in items):
-        raise ConfigError(f"--vehicles {spec!r}: expected a comma-separated list like quad,rover")
+        raise VehicleSetError(
+            f"--vehicles {spec!r}: expected a comma-separated list like quad,rover")
     out: list[dict[str, object]] = []
     for i, item in enumerate(items):
         kind, _, profile = item.partition(":")
-        if kind not in DEFAULT_PROFILE:
-            raise ConfigError(
-                f"--vehicles item {i} {item!r}: kind must be one of {sorted(DEFAULT_PROFILE)}"
+        if kind not in vehicle_classes():
+            raise VehicleSetError(
+                f"--vehicles item {i} {item!r}: kind must be one of {sorted(vehicle_classes())}"
             )
         vehicle: dict[str, object] = {"kind": kind, "position_enu_m": (spacing_m * i, 0.0, 0.0)}
         if profile:
-            if PROFILE_KIND.get(profile) != kind:
-                allowed = sorted(p for p, k in PROFILE_KIND.items() if k == kind)
-                raise ConfigError(
+            owner = kind_of_profile(profile)
+            if owner is None or owner.vehicle_class != kind:
+                allowed = profiles_of_class(kind)
+                raise VehicleSetError(
                     f"--vehicles item {i} {item!r}: profile for {kind} must be one of {allowed}"
                 )
             vehicle["profile"] = profile

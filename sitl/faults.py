@@ -17,8 +17,10 @@ import math
 import random
 from dataclasses import dataclass, field
 
+from sitl.errors import SitlError
 
-class FaultSpecError(ValueError):
+
+class FaultSpecError(SitlError, ValueError):
     """A fault specification is out of range."""
 
 

@@ -100,7 +100,7 @@ class Simulation:
             sysid = i + 1
             params = v.profile_params()
             autopilot = Autopilot(
-                v.kind, params, position=v.position_enu_m, yaw=v.yaw_rad,
+                v.plugin.name, params, position=v.position_enu_m, yaw=v.yaw_rad,
                 rng=np.random.default_rng(derive_seed(seed, i, "vehicle")),
                 param_overrides={"SYSID_THISMAV": float(sysid), **v.params},
             )

@@ -100,8 +100,7 @@ async def run_emulator_in_loop(
     in this process, which no caller wants).
     """
     import lockstep
-    from sitl.config import ConfigError as EmulatorConfigError
-    from sitl.config import load_vehicle_set
+    from sitl.config import VehicleSetError, load_vehicle_set
     from sitl.runner import run_vehicles_on_loop
 
     if not isinstance(asyncio.get_running_loop(), lockstep.VirtualTimeLoop):
@@ -111,7 +110,7 @@ async def run_emulator_in_loop(
         vehicles, PX4_BIND_PORT, PX4_REMOTE_PORT, faults, profile_overrides))
     try:
         config = load_vehicle_set(config_path)
-    except EmulatorConfigError as exc:
+    except VehicleSetError as exc:
         raise ConfigError(f"the emulator refused the vehicle set: {exc}") from exc
     async with run_vehicles_on_loop(config, seed=seed) as sim:
         yield EmulatorRun(_vehicles_at(n, PX4_BIND_PORT, PX4_REMOTE_PORT), sim.exit_reason)

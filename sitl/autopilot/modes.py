@@ -4,10 +4,11 @@ PX4 packs its mode into HEARTBEAT.custom_mode as ``main << 16 | sub << 24`` (the
 unused). Only the modes this emulator implements are a :class:`FlightMode`; any other valid PX4
 encoding decodes to ``None`` and is answered UNSUPPORTED.
 
-Modes per vehicle kind:
+Modes per vehicle kind (each kind's plug-in says which it implements; these two sets are
+the flying and the ground ones):
 
 ========== ==== ===== ===============================================================
-mode       quad rover behaviour
+mode       fly  ground behaviour
 ========== ==== ===== ===============================================================
 MANUAL     yes  yes   sticks are the plant's own normalised commands (see vehicle.py)
 POSCTL     yes  yes   sticks command velocities; centred sticks hold position (rover: stop)
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 import enum
 
-from sitl.autopilot.types import CommandResult, VehicleKind
+from sitl.autopilot.types import CommandResult
 
 
 class Px4MainMode(enum.IntEnum):
@@ -94,12 +95,12 @@ _CUSTOM_MODE: dict[FlightMode, int] = {
 }
 _BY_CUSTOM_MODE: dict[int, FlightMode] = {v: k for k, v in _CUSTOM_MODE.items()}
 
-SUPPORTED_MODES: dict[str, frozenset[FlightMode]] = {
-    "quad": frozenset(FlightMode),
-    "rover": frozenset(
-        {FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.OFFBOARD}
-    ),
-}
+#: Every mode: what a kind that flies implements.
+ALL_MODES = frozenset(FlightMode)
+#: What a ground vehicle implements (no takeoff, no landing).
+GROUND_MODES = frozenset(
+    {FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.OFFBOARD}
+)
 
 # Modes from which a disarmed vehicle may arm (PX4 refuses arming in takeoff/land).
 ARMABLE_MODES = frozenset(
@@ -138,9 +139,10 @@ def px4_mode_name(custom_mode: int) -> str:
 
 
 def check_transition(
-    kind: VehicleKind,
     target: FlightMode,
     *,
+    supported_modes: frozenset[FlightMode],
+    vehicle_noun: str,
     armed: bool,
     offboard_setpoints_fresh: bool,
     manual_input_fresh: bool,
@@ -148,15 +150,16 @@ def check_transition(
     """Whether a vehicle may enter ``target`` now; (result, reason for the operator).
 
     Rules (PX4 commander, simplified):
-    - a mode the vehicle kind does not implement: UNSUPPORTED;
+    - a mode the vehicle kind does not implement (not in ``supported_modes``): UNSUPPORTED,
+      "... not available on a ``vehicle_noun``";
     - OFFBOARD needs setpoints younger than COM_OF_LOSS_T: otherwise TEMPORARILY_REJECTED;
     - MANUAL while armed needs fresh MANUAL_CONTROL input: otherwise TEMPORARILY_REJECTED
       (without it the manual-loss failsafe would fire at once);
     - AUTO.TAKEOFF and AUTO.LAND need an armed vehicle (arm first, as with MAVSDK): DENIED.
     Everything else is ACCEPTED. Re-entering the current mode is ACCEPTED by the caller.
     """
-    if target not in SUPPORTED_MODES[kind]:
-        return CommandResult.UNSUPPORTED, f"{target.px4_name} not available on a {kind}"
+    if target not in supported_modes:
+        return CommandResult.UNSUPPORTED, f"{target.px4_name} not available on a {vehicle_noun}"
     if target is FlightMode.OFFBOARD and not offboard_setpoints_fresh:
         return CommandResult.TEMPORARILY_REJECTED, "Offboard denied: no fresh setpoints"
     if target is FlightMode.MANUAL and armed and not manual_input_fresh:

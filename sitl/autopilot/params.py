@@ -15,7 +15,7 @@ import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
-from sitl.autopilot.types import VehicleKind
+from sitl.errors import SitlError
 
 MAX_PARAM_NAME_LEN = 16
 
@@ -27,7 +27,7 @@ class ParamType(enum.IntEnum):
     REAL32 = 9
 
 
-class ParamError(ValueError):
+class ParamError(SitlError, ValueError):
     """A parameter get/set that cannot be honoured; the message names the parameter and why."""
 
 
@@ -181,26 +181,11 @@ DLL_ACT_HOLD = 1
 DLL_ACT_LAND = 3
 
 
-def px4_param_specs(
-    kind: VehicleKind,
-    *,
-    xy_vel_max_m_s: float = 3.0,
-    z_vel_max_up_m_s: float = 1.0,
-    z_vel_max_dn_m_s: float = 1.0,
-    ground_speed_max_m_s: float = 0.75,
-    ground_yaw_rate_max_deg_s: float = 57.0,
-) -> list[ParamSpec]:
-    """The parameter set of a vehicle of ``kind``; speed defaults come from its profile.
-
-    Common: identity, failsafe timeouts and actions, battery thresholds, auto-disarm delays.
-    Quad: takeoff altitude, velocity limits (also the POSCTL stick scale), takeoff and landing
-    speeds, manual yaw rate. Rover: speed and yaw-rate caps applied to every drive command.
-    """
-    mav_type = 2 if kind == "quad" else 10
-    # Auto climb/descent a little below the vehicle's limit, so the controller keeps margin.
-    tko_speed = max(0.1, round(min(1.5, 0.8 * z_vel_max_up_m_s), 3))
-    land_speed = max(0.1, round(min(0.7, 0.8 * z_vel_max_dn_m_s), 3))
-    specs = [
+def common_param_specs(mav_type: int) -> list[ParamSpec]:
+    """The parameters every vehicle kind has, in index order: identity, failsafe timeouts and
+    actions, battery thresholds, auto-disarm delays. A kind appends its own (its plug-in's
+    ``param_specs``); ``mav_type`` is the kind's MAV_TYPE."""
+    return [
         ParamSpec("SYSID_THISMAV", _I, 1, 1, 250, "", "MAVLink system id", read_only=True),
         ParamSpec("MAV_TYPE", _I, mav_type, 0, 255, "", "MAV_TYPE (2 quad, 10 rover)",
                   read_only=True),
@@ -222,28 +207,3 @@ def px4_param_specs(
         ParamSpec("BAT_CRIT_THR", _R, 0.07, 0.05, 0.5, "",
                   "battery fraction that triggers land (rover: stop)"),
     ]
-    if kind == "quad":
-        specs += [
-            ParamSpec("MIS_TAKEOFF_ALT", _R, 2.5, 0.2, 100.0, "m",
-                      "takeoff altitude above home"),
-            ParamSpec("MPC_XY_VEL_MAX", _R, xy_vel_max_m_s, 0.1, 20.0, "m/s",
-                      "horizontal speed limit (offboard, hold, POSCTL full stick)"),
-            ParamSpec("MPC_Z_VEL_MAX_UP", _R, z_vel_max_up_m_s, 0.1, 8.0, "m/s",
-                      "climb speed limit"),
-            ParamSpec("MPC_Z_VEL_MAX_DN", _R, z_vel_max_dn_m_s, 0.1, 8.0, "m/s",
-                      "descent speed limit"),
-            ParamSpec("MPC_TKO_SPEED", _R, tko_speed, 0.1, 5.0, "m/s",
-                      "AUTO.TAKEOFF climb speed"),
-            ParamSpec("MPC_LAND_SPEED", _R, land_speed, 0.1, 4.0, "m/s",
-                      "AUTO.LAND descent speed"),
-            ParamSpec("MPC_MAN_Y_MAX", _R, 100.0, 1.0, 400.0, "deg/s",
-                      "POSCTL full-stick yaw rate"),
-        ]
-    else:
-        specs += [
-            ParamSpec("GND_SPEED_MAX", _R, ground_speed_max_m_s, 0.05, 10.0, "m/s",
-                      "forward speed cap of every drive command"),
-            ParamSpec("RD_MAX_YAW_RATE", _R, ground_yaw_rate_max_deg_s, 1.0, 1000.0, "deg/s",
-                      "yaw rate cap of every drive command"),
-        ]
-    return specs

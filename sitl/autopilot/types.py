@@ -7,9 +7,8 @@ endpoint can put them in COMMAND_ACK, EXTENDED_SYS_STATE and STATUSTEXT without 
 from __future__ import annotations
 
 import enum
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
-VehicleKind = Literal["quad", "rover"]
 Vector3 = tuple[float, float, float]
 
 
@@ -60,7 +59,8 @@ class VehicleSnapshot(NamedTuple):
     """
 
     time_boot_s: float
-    kind: VehicleKind
+    kind: str  # the emulator kind's name (sitl.kinds.registry)
+    mav_type: int  # what HEARTBEAT.type reports (the kind's MAV_TYPE)
     armed: bool
     custom_mode: int
     mode_name: str

@@ -6,6 +6,11 @@ autopilot never reads a clock, which is what makes ``--speedup`` and replays exa
 sense (measured state) -> failsafes (so a reaction happens in the same step) -> the pilot of
 the vehicle kind turns the mode into a plant step -> land detection and auto-disarm.
 
+Everything that differs between vehicle kinds comes from the kind's plug-in
+(sitl.kinds.registry): its pilot (plant, onboard control, per-mode logic, attitude, landed
+state), its parameters, its modes, whether it flies, and its MAV_TYPE. "Quad" below stands for
+any kind that flies, "rover" for any kind that does not.
+
 Behaviour (PX4 commander, simplified; see modes.py for the mode table):
 - boots in POSCTL, disarmed; home is the start position, then the position at each arming;
 - arming needs: alive, on the ground, battery >= BAT_LOW_THR, an armable mode (not TAKEOFF or
@@ -27,6 +32,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +45,6 @@ from sitl.autopilot.failsafe import (
     LinkLossMonitor,
     setpoint_is_fresh,
 )
-from sitl.autopilot.guidance import CENTRED, Sticks
 from sitl.autopilot.live_params import LiveParams
 from sitl.autopilot.modes import (
     ARMABLE_MODES,
@@ -48,23 +53,12 @@ from sitl.autopilot.modes import (
     mode_from_custom_mode,
     px4_mode_name,
 )
-from sitl.autopilot.params import (
-    DLL_ACT_DISABLED,
-    DLL_ACT_HOLD,
-    ParamTable,
-    px4_param_specs,
-)
-from sitl.autopilot.quad_pilot import QuadPilot
-from sitl.autopilot.rover_pilot import RoverPilot
-from sitl.autopilot.types import (
-    CommandResult,
-    LandedState,
-    Severity,
-    VehicleKind,
-    VehicleSnapshot,
-)
+from sitl.autopilot.params import DLL_ACT_DISABLED, DLL_ACT_HOLD, ParamTable
+from sitl.autopilot.sticks import CENTRED, Sticks
+from sitl.autopilot.types import CommandResult, Severity, VehicleSnapshot
 from sitl.control.setpoint import Setpoint
-from sitl.profiles import QuadParams, RoverParams
+from sitl.kinds.plugin import Pilot
+from sitl.kinds.registry import KindError, kind_plugin, vehicle_param_specs
 
 INITIAL_MODE = FlightMode.POSCTL
 # Members as module constants for the per-step and per-snapshot code: on Python 3.11 every
@@ -73,8 +67,6 @@ _OFFBOARD = FlightMode.OFFBOARD
 _MANUAL = FlightMode.MANUAL
 _AUTO_TAKEOFF = FlightMode.AUTO_TAKEOFF
 _AUTO_LAND = FlightMode.AUTO_LAND
-_ON_GROUND = LandedState.ON_GROUND
-_IN_AIR = LandedState.IN_AIR
 # Per-mode telemetry values as plain dicts: enum properties cost ~0.3 us per access.
 _CUSTOM_MODE = {m: m.custom_mode for m in FlightMode}
 _MODE_NAME = {m: m.px4_name for m in FlightMode}
@@ -82,52 +74,33 @@ MAX_QUEUED_EVENTS = 64  # nobody draining must not grow memory; oldest events ar
 _R = CommandResult
 
 
-def _profile_defaults(params: QuadParams | RoverParams) -> dict[str, float]:
-    """Speed-limit defaults of the parameter table taken from the vehicle profile."""
-    if isinstance(params, QuadParams):
-        return {
-            "xy_vel_max_m_s": round(min(20.0, max(0.1, params.max_horizontal_speed_m_s)), 2),
-            "z_vel_max_up_m_s": min(8.0, params.max_climb_m_s),
-            "z_vel_max_dn_m_s": min(8.0, params.max_descent_m_s),
-        }
-    return {
-        "ground_speed_max_m_s": params.max_linear_m_s,
-        "ground_yaw_rate_max_deg_s": round(math.degrees(params.max_angular_rad_s), 2),
-    }
-
-
 class Autopilot:
     """One vehicle's onboard autopilot (see module docstring). All times are sim seconds."""
 
     def __init__(
         self,
-        kind: VehicleKind,
-        params: QuadParams | RoverParams,
+        kind: str,
+        params: Any,
         *,
         position: Sequence[float] = (0.0, 0.0, 0.0),
         yaw: float = 0.0,
         rng: np.random.Generator | None = None,
         param_overrides: Mapping[str, float] | None = None,
     ) -> None:
-        """Raises ValueError (ParamError for ``param_overrides``) naming what is wrong."""
-        if kind == "quad":
-            if not isinstance(params, QuadParams):
-                raise ValueError(f"a quad needs QuadParams, got {type(params).__name__}")
-        elif kind == "rover":
-            if not isinstance(params, RoverParams):
-                raise ValueError(f"a rover needs RoverParams, got {type(params).__name__}")
-        else:
-            raise ValueError(f"vehicle kind must be 'quad' or 'rover', got {kind!r}")
-        self.kind: VehicleKind = kind
-        self.params = ParamTable(px4_param_specs(kind, **_profile_defaults(params)),
-                                 param_overrides)
+        """``kind``: the name of an emulator vehicle kind (sitl.kinds.registry); ``params``: a
+        profile of that kind. Raises KindError for an unknown kind or params of another kind,
+        ParamError for ``param_overrides``, naming what is wrong."""
+        plugin = kind_plugin(kind)
+        if not isinstance(params, plugin.params_type):
+            raise KindError(f"a {kind} needs {plugin.params_type.__name__}, "
+                            f"got {type(params).__name__}")
+        self.kind = kind
+        self.plugin = plugin
+        self._mav_type = plugin.mav_type
+        self._flies = plugin.flies
+        self.params = ParamTable(vehicle_param_specs(plugin, params), param_overrides)
         self._lp = LiveParams(self.params)
-        self._pilot: QuadPilot | RoverPilot
-        if isinstance(params, QuadParams):
-            self._pilot = QuadPilot(params, position, yaw, rng)
-        else:
-            self._pilot = RoverPilot(params, position, yaw, rng)
-        self._quad = isinstance(self._pilot, QuadPilot)
+        self._pilot: Pilot = plugin.make_pilot(params, self.params, position, yaw, rng)
         self._now = 0.0
         self._armed = False
         self._alive = True
@@ -141,7 +114,7 @@ class Autopilot:
         self._plant_battery = self._pilot.plant.battery  # read every step and every snapshot
         self._disarm_timer = AutoDisarmTimer()
         self._events: deque[tuple[int, str]] = deque(maxlen=MAX_QUEUED_EVENTS)
-        self._pilot.enter(self._mode, self._lp)
+        self._pilot.enter(self._mode)
 
     # --- helpers -------------------------------------------------------------------------
     def _emit(self, severity: Severity, text: str) -> None:
@@ -156,21 +129,22 @@ class Autopilot:
     def _refresh_params(self) -> None:
         if self.params.version != self._lp.version:
             self._lp.refresh(self.params)
+            self._pilot.refresh_params(self.params)
 
     def _switch(self, mode: FlightMode, reason: str | None = None,
                 severity: Severity = Severity.INFO, *, takeoff_z: float = 0.0,
                 hold_point: tuple[float, float, float] | None = None) -> None:
         """Enter ``mode`` now and queue its STATUSTEXT (``reason`` replaces the default)."""
         self._mode = mode
-        self._pilot.enter(mode, self._lp, takeoff_z=takeoff_z, hold_point=hold_point)
+        self._pilot.enter(mode, takeoff_z=takeoff_z, hold_point=hold_point)
         self._emit(severity, reason or f"Mode: {mode.px4_name}")
 
     def _in_air(self) -> bool:
-        return self._quad and not self._pilot.on_ground
+        return not self._pilot.on_ground
 
     def _failsafe_action(self, text: str, land: bool = True) -> None:
         """Land a quad (hold if ``land`` is False), stop a rover; one CRITICAL STATUSTEXT."""
-        if self._quad and land:
+        if self._flies and land:
             if self._mode is not FlightMode.AUTO_LAND:
                 self._switch(FlightMode.AUTO_LAND, f"Failsafe: {text}, landing", Severity.CRITICAL)
         elif self._mode is not FlightMode.AUTO_LOITER:
@@ -217,7 +191,7 @@ class Autopilot:
         self._disarm_timer.armed(now_s)
         if self._mode is FlightMode.AUTO_LAND or self._mode is FlightMode.AUTO_TAKEOFF:
             self._mode = FlightMode.AUTO_LOITER  # forced arming in a non-armable mode
-        self._pilot.enter(self._mode, self._lp)  # hold where the vehicle is now
+        self._pilot.enter(self._mode)  # hold where the vehicle is now
         self._emit(Severity.INFO, "Armed (forced)" if refusal is not None else "Armed")
         return _R.ACCEPTED
 
@@ -242,11 +216,11 @@ class Autopilot:
         self._refresh_params()
         if not self._alive:
             return _R.DENIED
-        if not isinstance(self._pilot, QuadPilot):
-            self._emit(Severity.WARNING, "Takeoff not supported on a rover")
+        if not self._flies:
+            self._emit(Severity.WARNING, f"Takeoff not supported on a {self.plugin.noun}")
             return _R.UNSUPPORTED
         if altitude_m is None or math.isnan(altitude_m):
-            altitude_m = self._lp.takeoff_alt_m
+            altitude_m = self._pilot.default_takeoff_alt_m
         target_z = self._home[2] + altitude_m
         if not (math.isfinite(altitude_m) and altitude_m > 0.0):
             self._emit(Severity.CRITICAL, f"Takeoff denied: altitude {altitude_m:g} m")
@@ -268,9 +242,9 @@ class Autopilot:
         self._refresh_params()
         if not self._alive:
             return _R.DENIED
-        if not self._quad:
+        if not self._flies:
             if self._mode is not FlightMode.AUTO_LOITER:
-                self._switch(FlightMode.AUTO_LOITER, "Land on a rover: stopping")
+                self._switch(FlightMode.AUTO_LOITER, f"Land on a {self.plugin.noun}: stopping")
             return _R.ACCEPTED
         if not self._armed:
             self._emit(Severity.CRITICAL, "Land denied: vehicle not armed")
@@ -293,9 +267,10 @@ class Autopilot:
         if target is self._mode:
             return _R.ACCEPTED
         if target is FlightMode.AUTO_TAKEOFF:
-            return self.takeoff(now_s, None) if self._quad else _R.UNSUPPORTED
+            return self.takeoff(now_s, None) if self._flies else _R.UNSUPPORTED
         result, reason = check_transition(
-            self.kind, target, armed=self._armed,
+            target, supported_modes=self.plugin.supported_modes,
+            vehicle_noun=self.plugin.noun, armed=self._armed,
             offboard_setpoints_fresh=self._offboard_fresh(now_s),
             manual_input_fresh=self._sticks_fresh(now_s),
         )
@@ -352,7 +327,7 @@ class Autopilot:
         self._now = now_s
         lp = self._lp
         if self.params.version != lp.version:
-            lp.refresh(self.params)
+            self._refresh_params()
         pilot = self._pilot
         # Freshness once per step (inlined setpoint_is_fresh: this runs for every vehicle).
         t_sp, t_sticks = self._offboard_time, self._sticks.time_s
@@ -363,14 +338,14 @@ class Autopilot:
         mode = self._mode
         armed = self._armed
         pilot.fly(mode, dt, armed, self._offboard_sp if offboard_fresh else None,
-                  self._sticks if sticks_fresh else CENTRED, lp)  # control from the last sense
+                  self._sticks if sticks_fresh else CENTRED)  # control from the last sense
         pilot.sense()  # the estimate at now_s: what telemetry and the next step use
-        if not armed or not isinstance(pilot, QuadPilot):
+        if not armed or not self._flies:
             return
         if mode is _AUTO_TAKEOFF and pilot.takeoff_done():
             self._switch(FlightMode.AUTO_LOITER, "Takeoff complete: holding",
                          hold_point=pilot.takeoff_point)
-        reason = self._disarm_timer.update(now_s, pilot.state.on_ground, lp.disarm_land_s,
+        reason = self._disarm_timer.update(now_s, pilot.on_ground, lp.disarm_land_s,
                                            lp.disarm_preflight_s)
         if reason is not None:
             self._do_disarm("Auto-disarmed after landing" if reason is DisarmReason.LANDED
@@ -409,19 +384,6 @@ class Autopilot:
             self._failsafe_action("GCS link lost", land=self._lp.dll_action != DLL_ACT_HOLD)
 
     # --- telemetry -----------------------------------------------------------------------
-    def _landed_state(self) -> LandedState:
-        pilot = self._pilot
-        if not isinstance(pilot, QuadPilot):
-            return _ON_GROUND
-        on_ground = pilot.state.on_ground
-        if self._armed and self._mode is _AUTO_TAKEOFF:
-            return LandedState.TAKEOFF
-        if on_ground:
-            return _ON_GROUND
-        if self._armed and self._mode is _AUTO_LAND:
-            return LandedState.LANDING
-        return _IN_AIR
-
     @property
     def mode(self) -> FlightMode:
         return self._mode
@@ -436,26 +398,16 @@ class Autopilot:
         battery = self._plant_battery
         mode = self._mode
         armed = self._armed
-        if isinstance(pilot, QuadPilot):
-            q = pilot.state
-            position = (q.x, q.y, q.z)
-            velocity = (q.vx, q.vy, q.vz)
-            roll, pitch, yaw = q.roll, q.pitch, q.yaw
-            roll_rate, pitch_rate, yaw_rate = q.roll_rate, q.pitch_rate, q.yaw_rate
-        else:
-            r = pilot.state
-            position = (r.x, r.y, 0.0)
-            velocity = (r.vx, r.vy, 0.0)
-            roll = pitch = roll_rate = pitch_rate = 0.0
-            yaw, yaw_rate = r.heading, r.yaw_rate
+        position, velocity, roll, pitch, yaw, roll_rate, pitch_rate, yaw_rate = pilot.motion()
         # _make: a NamedTuple's own constructor goes through a Python __new__ called from C.
         return VehicleSnapshot._make((
             self._now,
             self.kind,
+            self._mav_type,
             armed,
             _CUSTOM_MODE[mode],
             _MODE_NAME[mode],
-            self._landed_state(),
+            pilot.landed_state(armed, mode),
             position,
             velocity,
             roll,

@@ -1,7 +1,6 @@
-"""Onboard control laws of the emulated vehicles: pure arithmetic, no I/O."""
+"""The setpoint every onboard controller follows: pure arithmetic, no I/O. Each vehicle kind's
+own control law lives in its package (sitl/kinds/*/control.py)."""
 
-from sitl.control.quad_control import QuadOnboardController, climb_command
-from sitl.control.rover_control import RoverOnboardController
 from sitl.control.setpoint import (
     HOLD_VELOCITY,
     Setpoint,
@@ -10,13 +9,4 @@ from sitl.control.setpoint import (
     takeoff_setpoint,
 )
 
-__all__ = [
-    "HOLD_VELOCITY",
-    "QuadOnboardController",
-    "RoverOnboardController",
-    "Setpoint",
-    "climb_command",
-    "hold_setpoint",
-    "land_setpoint",
-    "takeoff_setpoint",
-]
+__all__ = ["HOLD_VELOCITY", "Setpoint", "hold_setpoint", "land_setpoint", "takeoff_setpoint"]

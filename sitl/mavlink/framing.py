@@ -23,6 +23,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common
 
+from sitl.errors import SitlError
+
 # The header after the magic byte (the CRC covers exactly that, the payload and crc_extra).
 _HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -43,7 +45,7 @@ def _x25crc(data: bytes, crc: int) -> int:
 _crc16: Callable[[bytes, int], int] = getattr(common, "mcrf4xx", None) or _x25crc
 
 
-class FramingError(ValueError):
+class FramingError(SitlError, ValueError):
     """A message class that cannot be framed here (it has array or string fields)."""
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from sitl.control.setpoint import Setpoint, trusted_setpoint
+from sitl.errors import SitlError
 from sitl.mavlink.frames import Vec3, ned_offset_from_body, ned_to_enu, wrap_pi, yaw_ned_to_enu
 
 FRAME_LOCAL_NED = 1
@@ -41,7 +42,7 @@ MAX_ACCELERATION_M_S2 = 50.0
 MAX_YAW_RATE_RAD_S = 20.0
 
 
-class SetpointError(ValueError):
+class SetpointError(SitlError, ValueError):
     """A position target that cannot be followed; the message says which field and why."""
 
 

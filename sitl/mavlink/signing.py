@@ -23,6 +23,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common
 
+from sitl.errors import SitlError
+
 #: 2015-01-01T00:00:00Z, the MAVLink signing epoch.
 SIGNING_EPOCH_UNIX_S = 1420070400
 
@@ -46,7 +48,7 @@ READ_ONLY_COMMANDS: frozenset[int] = frozenset({
 })
 
 
-class SigningKeyError(ValueError):
+class SigningKeyError(SitlError, ValueError):
     """A signing key is not 32 bytes."""
 
 

@@ -18,8 +18,6 @@ from pymavlink.dialects.v20 import common
 from sitl.autopilot.types import VehicleSnapshot
 from sitl.mavlink.frames import EARTH_RADIUS_M, enu_to_ned, yaw_enu_to_ned
 
-MAV_TYPE_QUADROTOR = 2
-MAV_TYPE_GROUND_ROVER = 10
 MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -100,7 +98,7 @@ def heartbeat_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[int, .
     armed = s.armed
     base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
     return (
-        MAV_TYPE_QUADROTOR if s.kind == "quad" else MAV_TYPE_GROUND_ROVER,
+        s.mav_type,
         MAV_AUTOPILOT_PX4, base_mode, s.custom_mode & 0xFFFFFFFF,
         MAV_STATE_ACTIVE if armed else MAV_STATE_STANDBY, 3,
     )

@@ -1,20 +1,8 @@
-"""Plant models of the emulator: the true physics of the vehicles, plain floats, no I/O."""
+"""What every plant of the emulator shares: the battery, wind and measurement noise, angles.
+Each vehicle kind's own physics lives in its package (sitl/kinds/*/plant.py)."""
 
+from sitl.plant.angles import wrap_pi
 from sitl.plant.battery import Battery, BatteryParams
 from sitl.plant.disturbance import MeasurementNoise, Wind
-from sitl.plant.quadrotor import HOVER, QuadCommand, QuadrotorPlant, QuadState, wrap_pi
-from sitl.plant.rover import RoverPlant, RoverState
 
-__all__ = [
-    "HOVER",
-    "Battery",
-    "BatteryParams",
-    "MeasurementNoise",
-    "QuadCommand",
-    "QuadState",
-    "QuadrotorPlant",
-    "RoverPlant",
-    "RoverState",
-    "Wind",
-    "wrap_pi",
-]
+__all__ = ["Battery", "BatteryParams", "MeasurementNoise", "Wind", "wrap_pi"]

@@ -16,8 +16,7 @@ from nsf_gcs.mission.library import shipped_mission
 from nsf_gcs.mission.loader import load_mission
 from nsf_gcs.mission.model import Mission
 from nsf_gcs.mission.outcome import ExitCode
-from sitl.config import ConfigError as VehicleSetError
-from sitl.config import validate_vehicle_set
+from sitl.config import VehicleSetError, validate_vehicle_set
 
 
 def _vehicle_set(overrides: dict[str, object], kind: str = "quad") -> dict[str, object]:

@@ -9,16 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sitl.autopilot.guidance import (
+from sitl.control.setpoint import Setpoint, trusted_setpoint
+from sitl.kinds.quad.guidance import (
     SpeedLimiter,
     clip_velocity,
-    limit_drive,
     quad_manual_command,
     quad_stick_velocity,
-    rover_stick_command,
-    trusted_setpoint,
 )
-from sitl.control.setpoint import Setpoint
+from sitl.kinds.rover.drive import limit_drive, rover_stick_command
 
 DT = 0.005
 

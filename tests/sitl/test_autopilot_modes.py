@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from sitl.autopilot import CommandResult, FlightMode, decode_custom_mode, encode_custom_mode
-from sitl.autopilot.modes import check_transition, mode_from_custom_mode, px4_mode_name
+from sitl.autopilot.modes import (
+    ALL_MODES,
+    GROUND_MODES,
+    check_transition,
+    mode_from_custom_mode,
+    px4_mode_name,
+)
 
 
 @pytest.mark.parametrize(
@@ -37,21 +45,26 @@ def test_non_auto_modes_ignore_the_sub_mode_and_unknown_modes_decode_to_none() -
         encode_custom_mode(256)
 
 
+# What the quad and rover plug-ins pass (sitl/kinds/*/__init__.py).
+QUAD: dict[str, Any] = {"supported_modes": ALL_MODES, "vehicle_noun": "quad"}
+ROVER: dict[str, Any] = {"supported_modes": GROUND_MODES, "vehicle_noun": "rover"}
+
+
 def test_transition_rules() -> None:
     ok = CommandResult.ACCEPTED
     kw = {"armed": True, "offboard_setpoints_fresh": True, "manual_input_fresh": True}
     for mode in FlightMode:
-        assert check_transition("quad", mode, **kw)[0] is ok
+        assert check_transition(**QUAD, target=mode, **kw)[0] is ok
     for mode in (FlightMode.AUTO_TAKEOFF, FlightMode.AUTO_LAND):
-        assert check_transition("rover", mode, **kw)[0] is CommandResult.UNSUPPORTED
+        assert check_transition(**ROVER, target=mode, **kw)[0] is CommandResult.UNSUPPORTED
     stale = {**kw, "offboard_setpoints_fresh": False}
-    result, reason = check_transition("quad", FlightMode.OFFBOARD, **stale)
+    result, reason = check_transition(**QUAD, target=FlightMode.OFFBOARD, **stale)
     assert result is CommandResult.TEMPORARILY_REJECTED and "setpoints" in reason
     no_sticks = {**kw, "manual_input_fresh": False}
-    assert check_transition("rover", FlightMode.MANUAL, **no_sticks)[0] is \
+    assert check_transition(**ROVER, target=FlightMode.MANUAL, **no_sticks)[0] is \
         CommandResult.TEMPORARILY_REJECTED
     disarmed = {**kw, "armed": False}
-    assert check_transition("quad", FlightMode.AUTO_TAKEOFF, **disarmed)[0] is CommandResult.DENIED
-    assert check_transition("quad", FlightMode.MANUAL, **{**disarmed, "manual_input_fresh": False})[
-        0
-    ] is ok
+    takeoff = check_transition(**QUAD, target=FlightMode.AUTO_TAKEOFF, **disarmed)
+    assert takeoff[0] is CommandResult.DENIED
+    no_sticks_disarmed = {**disarmed, "manual_input_fresh": False}
+    assert check_transition(**QUAD, target=FlightMode.MANUAL, **no_sticks_disarmed)[0] is ok

@@ -7,13 +7,13 @@ import math
 import pytest
 
 from sitl.autopilot import Autopilot, ParamError, ParamSpec, ParamTable, ParamType
-from sitl.autopilot.params import px4_param_specs
+from sitl.kinds.registry import vehicle_param_specs
 from sitl.profiles import load_profile
 
 
 def test_px4_table_names_types_and_indexes_are_consistent() -> None:
     for kind in ("quad", "rover"):
-        table = ParamTable(px4_param_specs(kind))
+        table = ParamTable(vehicle_param_specs(kind))
         names = table.names()
         assert len(set(names)) == table.count == len(table)
         for i, entry in enumerate(table):
@@ -24,13 +24,13 @@ def test_px4_table_names_types_and_indexes_are_consistent() -> None:
             assert table.entry_at(i) == table.entry(entry.name)
             if entry.type is ParamType.INT32:
                 assert entry.value == math.floor(entry.value)
-    assert "MIS_TAKEOFF_ALT" in ParamTable(px4_param_specs("quad"))
-    assert "GND_SPEED_MAX" in ParamTable(px4_param_specs("rover"))
-    assert "MIS_TAKEOFF_ALT" not in ParamTable(px4_param_specs("rover"))
+    assert "MIS_TAKEOFF_ALT" in ParamTable(vehicle_param_specs("quad"))
+    assert "GND_SPEED_MAX" in ParamTable(vehicle_param_specs("rover"))
+    assert "MIS_TAKEOFF_ALT" not in ParamTable(vehicle_param_specs("rover"))
 
 
 def test_px4_defaults() -> None:
-    t = ParamTable(px4_param_specs("quad"))
+    t = ParamTable(vehicle_param_specs("quad"))
     assert t.get("MIS_TAKEOFF_ALT") == 2.5
     assert t.get("COM_OF_LOSS_T") == 1.0
     assert t.get("COM_DISARM_LAND") == 2.0
@@ -39,7 +39,7 @@ def test_px4_defaults() -> None:
 
 
 def test_set_by_name_and_index_bumps_version() -> None:
-    t = ParamTable(px4_param_specs("quad"))
+    t = ParamTable(vehicle_param_specs("quad"))
     v0 = t.version
     e = t.set("MIS_TAKEOFF_ALT", 4.0)
     assert e.value == 4.0 and t.get("MIS_TAKEOFF_ALT") == 4.0 and t.version == v0 + 1
@@ -62,7 +62,7 @@ def test_set_by_name_and_index_bumps_version() -> None:
     ],
 )
 def test_bad_set_names_parameter_and_range(name: str, value: float, fragment: str) -> None:
-    t = ParamTable(px4_param_specs("quad"))
+    t = ParamTable(vehicle_param_specs("quad"))
     before = t.version
     with pytest.raises(ParamError) as err:
         t.set(name, value)
@@ -72,7 +72,7 @@ def test_bad_set_names_parameter_and_range(name: str, value: float, fragment: st
 
 
 def test_bad_index_is_refused() -> None:
-    t = ParamTable(px4_param_specs("rover"))
+    t = ParamTable(vehicle_param_specs("rover"))
     with pytest.raises(ParamError, match="index"):
         t.entry_at(t.count)
     with pytest.raises(ParamError, match="index"):
@@ -80,10 +80,10 @@ def test_bad_index_is_refused() -> None:
 
 
 def test_overrides_at_construction_include_read_only() -> None:
-    t = ParamTable(px4_param_specs("quad"), {"SYSID_THISMAV": 3, "MIS_TAKEOFF_ALT": 1.5})
+    t = ParamTable(vehicle_param_specs("quad"), {"SYSID_THISMAV": 3, "MIS_TAKEOFF_ALT": 1.5})
     assert t.get("SYSID_THISMAV") == 3 and t.get("MIS_TAKEOFF_ALT") == 1.5
     with pytest.raises(ParamError, match="MIS_TAKEOFF_ALT"):
-        ParamTable(px4_param_specs("quad"), {"MIS_TAKEOFF_ALT": 0.0})
+        ParamTable(vehicle_param_specs("quad"), {"MIS_TAKEOFF_ALT": 0.0})
     with pytest.raises(ParamError, match="unknown parameter 'BOGUS'"):
         Autopilot("quad", load_profile("ardrone2", {}), param_overrides={"BOGUS": 1.0})
 

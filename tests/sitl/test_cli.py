@@ -17,7 +17,7 @@ import pytest
 from pymavlink.dialects.v20 import common
 
 from sitl.cli import main
-from sitl.config import ConfigError, load_vehicle_set, parse_vehicles_spec
+from sitl.config import VehicleSetError, load_vehicle_set, parse_vehicles_spec
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -94,7 +94,7 @@ def test_vehicles_spec_parsing() -> None:
     assert [v["kind"] for v in vs] == ["quad", "rover", "quad"]
     assert vs[1]["profile"] == "fast_rover"
     assert vs[2]["position_enu_m"] == (6.0, 0.0, 0.0)
-    with pytest.raises(ConfigError, match="comma-separated"):
+    with pytest.raises(VehicleSetError, match="comma-separated"):
         parse_vehicles_spec("quad,,rover")
 
 

@@ -9,8 +9,9 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common
 
-from sitl.autopilot.params import ParamTable, ParamType, px4_param_specs
+from sitl.autopilot.params import ParamTable, ParamType
 from sitl.autopilot.types import LandedState, VehicleSnapshot
+from sitl.kinds.registry import vehicle_param_specs
 from sitl.mavlink import telemetry as tm
 from sitl.mavlink.params import ParamProtocol, decode_value, encode_value
 
@@ -19,7 +20,8 @@ CTX = tm.TelemetryContext(3, 47.0, 8.0, 500.0, lambda t: int(1.7e15 + t * 1e6))
 
 def snap(**over: object) -> VehicleSnapshot:
     base: dict[str, object] = dict(
-        time_boot_s=12.345, kind="quad", armed=True, custom_mode=393216, mode_name="OFFBOARD",
+        time_boot_s=12.345, kind="quad", mav_type=2, armed=True, custom_mode=393216,
+        mode_name="OFFBOARD",
         landed_state=LandedState.IN_AIR, position=(1.0, 2.0, 3.0), velocity=(0.5, -0.25, 0.1),
         roll=0.1, pitch=0.2, yaw=0.0, roll_rate=0.01, pitch_rate=0.02, yaw_rate=0.03,
         battery_fraction=0.8, battery_voltage_v=11.5, battery_current_a=5.0,
@@ -42,7 +44,7 @@ def test_heartbeat_px4_quad_armed_and_rover_disarmed() -> None:
     hb = roundtrip(tm.heartbeat(snap(), CTX))
     assert (hb.type, hb.autopilot, hb.custom_mode) == (2, 12, 393216)  # type: ignore[attr-defined]
     assert hb.base_mode == 1 | 128  # type: ignore[attr-defined]
-    hb = roundtrip(tm.heartbeat(snap(kind="rover", armed=False), CTX))
+    hb = roundtrip(tm.heartbeat(snap(kind="rover", mav_type=10, armed=False), CTX))
     assert (hb.type, hb.base_mode) == (10, 1)  # type: ignore[attr-defined]
 
 
@@ -153,7 +155,7 @@ def test_scheduler_due_equals_the_definition_across_interval_changes(seed: int) 
 
 
 def test_param_protocol_consistent_indexes_and_bytewise_ints() -> None:
-    table = ParamTable(px4_param_specs("quad"), {"SYSID_THISMAV": 3})
+    table = ParamTable(vehicle_param_specs("quad"), {"SYSID_THISMAV": 3})
     proto = ParamProtocol(table)
     values = [roundtrip(m) for m in proto.request_list()]
     assert [v.param_index for v in values] == list(range(table.count))  # type: ignore[attr-defined]
@@ -171,7 +173,7 @@ def test_param_protocol_consistent_indexes_and_bytewise_ints() -> None:
 
 
 def test_param_set_valid_invalid_and_readonly() -> None:
-    table = ParamTable(px4_param_specs("quad"))
+    table = ParamTable(vehicle_param_specs("quad"))
     proto = ParamProtocol(table)
     replies, err = proto.set(b"COM_OF_LOSS_T", 2.5, ParamType.REAL32)
     assert err == "" and roundtrip(replies[0]).param_value == pytest.approx(2.5)  # type: ignore[attr-defined]

@@ -14,18 +14,20 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
-from sitl.autopilot.guidance import SpeedLimiter
 from sitl.autopilot.types import LandedState, VehicleSnapshot
-from sitl.control.quad_control import QuadOnboardController
-from sitl.control.rover_control import RoverOnboardController
 from sitl.control.setpoint import Setpoint
+from sitl.kinds.quad.control import QuadOnboardController
+from sitl.kinds.quad.guidance import SpeedLimiter
+from sitl.kinds.quad.plant import QuadCommand, QuadEstimate, QuadrotorPlant
+from sitl.kinds.quad.profile import QuadParams
+from sitl.kinds.rover.control import RoverOnboardController
+from sitl.kinds.rover.plant import RoverEstimate, RoverPlant
+from sitl.kinds.rover.profile import RoverParams
 from sitl.mavlink import framing
 from sitl.mavlink import telemetry as tm
 from sitl.mavlink.framing import FlatCodec, FramingError
 from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
-from sitl.plant.quadrotor import QuadCommand, QuadEstimate, QuadrotorPlant
-from sitl.plant.rover import RoverEstimate, RoverPlant
-from sitl.profiles import QuadParams, RoverParams, load_profile
+from sitl.profiles import load_profile
 
 CTX = tm.TelemetryContext(7, 47.397742, 8.545594, 488.0, lambda t: int(1.7e15 + t * 1e6))
 
@@ -36,6 +38,7 @@ def random_snapshot(rnd: random.Random, k: int) -> VehicleSnapshot:
 
     return VehicleSnapshot(
         time_boot_s=rnd.uniform(0.0, 5e6), kind=rnd.choice(["quad", "rover"]),
+        mav_type=rnd.choice([2, 10]),
         armed=rnd.random() < 0.5, custom_mode=rnd.choice([0, 196608, 393216, 0x04040000]),
         mode_name="X", landed_state=LandedState(rnd.randint(0, 4)),
         # Zeros make trailing payload bytes zero: the MAVLink 2 truncation must match too.

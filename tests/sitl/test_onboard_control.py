@@ -7,17 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from sitl.control import (
-    QuadOnboardController,
-    RoverOnboardController,
-    Setpoint,
-    climb_command,
-    hold_setpoint,
-    land_setpoint,
-    takeoff_setpoint,
-)
-from sitl.plant import QuadCommand, QuadrotorPlant, RoverPlant
-from sitl.profiles import QuadParams, RoverParams, load_profile
+from sitl.control import Setpoint, hold_setpoint, land_setpoint, takeoff_setpoint
+from sitl.kinds.quad.control import QuadOnboardController, climb_command
+from sitl.kinds.quad.plant import QuadCommand, QuadrotorPlant
+from sitl.kinds.quad.profile import QuadParams
+from sitl.kinds.rover.control import RoverOnboardController
+from sitl.kinds.rover.plant import RoverPlant
+from sitl.kinds.rover.profile import RoverParams
+from sitl.profiles import load_profile
 
 DT = 0.005  # physics step
 

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sitl.plant import HOVER, QuadCommand, QuadrotorPlant
-from sitl.profiles import GRAVITY_M_S2, QuadParams, load_profile
+from sitl.kinds.quad.plant import HOVER, QuadCommand, QuadrotorPlant
+from sitl.kinds.quad.profile import GRAVITY_M_S2, QuadParams
+from sitl.profiles import load_profile
 
 DT = 0.005
 

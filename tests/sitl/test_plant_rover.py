@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sitl.plant import RoverPlant
-from sitl.profiles import RoverParams, load_profile
+from sitl.kinds.rover.plant import RoverPlant
+from sitl.kinds.rover.profile import RoverParams
+from sitl.profiles import load_profile
 
 DT = 0.005
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from sitl.kinds.quad.profile import QuadParams
+from sitl.kinds.rover.profile import RoverParams
 from sitl.profiles import (
     PROFILE_KINDS,
     ProfileError,
-    QuadParams,
-    RoverParams,
     load_profile,
     load_profile_file,
     profile_keys,

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from nsf_gcs.runtime.compensator import ArDroneCompensator, CompensatorGains, CompensatorModel
-from sitl.plant.quadrotor import QuadCommand, QuadrotorPlant
-from sitl.profiles import QuadParams, load_profile
+from sitl.kinds.quad.plant import QuadCommand, QuadrotorPlant
+from sitl.kinds.quad.profile import QuadParams
+from sitl.profiles import load_profile
 
 PHYSICS_DT = 0.005
 CONTROL_DT = 1.0 / 30.0

@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 
 from sitl.control.setpoint import Setpoint
-from sitl.plant.quadrotor import wrap_pi
-from sitl.plant.rover import RoverEstimate, RoverState
-from sitl.profiles import RoverParams
+from sitl.kinds.rover.plant import RoverEstimate, RoverState
+from sitl.kinds.rover.profile import RoverParams
+from sitl.plant.angles import wrap_pi
 
 MAX_CONTROL_DT_S = 1.0
 

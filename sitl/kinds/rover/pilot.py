@@ -12,13 +12,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sitl.autopilot.guidance import Sticks, limit_drive, rover_stick_command
-from sitl.autopilot.live_params import LiveParams
 from sitl.autopilot.modes import FlightMode
-from sitl.control.rover_control import RoverOnboardController
+from sitl.autopilot.params import ParamTable
+from sitl.autopilot.sticks import Sticks
 from sitl.control.setpoint import Setpoint
-from sitl.plant.rover import RoverEstimate, RoverPlant
-from sitl.profiles import RoverParams
+from sitl.kinds.ground import GroundPilot
+from sitl.kinds.rover.control import RoverOnboardController
+from sitl.kinds.rover.drive import limit_drive, rover_stick_command
+from sitl.kinds.rover.params import RoverLiveParams
+from sitl.kinds.rover.plant import RoverEstimate, RoverPlant
+from sitl.kinds.rover.profile import RoverParams
 
 # Members as module constants for the per-step code: on Python 3.11 every `FlightMode.X` goes
 # through EnumType's __getattr__ hook (~0.1 us a lookup).
@@ -27,35 +30,31 @@ _MANUAL = FlightMode.MANUAL
 _POSCTL = FlightMode.POSCTL
 
 
-class RoverPilot:
+class RoverPilot(GroundPilot):
     """Plant + onboard controller of one rover, driven one mode step at a time."""
-
-    kind = "rover"
 
     def __init__(
         self,
         params: RoverParams,
+        table: ParamTable,
         position: Sequence[float],
         yaw: float,
         rng: np.random.Generator | None,
     ) -> None:
         self.plant = RoverPlant(params, position=tuple(position[:2]), heading=yaw, rng=rng)
         self.controller = RoverOnboardController(params)
+        self._lp = RoverLiveParams(table)
         self.state: RoverEstimate = self.plant.live_estimate()
+
+    def refresh_params(self, table: ParamTable) -> None:
+        self._lp.refresh(table)
 
     def sense(self) -> None:
         """Read the estimator (measured state, seeded noise) once per step into ``state``,
         a record the plant refreshes in place: read its values, do not keep it."""
         self.state = self.plant.live_estimate()
 
-    @property
-    def on_ground(self) -> bool:
-        return True
-
-    def position_xyz(self) -> tuple[float, float, float]:
-        return self.state.x, self.state.y, 0.0
-
-    def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
+    def enter(self, mode: FlightMode, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:
         """Nothing to initialise: the rover's hold is a stop, and its law is static (the
         keyword arguments exist for the quad's modes and are ignored)."""
@@ -68,12 +67,12 @@ class RoverPilot:
         motors_on: bool,
         offboard: Setpoint | None,
         sticks: Sticks,
-        lp: LiveParams,
     ) -> None:
         """Advance the plant by ``dt`` s in ``mode``; ``sticks`` are already CENTRED if stale."""
         if not motors_on:
             self.plant.step(dt, 0.0, 0.0, False)
             return
+        lp = self._lp
         u_max, w_max = lp.ground_speed_max_m_s, lp.ground_yaw_rate_max_rad_s
         if mode is _OFFBOARD and offboard is not None:
             u, w = self.controller.command_estimate(self.state, offboard, dt)

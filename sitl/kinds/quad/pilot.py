@@ -2,7 +2,8 @@
 mode feeds the onboard controller, ground idling, and takeoff completion.
 
 The :class:`~sitl.autopilot.vehicle.Autopilot` decides the mode; this class turns
-(mode, sticks, offboard setpoint, limits) into one plant step. World ENU, SI units.
+(mode, sticks, offboard setpoint, limits) into one plant step, and says what the snapshot and
+EXTENDED_SYS_STATE report (attitude, landed state). World ENU, SI units.
 """
 
 from __future__ import annotations
@@ -12,14 +13,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sitl.autopilot.guidance import SpeedLimiter, Sticks, quad_manual_command, quad_stick_velocity
-from sitl.autopilot.guidance import stick_active as _active
-from sitl.autopilot.live_params import LiveParams
 from sitl.autopilot.modes import FlightMode
-from sitl.control.quad_control import QuadOnboardController
+from sitl.autopilot.params import ParamTable
+from sitl.autopilot.sticks import Sticks
+from sitl.autopilot.sticks import stick_active as _active
+from sitl.autopilot.types import LandedState
 from sitl.control.setpoint import Setpoint, hold_setpoint, land_setpoint, takeoff_setpoint
-from sitl.plant.quadrotor import HOVER, QuadEstimate, QuadrotorPlant
-from sitl.profiles import QuadParams
+from sitl.kinds.plugin import Motion
+from sitl.kinds.quad.control import QuadOnboardController
+from sitl.kinds.quad.guidance import SpeedLimiter, quad_manual_command, quad_stick_velocity
+from sitl.kinds.quad.params import QuadLiveParams
+from sitl.kinds.quad.plant import HOVER, QuadEstimate, QuadrotorPlant
+from sitl.kinds.quad.profile import QuadParams
 
 # A setpoint must ask for at least this height (m above the ground at z = 0) or this climb
 # rate before the motors leave idle: position noise on a hold point must not lift the vehicle.
@@ -36,6 +41,8 @@ _OFFBOARD = FlightMode.OFFBOARD
 _AUTO_LOITER = FlightMode.AUTO_LOITER
 _AUTO_TAKEOFF = FlightMode.AUTO_TAKEOFF
 _AUTO_LAND = FlightMode.AUTO_LAND
+_ON_GROUND = LandedState.ON_GROUND
+_IN_AIR = LandedState.IN_AIR
 
 
 def _wants_liftoff(sp: Setpoint) -> bool:
@@ -49,17 +56,17 @@ def _wants_liftoff(sp: Setpoint) -> bool:
 class QuadPilot:
     """Plant + onboard controller of one quad, driven one mode step at a time."""
 
-    kind = "quad"
-
     def __init__(
         self,
         params: QuadParams,
+        table: ParamTable,
         position: Sequence[float],
         yaw: float,
         rng: np.random.Generator | None,
     ) -> None:
         self.plant = QuadrotorPlant(params, position=tuple(position), yaw=yaw, rng=rng)
         self.controller = QuadOnboardController(params)
+        self._lp = QuadLiveParams(table)
         self.altitude_max_m = params.altitude_max_m
         # Half the tilt-limited acceleration: the carrot never asks for more than the airframe
         # can give, so the vehicle tracks it closely and does not overshoot the speed limit.
@@ -74,6 +81,14 @@ class QuadPilot:
         self._lock_xy: tuple[float, float] | None = None
         self._lock_z: float | None = None
         self._lock_yaw: float | None = None
+
+    def refresh_params(self, table: ParamTable) -> None:
+        """Re-read the quad's parameters (the autopilot calls this when the table changed)."""
+        self._lp.refresh(table)
+
+    @property
+    def default_takeoff_alt_m(self) -> float:
+        return self._lp.takeoff_alt_m
 
     # --- sensing -------------------------------------------------------------------------
     def sense(self) -> None:
@@ -91,8 +106,22 @@ class QuadPilot:
         st = self.state
         return st.x, st.y, (0.0 if st.on_ground else st.z)
 
+    def motion(self) -> Motion:
+        q = self.state
+        return ((q.x, q.y, q.z), (q.vx, q.vy, q.vz), q.roll, q.pitch, q.yaw,
+                q.roll_rate, q.pitch_rate, q.yaw_rate)
+
+    def landed_state(self, armed: bool, mode: FlightMode) -> LandedState:
+        if armed and mode is _AUTO_TAKEOFF:
+            return LandedState.TAKEOFF
+        if self.state.on_ground:
+            return _ON_GROUND
+        if armed and mode is _AUTO_LAND:
+            return LandedState.LANDING
+        return _IN_AIR
+
     # --- mode entry ----------------------------------------------------------------------
-    def enter(self, mode: FlightMode, lp: LiveParams, *, takeoff_z: float = 0.0,
+    def enter(self, mode: FlightMode, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:
         """Initialise ``mode`` from the current state (hold point, takeoff target, ...)."""
         x, y, z = self.position_xyz()
@@ -107,7 +136,7 @@ class QuadPilot:
             self.takeoff_target_z = takeoff_z
             self._takeoff = takeoff_setpoint((x, y), takeoff_z, yaw)
         elif mode is FlightMode.AUTO_LAND:
-            self._land_speed = lp.land_speed_m_s
+            self._land_speed = self._lp.land_speed_m_s
             self._land_xy = (x, y)
             self._land = land_setpoint(self._land_xy, self._land_speed, yaw)
         elif mode is FlightMode.POSCTL:
@@ -129,10 +158,10 @@ class QuadPilot:
         motors_on: bool,
         offboard: Setpoint | None,
         sticks: Sticks,
-        lp: LiveParams,
     ) -> None:
         """Advance the plant by ``dt`` s in ``mode``; ``sticks`` are already CENTRED if stale."""
         plant = self.plant
+        lp = self._lp
         if not motors_on:
             plant.step(dt, HOVER, False)
             return
@@ -147,7 +176,7 @@ class QuadPilot:
             raw = self._takeoff
         elif mode is _AUTO_LAND:
             if lp.land_speed_m_s != self._land_speed:  # MPC_LAND_SPEED changed mid-descent
-                self._land_speed = lp.land_speed_m_s
+                self._land_speed = self._lp.land_speed_m_s
                 self._land = land_setpoint(self._land_xy, self._land_speed, self._land.yaw)
             raw = self._land
         else:
@@ -162,7 +191,7 @@ class QuadPilot:
         pitch, roll, climb, yaw_rate = self.controller.normalized_command(st, sp, dt)
         plant.step_normalized(dt, pitch, roll, climb, yaw_rate, True)
 
-    def _posctl(self, sticks: Sticks, lp: LiveParams) -> Setpoint:
+    def _posctl(self, sticks: Sticks, lp: QuadLiveParams) -> Setpoint:
         """Sticks as velocity demands; each centred axis brakes, then holds where it stopped."""
         st = self.state
         x, y, z = st.x, st.y, st.z

@@ -1,15 +1,13 @@
-"""Setpoint shaping between the flight modes and the onboard controllers (pure, no I/O).
+"""Setpoint shaping between the quad's flight modes and its onboard controller (pure, no I/O).
 
 - :class:`SpeedLimiter` enforces the MPC_* speed limits on any quad setpoint: velocity
   components are clipped, and position targets are approached through an acceleration- and
   speed-limited "carrot" (PX4's trajectory generator does the same job), with the carrot's
   own velocity as feed-forward.
-- :func:`quad_stick_setpoint` / :func:`rover_stick_command` map MANUAL_CONTROL sticks.
+- :func:`quad_manual_command` / :func:`quad_stick_velocity` map MANUAL_CONTROL sticks (see
+  sitl.autopilot.sticks for their conventions).
 
 Frames: world ENU (x east, y north, z up); yaw 0 = east, counter-clockwise positive.
-Stick conventions (MANUAL_CONTROL normalised to [-1, 1] by the autopilot: x, y, r divided by
-1000, PX4's throttle z in [0, 1000] mapped by z / 500 - 1): x + = forward, y + = right,
-z + = climb, r + = yaw right (clockwise seen from above), as on a PX4 stick.
 """
 
 from __future__ import annotations
@@ -17,10 +15,7 @@ from __future__ import annotations
 import math
 
 from sitl.control.setpoint import Setpoint, trusted_setpoint
-from sitl.plant.quadrotor import QuadCommand
-
-STICK_DEADBAND = 0.05  # |stick| below this counts as centred
-
+from sitl.kinds.quad.plant import QuadCommand
 
 
 def _clip(v: float, lo: float, hi: float) -> float:
@@ -211,10 +206,6 @@ class SpeedLimiter:
         )
 
 
-def stick_active(value: float) -> bool:
-    return abs(value) >= STICK_DEADBAND
-
-
 def quad_manual_command(x: float, y: float, z: float, r: float) -> QuadCommand:
     """MANUAL mode: sticks straight to the AR.Drone's normalised command.
 
@@ -238,47 +229,3 @@ def quad_stick_velocity(
     c, s = math.cos(yaw), math.sin(yaw)
     vz = z * (up_max if z > 0.0 else down_max)
     return c * fwd - s * left, s * fwd + c * left, vz, -r * yaw_rate_max
-
-
-def rover_stick_command(
-    x: float, r: float, speed_max: float, yaw_rate_max: float
-) -> tuple[float, float]:
-    """Rover MANUAL/POSCTL: forward stick to speed (m/s), yaw-right stick to a clockwise turn.
-
-    Returns (u m/s, w rad/s CCW positive).
-    """
-    return x * speed_max, -r * yaw_rate_max
-
-
-def limit_drive(u: float, w: float, speed_max: float, yaw_rate_max: float) -> tuple[float, float]:
-    """Scale (u, w) down together so |u| <= speed_max and |w| <= yaw_rate_max (keeps the path
-    curvature, as the rover controller does)."""
-    # max(|u| / speed_max, |w| / yaw_rate_max, 1) without max()'s argument parsing: a rover
-    # drives through this every step.
-    scale = abs(u) / speed_max
-    w_scale = abs(w) / yaw_rate_max
-    if w_scale > scale:
-        scale = w_scale
-    if scale < 1.0:
-        scale = 1.0
-    if scale == 1.0:
-        return u, w
-    return u / scale, w / scale
-
-
-class Sticks:
-    """The latest MANUAL_CONTROL input, normalised to [-1, 1] (see module doc for signs)."""
-
-    __slots__ = ("r", "time_s", "x", "y", "z")
-
-    def __init__(self) -> None:
-        self.x = self.y = self.z = self.r = 0.0
-        self.time_s: float | None = None
-
-    def update(self, now_s: float, x: float, y: float, z: float, r: float) -> None:
-        self.x, self.y, self.z, self.r = x, y, z, r
-        self.time_s = now_s
-
-
-CENTRED = Sticks()
-"""Sticks at rest: what a stale MANUAL_CONTROL stream is replaced with."""

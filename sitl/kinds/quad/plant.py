@@ -21,27 +21,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.kinds.quad.profile import GRAVITY_M_S2, QuadParams
+from sitl.plant.angles import wrap_pi
 from sitl.plant.battery import Battery
 from sitl.plant.disturbance import MeasurementNoise, Wind
 
-if TYPE_CHECKING:  # runtime import would be circular (profiles -> plant.battery)
-    from sitl.profiles import QuadParams
-
-GRAVITY_M_S2 = 9.80665
 _MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: these run every physics step
 MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coarse
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _isfinite = math.isfinite
-
-
-def wrap_pi(angle: float) -> float:
-    """Angle in rad wrapped to [-pi, pi)."""
-    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 def _check_finite(pitch: float, roll: float, climb: float, yaw_rate: float) -> None:

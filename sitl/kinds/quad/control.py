@@ -25,8 +25,9 @@ from __future__ import annotations
 import math
 
 from sitl.control.setpoint import Setpoint
-from sitl.plant.quadrotor import GRAVITY_M_S2, QuadCommand, QuadEstimate, QuadState, wrap_pi
-from sitl.profiles import QuadParams
+from sitl.kinds.quad.plant import GRAVITY_M_S2, QuadCommand, QuadEstimate, QuadState
+from sitl.kinds.quad.profile import QuadParams
+from sitl.plant.angles import wrap_pi
 
 MAX_CONTROL_DT_S = 1.0  # a larger gap means the caller lost track of time; refuse it
 _MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: the observer runs every step

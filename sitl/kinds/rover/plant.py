@@ -15,24 +15,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.kinds.rover.profile import RoverParams
+from sitl.plant.angles import wrap_pi
 from sitl.plant.battery import Battery
 from sitl.plant.disturbance import MeasurementNoise
-
-if TYPE_CHECKING:
-    from sitl.profiles import RoverParams
 
 MAX_STEP_S = 0.1
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _isfinite = math.isfinite
-
-
-def _wrap_pi(angle: float) -> float:
-    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 def _check_finite(linear_m_s: float, angular_rad_s: float) -> None:
@@ -129,7 +123,7 @@ class RoverPlant:
         )
         self._a = params.control_point_offset_m
         self._u_max, self._w_max = params.max_linear_m_s, params.max_angular_rad_s
-        psi = _wrap_pi(float(heading))
+        psi = wrap_pi(float(heading))
         c, s = math.cos(psi), math.sin(psi)
         # The true state as a record: the axle centre, heading and speeds it integrates, and
         # the control point derived from them after every step. Without measurement noise
@@ -207,7 +201,7 @@ class RoverPlant:
         else:
             st.axle_x += u * dt * self._cos_psi
             st.axle_y += u * dt * self._sin_psi
-        psi1 = st.heading = (psi0 + dpsi + _PI) % _TWO_PI - _PI  # _wrap_pi, inline
+        psi1 = st.heading = (psi0 + dpsi + _PI) % _TWO_PI - _PI  # wrap_pi, inline
         self._derive_control_point(math.cos(psi1), math.sin(psi1))
 
     @property
