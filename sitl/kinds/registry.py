@@ -13,7 +13,7 @@ from typing import Any
 
 from sitl.autopilot.params import ParamSpec, common_param_specs
 from sitl.errors import SitlError
-from sitl.kinds import quad, rover
+from sitl.kinds import ackermann, quad, rover
 from sitl.kinds.plugin import KindPlugin, VehicleClass
 
 #: Every kind, in this order; the first kind of a vehicle class gives the class's default
@@ -21,6 +21,7 @@ from sitl.kinds.plugin import KindPlugin, VehicleClass
 KINDS: tuple[KindPlugin, ...] = (
     quad.PLUGIN,
     rover.PLUGIN,
+    ackermann.PLUGIN,
 )
 
 _BY_NAME: Mapping[str, KindPlugin] = {k.name: k for k in KINDS}
