@@ -254,6 +254,9 @@ class CriteriaConfig(_Strict):
 
 class SafetyConfig(_Strict):
     min_altitude_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.5  # for every quad
+    # In flight a quad below min_altitude_m warns, below abort_altitude_m aborts: the floor
+    # task holds quads at min_altitude_m, and wind or latency dip them a little under it.
+    abort_altitude_m: Annotated[float, Field(ge=0.0, le=100.0)] = 0.3
     min_separation_m: Annotated[float, Field(ge=0.0, le=100.0)] = 1.0
     ground_tolerance_m: Annotated[float, Field(gt=0.0, le=1.0)] = 0.01  # |z| of a rover
     check_step_s: Annotated[float, Field(gt=0.0, le=0.1)] = 0.02  # reference sampling
@@ -281,6 +284,11 @@ class SafetyConfig(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
+        if self.abort_altitude_m > self.min_altitude_m:
+            raise ValueError(
+                f"abort_altitude_m ({self.abort_altitude_m:g}) must not exceed "
+                f"min_altitude_m ({self.min_altitude_m:g}): the warning comes first"
+            )
         if self.abort_separation_m > self.min_separation_m:
             raise ValueError(
                 f"abort_separation_m ({self.abort_separation_m:g}) must not exceed "

@@ -7,7 +7,9 @@ Checks, per control tick (all in world ENU, SI units, clock seconds):
 * setpoint age: a vehicle being driven whose last setpoint is older than ``setpoint_max_age_s``
   means the loop stalled;
 * geofence: any vehicle outside the box -> abort;
-* minimum altitude: an aerial vehicle below ``min_altitude_m`` while airborne phases run -> abort;
+* altitude: an aerial vehicle below ``min_altitude_m`` while airborne phases run warns, below
+  ``abort_altitude_m`` aborts (the altitude floor task holds quads at ``min_altitude_m``, so
+  wind and latency dip them a few cm under it: that is a tracking error, not yet a danger);
 * separation: two vehicles closer than ``min_separation_m`` warn, closer than
   ``abort_separation_m`` abort;
 * speed: a measured horizontal speed above ``speed_margin`` x the vehicle's limit -> abort.
@@ -45,6 +47,7 @@ class FindingKind(enum.Enum):
     LINK_REGAINED = "link_regained"
     SETPOINT_STALE = "setpoint_stale"
     GEOFENCE = "geofence"
+    ALTITUDE_WARNING = "altitude_warning"
     MIN_ALTITUDE = "min_altitude"
     SEPARATION_WARNING = "separation_warning"
     SEPARATION_ABORT = "separation_abort"
@@ -56,6 +59,7 @@ _SEVERITY = {
     FindingKind.LINK_REGAINED: Severity.INFO,
     FindingKind.SETPOINT_STALE: Severity.HOLD,
     FindingKind.GEOFENCE: Severity.ABORT,
+    FindingKind.ALTITUDE_WARNING: Severity.WARNING,
     FindingKind.MIN_ALTITUDE: Severity.ABORT,
     FindingKind.SEPARATION_WARNING: Severity.WARNING,
     FindingKind.SEPARATION_ABORT: Severity.ABORT,
@@ -81,6 +85,7 @@ class SafetyLimits:
     telemetry_timeout_s: float = 0.25
     setpoint_max_age_s: float = 0.5
     min_altitude_m: float = 0.5
+    abort_altitude_m: float = 0.3
     min_separation_m: float = 1.0
     abort_separation_m: float = 0.5
     geofence_min_m: tuple[float, float, float] = (-100.0, -100.0, -1.0)
@@ -94,6 +99,9 @@ class SafetyLimits:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"SafetyLimits.{name} must be > 0, got {value}")
+        if self.abort_altitude_m > self.min_altitude_m:
+            raise ValueError("SafetyLimits: need abort_altitude_m <= min_altitude_m, "
+                             f"got {self.abort_altitude_m}, {self.min_altitude_m}")  # fmt: skip
         if not 0.0 <= self.abort_separation_m <= self.min_separation_m:
             raise ValueError("SafetyLimits: need 0 <= abort_separation_m <= min_separation_m, "
                              f"got {self.abort_separation_m}, {self.min_separation_m}")  # fmt: skip
@@ -107,6 +115,7 @@ class _Episodes:
     lost: set[int] = field(default_factory=set)
     stale: set[int] = field(default_factory=set)
     fence: set[int] = field(default_factory=set)
+    low_warn: set[int] = field(default_factory=set)
     low: set[int] = field(default_factory=set)
     fast: set[int] = field(default_factory=set)
     close_warn: set[tuple[int, int]] = field(default_factory=set)
@@ -202,10 +211,18 @@ class SafetySupervisor:
         outside = fresh & np.any((positions < lo) | (positions > hi), axis=1)
         self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
                           lambda i: f"outside the geofence at {_fmt(positions[i])}")
-        low = fresh & airborne & aerial & (positions[:, 2] < lim.min_altitude_m)
-        self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
-                          lambda i: f"altitude {positions[i, 2]:.2f} m below the minimum "
+        guarded = fresh & airborne & aerial
+        z = positions[:, 2]
+        # One warning episode for the whole time below the minimum (the abort included), so
+        # a vehicle coming back up through the band is not warned again.
+        self._per_vehicle(findings, sysids, guarded & (z < lim.min_altitude_m), ep.low_warn,
+                          FindingKind.ALTITUDE_WARNING,
+                          lambda i: f"altitude {z[i]:.2f} m below the minimum "
                                     f"{lim.min_altitude_m:g} m")  # fmt: skip
+        low = guarded & (z < lim.abort_altitude_m)
+        self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
+                          lambda i: f"altitude {z[i]:.2f} m below the abort altitude "
+                                    f"{lim.abort_altitude_m:g} m")  # fmt: skip
         speed = np.hypot(velocities[:, 0], velocities[:, 1])
         fast = fresh & (speed > lim.speed_margin * max_speed_m_s)
         self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,

@@ -41,7 +41,8 @@ PERIOD = 1.0 / RATE_HZ
 def _limits() -> SafetyLimits:
     # Wide limits: this is about timing, not safety (a silent vehicle must not be declared lost).
     return SafetyLimits(telemetry_timeout_s=30.0, setpoint_max_age_s=30.0, min_altitude_m=-1e3,
-                        min_separation_m=0.0, abort_separation_m=0.0, speed_margin=5.0,
+                        abort_altitude_m=-1e3, min_separation_m=0.0,
+                        abort_separation_m=0.0, speed_margin=5.0,
                         geofence_min_m=(-1e4, -1e4, -1e3), geofence_max_m=(1e4, 1e4, 1e3))
 
 

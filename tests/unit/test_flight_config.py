@@ -51,6 +51,10 @@ def test_safety_and_sysid_consistency(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="abort_separation_m"):
         load_mission(path)
     path.write_text(text.replace("min_separation_m = 1.0", "min_separation_m = 1.0\n"
+                                 "abort_altitude_m = 0.8"))  # fmt: skip
+    with pytest.raises(ConfigError, match="abort_altitude_m"):
+        load_mission(path)
+    path.write_text(text.replace("min_separation_m = 1.0", "min_separation_m = 1.0\n"
                                  "geofence_min_m = [0, 0, 0]\ngeofence_max_m = [1, 1, 0]"))
     with pytest.raises(ConfigError, match="geofence_min_m must be below"):
         load_mission(path)

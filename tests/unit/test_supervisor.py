@@ -79,8 +79,21 @@ def test_geofence_and_altitude_abort() -> None:
     low = [[0.0, 0.0, 0.4], [5.0, 0.0, 2.0], [0.0, 5.0, 2.0]]
     assert _check(SafetySupervisor(), low, airborne=False) == []  # take-off / landing
     assert _check(SafetySupervisor(), low, aerial=(False, True, True)) == []  # a rover
+    sup = SafetySupervisor()
+    found = _check(sup, low)  # under the floor, above the abort altitude: a warning
+    assert kinds(found) == [FindingKind.ALTITUDE_WARNING] and "0.40 m" in found[0].message
+    assert found[0].severity is Severity.WARNING and _check(sup, low) == []
+    low[0][2] = 0.25
+    found = _check(sup, low)
+    assert kinds(found) == [FindingKind.MIN_ALTITUDE] and "0.25 m" in found[0].message
+    assert found[0].severity is Severity.ABORT and "abort altitude 0.3 m" in found[0].message
+    low[0][2] = 0.45  # back up into the band: the warning episode still runs
+    assert _check(sup, low) == []
+    low[0][2] = 0.2  # straight from above the floor to below the abort: both, in order
     found = _check(SafetySupervisor(), low)
-    assert kinds(found) == [FindingKind.MIN_ALTITUDE] and "0.40 m" in found[0].message
+    assert kinds(found) == [FindingKind.ALTITUDE_WARNING, FindingKind.MIN_ALTITUDE]
+    with pytest.raises(ValueError, match="abort_altitude_m"):
+        SafetyLimits(min_altitude_m=0.5, abort_altitude_m=0.6)
 
 
 def test_separation_warns_then_aborts() -> None:

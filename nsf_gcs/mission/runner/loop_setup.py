@@ -70,6 +70,7 @@ def _limits(flight: Flight) -> SafetyLimits:
     return SafetyLimits(
         telemetry_timeout_s=flight.runtime.telemetry_timeout_s,
         setpoint_max_age_s=s.setpoint_max_age_s, min_altitude_m=s.min_altitude_m,
+        abort_altitude_m=s.abort_altitude_m,
         min_separation_m=s.min_separation_m, abort_separation_m=s.abort_separation_m,
         geofence_min_m=s.geofence_min_m, geofence_max_m=s.geofence_max_m,
         speed_margin=s.speed_margin)
