@@ -136,7 +136,9 @@ def _normal(x: FloatArray) -> FloatArray:
 
 def _valid_start(x: FloatArray, min_separation_m: float) -> bool:
     corner, cos_theta = triangle_quality(x)
-    separations = [np.linalg.norm(x[a] - x[b]) for a, b in ((0, 1), (0, 2), (1, 2))]
+    # Apart horizontally, hence in the air and on the ground below too: a flight on the
+    # emulator (or in the field) starts a quad on the ground under its start, beside the others.
+    separations = [np.linalg.norm(x[a, :2] - x[b, :2]) for a, b in ((0, 1), (0, 2), (1, 2))]
     return bool(
         corner >= _RANDOM_MIN_CORNER_SINE
         and cos_theta > 0.2
@@ -195,11 +197,12 @@ def initial_positions(
     at t = 0; ``perturbed``: the reference plus a uniform offset of up to ``perturbation_m`` per
     coordinate (ground robots stay at z = 0, aerial ones above the minimum altitude);
     ``random``: a random, non-degenerate triangle around the reference centroid with the
-    reference's handedness (e_z on the same side), in the air; ``lined_up``: every vehicle on
-    the ground in a line (``spacing_m``, ``heading_deg``, ``distance_m``: see
-    ``SimulationConfig``); ``collinear``: the same line with the quads hovering at
-    ``altitude_m``; ``swapped``: the reference's vertices dealt to the wrong vehicles of the
-    same kind. The unset layout values come from ``[simulation]``. Seeded.
+    reference's handedness (e_z on the same side), in the air, the robots at least
+    ``min_separation_m`` apart horizontally (a flight starts its quads on the ground below);
+    ``lined_up``: every vehicle on the ground in a line (``spacing_m``, ``heading_deg``,
+    ``distance_m``: see ``SimulationConfig``); ``collinear``: the same line with the quads
+    hovering at ``altitude_m``; ``swapped``: the reference's vertices dealt to the wrong
+    vehicles of the same kind. The unset layout values come from ``[simulation]``. Seeded.
     """
     ground = mission.ground
     sim = mission.simulation
