@@ -130,3 +130,21 @@ async def _no_vehicle_answering_is_exit_3(tmp_path: Path, backend: Backend) -> N
                         backend=backend)
     assert outcome.code is ExitCode.VEHICLE_FAILURE
     assert "heartbeat not reached within 2 s" in outcome.reason
+
+
+def test_vehicles_standing_too_close_are_not_armed(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """Two quads placed 0.32 m apart (below the 0.5 m abort separation): the preflight refuses
+    before arming (exit 1, a safety refusal), instead of a take-off side by side that the
+    supervisor would abort at the form-up."""
+    crowded = tmp_path / "crowded.toml"
+    crowded.write_text(mission_text("table1_3uav", ("initial_position_m = [-1.5, 2.0, 1.0]",
+                                                    "initial_position_m = [1.8, 0.6, 0.0]")))
+    out = tmp_path / "o"
+    assert main(["run", str(crowded), "--sitl", "--out", str(out)]) == ExitCode.CRITERIA
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["exit_reason"] == ("safety: vehicles 1 and 2 stand 0.32 m apart, below the "
+                                      "abort separation 0.5 m: not arming")
+    phases = [e["phase"] for e in summary["events"]]
+    assert "preflight" in phases and "arm" not in phases and "takeoff" not in phases, phases
+    capsys.readouterr()

@@ -6,6 +6,8 @@ Each is one coroutine over the `FlightContext`; each wait is bounded, and a fail
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Callable
 
 from nsf_gcs.mavlink.decoders import LandedState
@@ -73,7 +75,27 @@ async def preflight(ctx: FlightContext) -> None:
                                  ExitCode.VEHICLE_FAILURE)  # fmt: skip
 
     await ctx.each_vehicle("preflight", 12.0, one)
-    ctx.note("preflight passed: health, battery, position estimate, reference checked")
+    _refuse_crowded_start(ctx)
+    ctx.note("preflight passed: health, battery, position estimate, separation, reference "
+             "checked")
+
+
+def _refuse_crowded_start(ctx: FlightContext) -> None:
+    """No vehicle is armed when two already stand closer than the abort separation: the
+    supervisor would abort as soon as it watches them (form-up), with a quad then climbing
+    or landing beside the other one."""
+    limit = ctx.flight.safety.abort_separation_m
+    measured = []
+    for sysid, v in ctx.vehicles.items():
+        position = v.telemetry.position
+        assert position is not None  # the readiness check above saw every position
+        measured.append((sysid, position.position_enu))
+    for (a, pa), (b, pb) in itertools.combinations(measured, 2):
+        d = math.dist(pa, pb)
+        if d < limit:
+            raise MissionAborted(
+                f"safety: vehicles {a} and {b} stand {d:.2f} m apart, below the abort "
+                f"separation {limit:g} m: not arming", ExitCode.CRITERIA)
 
 
 def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetry) -> str:
