@@ -72,8 +72,9 @@ def naive_step(x: np.ndarray, q_ref: np.ndarray, q_ref_dot: np.ndarray) -> np.nd
     return np.asarray((j1_pinv @ r1 + null @ np.linalg.pinv(j2) @ r2).reshape(3, 3))
 
 
-def median_us(fn: Callable[[], object], calls: int) -> float:
-    for _ in range(min(calls, 200)):  # warm-up
+def median_us(fn: Callable[[], object], calls: int, warmup: int = 200) -> float:
+    """Median wall time of one call of `fn` [us], over `calls` calls after a warm-up."""
+    for _ in range(min(calls, warmup)):
         fn()
     samples = []
     for _ in range(calls):

@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 from collections.abc import Callable
 
 import numpy as np
+from bench_formation import median_us  # this folder: scripts run from it
 
 from nsf_gcs.formation.configuration import Obstacle, robots_as_obstacles
 from nsf_gcs.formation.controller import ControllerOutput, FormationController
@@ -44,17 +44,6 @@ LIMITS = {"max_speed_m_s": 3.0, "max_climb_m_s": 0.7}
 ACTIVE_X = np.array([[0.0, 0.0, 2.0], [1.3, 0.0, 2.0], [0.5, -2.0, 0.8]])
 ACTIVE_TARGET = np.array([[0.7, 1.34, 2.63], [1.04, 1.51, 2.36], [-0.3, -1.47, -2.06]])
 ACTIVE_FENCE = ((-100.0, -100.0, -1.0), (100.0, 0.5, 10.0))
-
-
-def median_us(fn: Callable[[], object], calls: int) -> float:
-    for _ in range(min(calls, 500)):  # warm-up
-        fn()
-    samples = []
-    for _ in range(calls):
-        start = time.perf_counter_ns()
-        fn()
-        samples.append(time.perf_counter_ns() - start)
-    return statistics.median(samples) / 1000.0
 
 
 def safe_controller(fence: tuple[tuple[float, float, float], tuple[float, float, float]] = (
@@ -136,7 +125,7 @@ def main() -> None:
     rounds: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(args.rounds):
         for name, (fn, cost) in variants.items():
-            rounds[name].append(median_us(fn, max(per_round // cost, 50)))
+            rounds[name].append(median_us(fn, max(per_round // cost, 50), warmup=500))
     timings = {name: statistics.median(values) for name, values in rounds.items()}
     width = max(map(len, timings))
     for name, us in timings.items():
