@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Protocol
 
 from sitl.autopilot.modes import FlightMode
+from sitl.autopilot.params import ParamTable
 from sitl.autopilot.types import LandedState, Vector3
 from sitl.kinds.plugin import Motion
 
@@ -24,11 +25,29 @@ class GroundEstimate(Protocol):
     yaw_rate: float
 
 
-class GroundPilot:
-    """Base of a ground kind's pilot; the subclass sets ``state`` (its estimate) and
-    implements sense, refresh_params, enter and fly."""
+class _EstimatingPlant(Protocol):
+    def live_estimate(self) -> GroundEstimate: ...
 
+
+class _LiveParams(Protocol):
+    def refresh(self, table: ParamTable) -> None: ...
+
+
+class GroundPilot:
+    """Base of a ground kind's pilot; the subclass sets ``plant``, ``_lp`` (its live
+    parameters) and ``state`` (its estimate), and implements enter and fly."""
+
+    plant: _EstimatingPlant
+    _lp: _LiveParams
     state: GroundEstimate
+
+    def refresh_params(self, table: ParamTable) -> None:
+        self._lp.refresh(table)
+
+    def sense(self) -> None:
+        """Read the estimator (measured state, seeded noise) once per step into ``state``,
+        a record the plant refreshes in place: read its values, do not keep it."""
+        self.state = self.plant.live_estimate()
     altitude_max_m = 0.0
     default_takeoff_alt_m = 0.0
 

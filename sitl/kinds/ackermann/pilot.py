@@ -32,6 +32,9 @@ _POSCTL = FlightMode.POSCTL
 class AckermannPilot(GroundPilot):
     """Plant + onboard law of one car, driven one mode step at a time."""
 
+    plant: AckermannPlant
+    _lp: AckermannLiveParams
+
     def __init__(
         self,
         params: AckermannParams,
@@ -44,13 +47,6 @@ class AckermannPilot(GroundPilot):
         self.controller = AckermannOnboardController(params)
         self._lp = AckermannLiveParams(table)
         self.state: AckermannEstimate = self.plant.live_estimate()
-
-    def refresh_params(self, table: ParamTable) -> None:
-        self._lp.refresh(table)
-
-    def sense(self) -> None:
-        """Read the estimator once per step into ``state`` (a record updated in place)."""
-        self.state = self.plant.live_estimate()
 
     def enter(self, mode: FlightMode, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:

@@ -28,6 +28,7 @@ from sitl.kinds.quad.profile import GRAVITY_M_S2, QuadParams
 from sitl.plant.angles import wrap_pi
 from sitl.plant.battery import Battery
 from sitl.plant.disturbance import MeasurementNoise, Wind
+from sitl.plant.estimate import MeasuredPlant
 
 _MINUS_G = -GRAVITY_M_S2  # once, not a negation per use: these run every physics step
 MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coarse
@@ -149,8 +150,10 @@ class QuadEstimate:
         )
 
 
-class QuadrotorPlant:
+class QuadrotorPlant(MeasuredPlant[QuadEstimate]):
     """The true dynamics of one AR.Drone-like quadrotor (see module docstring)."""
+
+    _estimate_type = QuadEstimate
 
     def __init__(
         self,
@@ -332,22 +335,6 @@ class QuadrotorPlant:
         """The state as the vehicle's estimator would report it: position and velocity with the
         configured white noise (seeded). Attitude and flags are reported exact."""
         return self.estimate().to_state()
-
-    def estimate(self) -> QuadEstimate:
-        """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
-        est = QuadEstimate.__new__(QuadEstimate)
-        self._measure_into(est)
-        return est
-
-    def live_estimate(self) -> QuadEstimate:
-        """:meth:`estimate` without a new object per call, for the autopilot's every step: a
-        record that later calls and steps update in place (read it, do not keep it). Without
-        measurement noise it is the plant's own state record, so a step costs no copy."""
-        n = self.noise
-        if n.position_std_m > 0.0 or n.velocity_std_m_s > 0.0:
-            self._measure_into(self._noisy_estimate)
-            return self._noisy_estimate
-        return self._truth
 
     def _measure_into(self, est: QuadEstimate) -> None:
         """The true state with the measurement noise, into every field of ``est``."""

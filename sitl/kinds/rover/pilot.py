@@ -33,6 +33,9 @@ _POSCTL = FlightMode.POSCTL
 class RoverPilot(GroundPilot):
     """Plant + onboard controller of one rover, driven one mode step at a time."""
 
+    plant: RoverPlant
+    _lp: RoverLiveParams
+
     def __init__(
         self,
         params: RoverParams,
@@ -45,14 +48,6 @@ class RoverPilot(GroundPilot):
         self.controller = RoverOnboardController(params)
         self._lp = RoverLiveParams(table)
         self.state: RoverEstimate = self.plant.live_estimate()
-
-    def refresh_params(self, table: ParamTable) -> None:
-        self._lp.refresh(table)
-
-    def sense(self) -> None:
-        """Read the estimator (measured state, seeded noise) once per step into ``state``,
-        a record the plant refreshes in place: read its values, do not keep it."""
-        self.state = self.plant.live_estimate()
 
     def enter(self, mode: FlightMode, *, takeoff_z: float = 0.0,
               hold_point: tuple[float, float, float] | None = None) -> None:

@@ -22,6 +22,7 @@ from sitl.kinds.rover.profile import RoverParams
 from sitl.plant.angles import wrap_pi
 from sitl.plant.battery import Battery
 from sitl.plant.disturbance import MeasurementNoise
+from sitl.plant.estimate import MeasuredPlant
 
 MAX_STEP_S = 0.1
 _PI = math.pi
@@ -100,8 +101,10 @@ class RoverEstimate:
         )
 
 
-class RoverPlant:
+class RoverPlant(MeasuredPlant[RoverEstimate]):
     """The true dynamics of one Pioneer-like rover (see module docstring)."""
+
+    _estimate_type = RoverEstimate
 
     def __init__(
         self,
@@ -212,22 +215,6 @@ class RoverPlant:
     def measured(self) -> RoverState:
         """The state with the configured white position/velocity noise on x and y (seeded)."""
         return self.estimate().to_state()
-
-    def estimate(self) -> RoverEstimate:
-        """:meth:`measured` in plain floats (the same noise draws, in the same order)."""
-        est = RoverEstimate.__new__(RoverEstimate)
-        self._measure_into(est)
-        return est
-
-    def live_estimate(self) -> RoverEstimate:
-        """:meth:`estimate` without a new object per call, for the autopilot's every step: a
-        record that later calls and steps update in place (read it, do not keep it). Without
-        measurement noise it is the plant's own state record, so a step costs no copy."""
-        n = self.noise
-        if n.position_std_m > 0.0 or n.velocity_std_m_s > 0.0:
-            self._measure_into(self._noisy_estimate)
-            return self._noisy_estimate
-        return self._truth
 
     def _measure_into(self, est: RoverEstimate) -> None:
         """The true state with the measurement noise, into every field of ``est``."""
