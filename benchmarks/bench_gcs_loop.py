@@ -78,7 +78,7 @@ def _slot(name: str, vehicles: list, duration_s: float) -> FormationSlot:  # typ
 def _limits() -> SafetyLimits:
     # Generous fences: the vehicles are not armed here, only the GCS work is measured.
     return SafetyLimits(telemetry_timeout_s=0.25, setpoint_max_age_s=5.0, min_altitude_m=-1e3,
-                        min_separation_m=0.0,
+                        abort_altitude_m=-1e3, min_separation_m=0.0,
                         abort_separation_m=0.0, speed_margin=5.0,
                         geofence_min_m=(-1e4, -1e4, -1e3), geofence_max_m=(1e4, 1e4, 1e3))
 
