@@ -14,6 +14,16 @@ from pymavlink.dialects.v20 import common
 import lockstep
 
 
+def _track(client: Any) -> list[tuple[float, float]]:
+    """(sim time s, altitude m) of every LOCAL_POSITION_NED received so far."""
+    return [(m.time_boot_ms / 1000.0, -m.z) for m in client.messages
+            if m.get_type() == "LOCAL_POSITION_NED"]
+
+
+def _liftoff(track: list[tuple[float, float]]) -> float | None:
+    return next((t for t, alt in track if alt > 0.2), None)
+
+
 async def _takeoff_profile(sitl: Any, speedup: float) -> list[float]:
     """Altitudes (m) 1, 2, 3 and 4 s of sim time after lift-off, from LOCAL_POSITION_NED."""
     async with sitl.sim_with_client([{"kind": "quad"}], speedup=speedup, seed=5) as (sim,
@@ -25,13 +35,20 @@ async def _takeoff_profile(sitl: Any, speedup: float) -> list[float]:
             nan = math.nan
             assert await client.command(1, common.MAV_CMD_NAV_TAKEOFF,
                                         nan, nan, nan, nan, nan, nan, nan) == 0
-            await sitl.sim_sleep(sim, 7.0)
-        track = [(m.time_boot_ms / 1000.0, -m.z) for m in client.messages
-                 if m.get_type() == "LOCAL_POSITION_NED"]
-    liftoff = next(t for t, alt in track if alt > 0.2)
+            # Until the telemetry covers 4 s after lift-off, in sim time (bounded): at 20x on a
+            # busy machine a fixed sleep may end before the emulator's clock got there.
+            for _ in range(20):
+                await sitl.sim_sleep(sim, 1.0)
+                track = _track(client)
+                liftoff = _liftoff(track)
+                if liftoff is not None and track[-1][0] >= liftoff + 4.2:
+                    break
+    assert liftoff is not None, "the quad never lifted off"
 
     def alt_at(t: float) -> float:
-        return min(track, key=lambda p: abs(p[0] - t))[1]
+        when, alt = min(track, key=lambda p: abs(p[0] - t))
+        assert abs(when - t) < 0.05, f"no position near {t:.2f} s (nearest {when:.2f} s)"
+        return alt
 
     return [alt_at(liftoff + dt) for dt in (1.0, 2.0, 3.0, 4.0)]
 
