@@ -109,6 +109,7 @@ class LinkSummary:
     received: int
     lost: int
     loss_fraction: float
+    rejected_values: int = 0  # records refused: a value not finite or out of range
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,7 @@ class SysidStats:
     received: int = 0
     lost: int = 0  # frames missing according to sequence gaps
     dropped: int = 0  # decoded but nobody subscribed to this sysid
+    rejected_values: int = 0  # decoded records refused: a value not finite or out of range
     last_seq: dict[int, int] = field(default_factory=dict)  # per compid
 
     @property

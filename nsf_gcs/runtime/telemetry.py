@@ -4,6 +4,11 @@ The control loop reads snapshots and must know how old each is: `age_s(field, no
 infinite for a value never received. Updates are two dict stores per message (no copies), so
 90 vehicles streaming at 50 Hz cost nothing noticeable.
 
+Values are checked before they are stored: a position, velocity or attitude that is not finite
+or beyond any flight's range (`MAX_ABS_POSITION_M`, ...) is refused, counted in the link's
+`rejected_values` and logged, so a broken or hostile sender cannot put NaN into the controller:
+the vehicle's previous value simply ages, and the link-loss rules apply when it is too old.
+
 Position arrivals are also counted (`position_seq`) and announced to listeners, so the control
 loop can compute the moment the last vehicle of a formation delivered a fresh position instead
 of polling. Both backends (our `VehicleProxy`, the MAVSDK backend) go through `update`, so both
@@ -12,6 +17,7 @@ announce the same way.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 
@@ -35,7 +41,18 @@ from nsf_gcs.mavlink.modes import (
 )
 from nsf_gcs.runtime.link import SysidStats
 
-__all__ = ["FIELDS", "VehicleTelemetry"]
+__all__ = ["FIELDS", "MAX_ABS_POSITION_M", "MAX_ABS_SPEED_M_S", "VehicleTelemetry"]
+
+log = logging.getLogger(__name__)
+
+#: Beyond these no vehicle of ours can be (100 km from the origin, 300 m/s, rates of 100 rad/s):
+#: a value past them is a broken or forged frame, not a measurement.
+MAX_ABS_POSITION_M = 1e5
+MAX_ABS_SPEED_M_S = 300.0
+_MAX_ABS_ANGLE_RAD = 10.0  # attitude angles are within +-pi; some slack for wrapping
+_MAX_ABS_RATE_RAD_S = 100.0
+#: After the first refusal of a vehicle, one log line per this many (the counter has them all).
+_REJECT_LOG_EVERY = 1000
 
 _FIELD_OF_TYPE: dict[type, str] = {
     LocalPosition: "position",
@@ -72,6 +89,9 @@ class VehicleTelemetry:
         name = _FIELD_OF_TYPE.get(type(record))
         if name is None:
             return False
+        if (name == "position" or name == "attitude") and not _plausible(record):
+            self._reject(name, record)
+            return False
         self._latest[name] = record
         self._stamp[name] = now
         self.updates += 1
@@ -80,6 +100,13 @@ class VehicleTelemetry:
             for listener in self._position_listeners:
                 listener()
         return True
+
+    def _reject(self, name: str, record: TelemetryRecord) -> None:
+        link = self.link
+        link.rejected_values += 1
+        if link.rejected_values % _REJECT_LOG_EVERY == 1:
+            log.warning("refused a %s record with a value not finite or out of range (%d so "
+                        "far from this vehicle): %r", name, link.rejected_values, record)
 
     def add_position_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
         """Call `listener()` after each position update (already stored, `position_seq` already
@@ -178,3 +205,21 @@ class VehicleTelemetry:
             return self.home.alt_amsl_m
         gp = self.global_position
         return None if gp is None else gp.alt_amsl_m - gp.relative_alt_m
+
+
+def _within(values: tuple[float, float, float], limit: float) -> bool:
+    # A comparison with NaN is False, and inf is beyond every limit: one test covers all three.
+    # Spelled out, not all(...): this runs for every position and attitude (50 Hz a vehicle).
+    a, b, c = values
+    return -limit < a < limit and -limit < b < limit and -limit < c < limit
+
+
+def _plausible(record: TelemetryRecord) -> bool:
+    """Whether a position or attitude record holds only finite values within range."""
+    if isinstance(record, LocalPosition):
+        return (_within(record.position_enu, MAX_ABS_POSITION_M)
+                and _within(record.velocity_enu, MAX_ABS_SPEED_M_S))  # fmt: skip
+    if isinstance(record, Attitude):
+        return (_within((record.roll_rad, record.pitch_rad, record.yaw_rad), _MAX_ABS_ANGLE_RAD)
+                and _within(record.rates_rad_s, _MAX_ABS_RATE_RAD_S))  # fmt: skip
+    return True

@@ -63,7 +63,7 @@ def flight_summary(ctx: FlightContext, outcome: FlightOutcome, recorder: FlightR
     stats = loop.stats if loop is not None else None
     closest = loop.supervisor.min_separation_seen_m if loop is not None else math.inf
     links = {sysid: LinkSummary(v.telemetry.link.received, v.telemetry.link.lost,
-                                v.telemetry.link.loss_fraction)
+                                v.telemetry.link.loss_fraction, v.telemetry.link.rejected_values)
              for sysid, v in ctx.vehicles.items()}  # fmt: skip
     return FlightSummary(
         exit_code=outcome.code, exit_reason=outcome.reason, formations=formations,

@@ -1,0 +1,50 @@
+"""Telemetry values are checked before anything reads them: positions, velocities and attitudes
+that are not finite or beyond any flight's range are refused and counted, and the previous value
+stays (it ages; the link-loss rules take it from there). Over loopback UDP from a scripted
+vehicle: the emulator never sends such values, a broken or hostile sender does."""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import common as mavlink
+from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group
+
+from nsf_gcs.runtime.clock import ScaledClock
+from nsf_gcs.runtime.telemetry import MAX_ABS_POSITION_M, MAX_ABS_SPEED_M_S
+from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
+
+NAN, INF = math.nan, math.inf
+
+
+async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> None:
+    port = free_udp_port()
+    endpoints = [VehicleEndpoint(f"udpin://127.0.0.1:{port}", 1)]
+    async with vehicle_group() as vs, open_vehicles(endpoints, clock=ScaledClock(5.0)) as proxies:
+        v = await start_vehicle(1, gcs_port=port)
+        vs.append(v)
+        proxy = proxies[1]
+        v.send(v.heartbeat_msg())
+        await proxy.wait_heartbeat(timeout_s=5.0)
+        v.send(v.position_msg())
+        await proxy.wait_until(lambda t: t.position is not None, 5.0, "first position")
+        good = proxy.telemetry.position
+        bad_positions = [(NAN, 0.0, -1.0), (0.0, INF, -1.0), (2 * MAX_ABS_POSITION_M, 0.0, -1.0)]
+        for position in bad_positions:
+            v.position_ned = position
+            v.send(v.position_msg())
+        v.position_ned, v.velocity_ned = (1.0, 2.0, -3.0), (0.0, -INF, 0.0)
+        v.send(v.position_msg())
+        v.velocity_ned = (2 * MAX_ABS_SPEED_M_S, 0.0, 0.0)
+        v.send(v.position_msg())
+        v.send(mavlink.MAVLink_attitude_message(0, NAN, 0.0, 0.0, 0.0, 0.0, 0.0))
+        await eventually(lambda: proxy.telemetry.link.rejected_values == 6)
+        assert proxy.telemetry.position is good  # the last good one, aging
+        assert proxy.telemetry.attitude is None
+        v.position_ned, v.velocity_ned = (4.0, 5.0, -6.0), (0.5, 0.0, 0.0)
+        v.send(v.position_msg())
+        v.send(mavlink.MAVLink_attitude_message(0, 0.1, -0.1, 3.0, 0.0, 0.0, 0.2))
+        await eventually(lambda: proxy.telemetry.attitude is not None)
+        position = proxy.telemetry.position
+        assert position is not None and position.position_enu == (5.0, 4.0, 6.0)  # NED -> ENU
+        assert proxy.telemetry.link.rejected_values == 6
