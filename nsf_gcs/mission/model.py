@@ -338,8 +338,13 @@ class RuntimeConfig(_Strict):
     # its formation holds where it is (until everything lands at the end) or lands too.
     vehicle_out: Literal["hold", "land"] = "hold"
     connect_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 20.0
+    # A command is sent up to 1 + command_retries times, command_timeout_s apart, until
+    # acknowledged (the confirmation field counts the attempts, as the command protocol says).
+    # On a clean link the first ACK ends it, so a long budget costs nothing there; on a lossy
+    # one each attempt fails with 1 - (1 - loss)^2: at 30 % loss 9 attempts all fail 0.2 % of
+    # the time, 4 attempts 7 % (for each arm, take-off and mode change of each vehicle).
     command_timeout_s: Annotated[float, Field(gt=0.0, le=10.0)] = 0.5
-    command_retries: Annotated[int, Field(ge=0, le=10)] = 3
+    command_retries: Annotated[int, Field(ge=0, le=10)] = 8
     takeoff_timeout_s: Annotated[float, Field(gt=0.0, le=600.0)] = 30.0
     # Form-up: converge to the reference's start (speed-limited) before tracking; done when
     # every error is within the tolerances for formup_settle_s.

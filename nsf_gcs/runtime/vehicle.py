@@ -46,7 +46,7 @@ class VehicleProxy(TelemetryWaiting):
         compid: int = 1,
         *,
         command_timeout_s: float = 0.5,
-        command_retries: int = 3,
+        command_retries: int = 8,
     ) -> None:
         if not 1 <= sysid <= 254:
             raise ValueError(f"vehicle sysid must be in 1..254, got {sysid}")
@@ -198,7 +198,7 @@ async def open_vehicles(
     tlog: TlogWriter | None = None,
     heartbeat_rate_hz: float = 1.0,
     command_timeout_s: float = 0.5,
-    command_retries: int = 3,
+    command_retries: int = 8,
 ) -> AsyncIterator[dict[int, VehicleProxy]]:
     """Open one link per distinct URL and a proxy per vehicle; yields {sysid: proxy}.
 

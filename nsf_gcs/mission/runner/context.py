@@ -97,6 +97,11 @@ class FlightContext:
     # (a vehicle of theirs landed or returned); and the time formations were held that way.
     held_formations: dict[str, float] = field(default_factory=dict)
     formations_out: set[str] = field(default_factory=set)
+    # When each vehicle was last seen in its driving mode after the GCS commanded it (clock s):
+    # a later heartbeat in another mode means it left on its own (failsafe, RC, another GCS).
+    mode_confirmed_at: dict[int, float] = field(default_factory=dict)
+    # Vehicles that left the flight on their own: the flight cannot pass (exit 3).
+    vehicle_failures: list[str] = field(default_factory=list)
     formation_hold_s: float = 0.0
     # Per formation, the role assignment's note (`assignment = "auto"` may re-deal R1..R3).
     assignments: dict[str, str] = field(default_factory=dict)

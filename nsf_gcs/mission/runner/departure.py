@@ -19,11 +19,20 @@ from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitud
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
-__all__ = ["arm", "assign_roles", "connect", "driving_intent", "enter_offboard", "preflight",
-           "take_off"]
+__all__ = ["MODE_CONFIRM_S", "arm", "assign_roles", "command_window_s", "connect",
+           "driving_intent", "enter_offboard", "preflight", "take_off"]
 
 #: How close to its take-off altitude a quad must be to count as airborne [m].
 _TAKEOFF_MARGIN_M = 0.15
+#: How long a commanded mode may take to show in a heartbeat [clock s]: heartbeats come at
+#: 1 Hz, and at 30 % loss three in a row are lost 2.7 % of the time, five 0.2 %.
+MODE_CONFIRM_S = 5.0
+
+
+def command_window_s(ctx: FlightContext) -> float:
+    """The longest one command may take: every attempt's timeout, and a second of margin."""
+    rt = ctx.runtime
+    return (1 + rt.command_retries) * rt.command_timeout_s + 1.0
 
 
 async def connect(ctx: FlightContext) -> None:
@@ -121,7 +130,7 @@ async def arm(ctx: FlightContext) -> None:
         await v.arm()
         ctx.armed.add(sysid)
 
-    await ctx.each_vehicle("arm", 10.0, one)
+    await ctx.each_vehicle("arm", max(10.0, command_window_s(ctx)), one)
     ctx.note("armed")
 
 
@@ -199,6 +208,7 @@ async def enter_offboard(ctx: FlightContext) -> None:
     async def one(sysid: int, v: VehicleBackend) -> None:
         intent = driving_intent(ctx, sysid)
         await v.set_mode(intent)
-        await v.wait_mode(intent, 3.0)
+        await v.wait_mode(intent, MODE_CONFIRM_S)
+        ctx.mode_confirmed_at[sysid] = ctx.clock.now()
 
-    await ctx.each_vehicle("offboard", 10.0, one)
+    await ctx.each_vehicle("offboard", command_window_s(ctx) + MODE_CONFIRM_S, one)

@@ -190,6 +190,8 @@ class FlightRunner:
             await departure.enter_offboard(ctx)
             await formation_flight.form_up(ctx)
             await formation_flight.track(ctx)
+            if ctx.vehicle_failures:
+                return FlightOutcome(ExitCode.VEHICLE_FAILURE, "; ".join(ctx.vehicle_failures))
             return FlightOutcome(ExitCode.OK, "mission completed")
         except Interrupted:
             reason = self.operator.land_reason

@@ -10,7 +10,10 @@ from __future__ import annotations
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
 from nsf_gcs.mission.runner.holds import handle_inbox_item
-from nsf_gcs.mission.runner.vehicle_actions import formation_hold_so_far
+from nsf_gcs.mission.runner.vehicle_actions import (
+    formation_hold_so_far,
+    take_out_vehicles_off_mode,
+)
 from nsf_gcs.runtime.control_loop import LoopEvent, Progress
 
 __all__ = ["form_up", "track"]
@@ -34,7 +37,8 @@ async def track(ctx: FlightContext) -> None:
     ctx.phase = FlightPhase.TRACK
     ctx.note("tracking the reference")
     await _until_every_formation(ctx, Progress.TRACK_DONE, ctx.flight.duration_s + _TRACK_MARGIN_S)
-    ctx.note("reference completed")
+    flown = {f.name for f in ctx.flight.formations} - ctx.formations_out
+    ctx.note("reference completed" if flown else "no formation left in the flight")
 
 
 async def _until_every_formation(ctx: FlightContext, milestone: Progress,
@@ -46,6 +50,7 @@ async def _until_every_formation(ctx: FlightContext, milestone: Progress,
     deadline = ctx.clock.now() + timeout_s
     while not names - ctx.formations_out <= reached:
         ctx.check_interrupt()
+        take_out_vehicles_off_mode(ctx)
         remaining = deadline + formation_hold_so_far(ctx) - ctx.clock.now()
         if remaining <= 0.0:
             raise MissionAborted(f"{milestone.value.replace('_', ' ')} not reached within "

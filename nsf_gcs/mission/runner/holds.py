@@ -16,7 +16,7 @@ from collections.abc import Callable
 from nsf_gcs.mavlink.modes import intent_of_mode
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, MissionAborted, OperatorHold
-from nsf_gcs.mission.runner.departure import driving_intent
+from nsf_gcs.mission.runner.departure import MODE_CONFIRM_S, command_window_s, driving_intent
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.control_loop import ControlLoop, LoopEvent
 from nsf_gcs.runtime.supervisor import FindingKind, Severity
@@ -82,7 +82,7 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
         # Back: vehicles whose offboard-loss failsafe switched them to hold re-enter their
         # mode (the loop has been streaming holds to them since their first fresh position).
         await ctx.within("resume", 1.0, ctx.clock.sleep(_SETTLE_BEFORE_RESUME_S))
-        await ctx.each_vehicle("re-enter offboard", 10.0,
+        await ctx.each_vehicle("re-enter offboard", command_window_s(ctx) + MODE_CONFIRM_S,
                                lambda s, v: _reenter_driving_mode(ctx, s, v))  # fmt: skip
     finally:
         ctx.holding = False
@@ -136,4 +136,5 @@ async def _reenter_driving_mode(ctx: FlightContext, sysid: int, v: VehicleBacken
         return (hb is not None and flavour is not None and stamp is not None
                 and stamp > sent_at and intent_of_mode(flavour, hb.custom_mode) is intent)
 
-    await v.wait_until(switched, 3.0, f"mode {intent.value}")
+    await v.wait_until(switched, MODE_CONFIRM_S, f"mode {intent.value}")
+    ctx.mode_confirmed_at[sysid] = ctx.clock.now()

@@ -1,4 +1,5 @@
-"""The operator's actions on one vehicle (the console's row actions), while formations fly.
+"""The operator's actions on one vehicle (the console's row actions), while formations fly,
+and a vehicle that leaves its driving mode on its own.
 
 * hold: the vehicle's formation holds where it is (the others fly on) until the operator
   resumes; the time it held does not count against the phase's timeout.
@@ -6,6 +7,10 @@
   its formation holds where it is or lands too, as ``[runtime] vehicle_out`` says. Either way
   that formation is out of the flight: the others complete their reference, and the final
   landing phase lands whatever is still in the air.
+* left on its own: a vehicle whose heartbeat shows another mode than the one the GCS drives it
+  in, after the GCS saw it in that mode (its failsafe landed or held it, an RC switch, another
+  ground station), is out the same way, except that the GCS leaves its mode alone (whatever
+  took it knows why); the flight then cannot pass: it ends with exit 3 once the others are done.
 """
 
 from __future__ import annotations
@@ -14,13 +19,14 @@ import asyncio
 import logging
 
 from nsf_gcs.mavlink.errors import MavlinkError
-from nsf_gcs.mavlink.modes import ModeIntent
+from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_name
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase
+from nsf_gcs.mission.runner.departure import driving_intent
 from nsf_gcs.runtime.control_loop import FormationSlot
 from nsf_gcs.runtime.errors import GcsRuntimeError
 
 __all__ = ["VEHICLE_ACTIONS", "act_on_vehicle", "formation_hold_so_far",
-           "resume_held_formations"]
+           "resume_held_formations", "take_out_vehicles_off_mode"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
 VEHICLE_ACTIONS = ("hold", "land", "return")
@@ -59,24 +65,54 @@ def act_on_vehicle(ctx: FlightContext, sysid: int, action: str) -> str | None:
     return None
 
 
-def _take_out(ctx: FlightContext, slot: FormationSlot, sysid: int, action: str) -> None:
+def take_out_vehicles_off_mode(ctx: FlightContext) -> None:
+    """Take out of the flight every driven vehicle that left its driving mode on its own (see
+    the module docstring); called by the phases that drive formations, between events."""
+    if ctx.loop is None or ctx.holding:
+        return  # during a hold the vehicles' own hold modes are expected; re-entry follows
+    for slot in ctx.loop.formations:
+        if slot.name in ctx.formations_out:
+            continue
+        for v in slot.vehicles:
+            confirmed = ctx.mode_confirmed_at.get(v.sysid)
+            t = ctx.vehicles[v.sysid].telemetry
+            hb, flavour, stamp = t.heartbeat, t.flavour, t.received_at("heartbeat")
+            if confirmed is None or hb is None or flavour is None or stamp is None \
+                    or stamp <= confirmed:  # fmt: skip
+                continue
+            intent = driving_intent(ctx, v.sysid)
+            if intent_of_mode(flavour, hb.custom_mode) is not intent:
+                now = mode_name(flavour, hb.custom_mode)
+                reason = (f"vehicle {v.sysid} left {intent.value.upper()} for {now} on its own "
+                          "(its failsafe, an RC switch or another ground station)")
+                ctx.vehicle_failures.append(reason)
+                _take_out(ctx, slot, v.sysid, None, reason)
+                break
+
+
+def _take_out(ctx: FlightContext, slot: FormationSlot, sysid: int, action: str | None,
+              why: str | None = None) -> None:  # fmt: skip
+    """`action` the operator's (the vehicle is commanded), or None: it left on its own (`why`)
+    and its mode is left alone."""
     assert ctx.loop is not None
+    what = f"operator: {action} vehicle {sysid}" if action is not None else str(why)
     ctx.formations_out.add(slot.name)
     _end_formation_hold(ctx, slot.name)
-    ctx.loop.hold(slot, f"operator: {action} vehicle {sysid}")
+    ctx.loop.hold(slot, what)
     slot.excluded.add(sysid)
     rest = [v.sysid for v in slot.vehicles if v.sysid != sysid]
     landing_too = ctx.runtime.vehicle_out == "land"
     if landing_too:
         slot.excluded.update(rest)
         ctx.loop.stop(slot)
-    ctx.note(f"operator: {action} vehicle {sysid}; formation {slot.name} "
+    ctx.note(f"{what}; formation {slot.name} "
              + ("lands" if landing_too else "holds around it and is out of the flight"),
              kind="vehicle_out", severity="hold")  # fmt: skip
-    intent = ModeIntent.RTL if action == "return" else ModeIntent.LAND
-    for target, what in [(sysid, intent)] + ([(s, ModeIntent.LAND) for s in rest]
-                                             if landing_too else []):  # fmt: skip
-        task = asyncio.create_task(_command(ctx, target, what), name=f"{what.value} {target}")
+    commands = [] if action is None else \
+        [(sysid, ModeIntent.RTL if action == "return" else ModeIntent.LAND)]  # fmt: skip
+    for target, mode in commands + ([(s, ModeIntent.LAND) for s in rest]
+                                    if landing_too else []):  # fmt: skip
+        task = asyncio.create_task(_command(ctx, target, mode), name=f"{mode.value} {target}")
         ctx.background.add(task)
         task.add_done_callback(ctx.background.discard)
 
