@@ -220,6 +220,10 @@ def _plausible(record: TelemetryRecord) -> bool:
         return (_within(record.position_enu, MAX_ABS_POSITION_M)
                 and _within(record.velocity_enu, MAX_ABS_SPEED_M_S))  # fmt: skip
     if isinstance(record, Attitude):
+        # The body rates may be NaN: "not reported" (the MAVSDK backend without that stream);
+        # nothing steers on them. Infinite or huge rates are still refused.
+        a, b, c = record.rates_rad_s
+        limit = _MAX_ABS_RATE_RAD_S
         return (_within((record.roll_rad, record.pitch_rad, record.yaw_rad), _MAX_ABS_ANGLE_RAD)
-                and _within(record.rates_rad_s, _MAX_ABS_RATE_RAD_S))  # fmt: skip
+                and not (abs(a) >= limit or abs(b) >= limit or abs(c) >= limit))  # fmt: skip
     return True

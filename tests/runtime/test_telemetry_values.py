@@ -48,3 +48,8 @@ async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> N
         position = proxy.telemetry.position
         assert position is not None and position.position_enu == (5.0, 4.0, 6.0)  # NED -> ENU
         assert proxy.telemetry.link.rejected_values == 6
+        # NaN body rates mean "not reported" (nothing steers on them): stored, not refused.
+        v.send(mavlink.MAVLink_attitude_message(0, 0.2, 0.0, 1.0, NAN, NAN, NAN))
+        await eventually(lambda: proxy.telemetry.attitude is not None
+                         and math.isnan(proxy.telemetry.attitude.rates_rad_s[0]))  # fmt: skip
+        assert proxy.telemetry.link.rejected_values == 6
