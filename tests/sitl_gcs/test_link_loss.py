@@ -88,3 +88,18 @@ async def test_link_drop_with_land_policy_lands_everything(tmp_path: Path) -> No
     # Vehicle 2 cannot hear the land command during the outage; its own failsafe holds it and
     # the land command gets through once the link is back (the retries span the outage).
     assert notes[-1] == "landed and disarmed", notes
+
+
+async def test_a_link_not_back_in_time_lands_everything_and_the_summary_says_so(
+        tmp_path: Path) -> None:
+    """A 15 s outage against the 10 s limit: the GCS holds 10 s, then lands everything, exit 3;
+    summary.json says not passed and counts the 10 s held (a hold that ran out is a hold)."""
+    window = [[20.0, 35.0]]
+    faults = {LOST_INDEX: {"uplink": {"outages_s": window}, "downlink": {"outages_s": window}}}
+    mission = write_mission(tmp_path, mission_text("table1_3uav"))
+    outcome = await fly_lockstep([mission], tmp_path / "out", faults=faults)
+    assert outcome.code is ExitCode.VEHICLE_FAILURE, outcome.reason
+    assert outcome.reason.startswith("link not back within 10 s"), outcome.reason
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["passed"] is False and summary["exit_code"] == 3
+    assert summary["holds"] == 1 and 10.0 <= summary["hold_time_s"] < 10.5, summary["hold_time_s"]

@@ -86,11 +86,13 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
                                lambda s, v: _reenter_driving_mode(ctx, s, v))  # fmt: skip
     finally:
         ctx.holding = False
+        # Counted however the hold ends: a hold that ran out and landed everything was a hold
+        # (summary.json's hold_time_s says what happened, not only what was resumed).
+        held = ctx.clock.now() - start
+        ctx.hold_clock_s += held
     for slot in loop.formations:
         if slot.name not in ctx.held_formations:  # the operator's own holds stay on
             loop.resume(slot)
-    held = ctx.clock.now() - start
-    ctx.hold_clock_s += held
     ctx.note(f"resumed after holding {held:.2f} s")
     return held
 
