@@ -110,6 +110,8 @@ class LinkSummary:
     lost: int
     loss_fraction: float
     rejected_values: int = 0  # records refused: a value not finite or out of range
+    reordered: int = 0  # frames that came behind a newer one (not lost: late)
+    duplicates: int = 0
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: A sequence number more than this far ahead of the newest (mod 256) is read as one from behind
+#: it, reordered by the network: a forward jump of 128 frames or more is not told apart.
+_SEQ_BEHIND = 128
+
 Handler = Callable[[Any], None]  # receives a decoded pymavlink message
 Address = Any  # (host, port) for UDP/TCP peers
 
@@ -63,10 +67,14 @@ class LinkClosedError(GcsRuntimeError):
 
 @dataclass(slots=True)
 class SysidStats:
-    """Per-vehicle link statistics. Loss is estimated from MAVLink sequence gaps."""
+    """Per-vehicle link statistics. Loss is estimated from MAVLink sequence gaps: a frame
+    that arrives behind the newest one (reordered by the network) was not lost after all and
+    is taken back from `lost`; one with the newest's sequence number is a duplicate."""
 
     received: int = 0
-    lost: int = 0  # frames missing according to sequence gaps
+    lost: int = 0  # frames missing according to sequence gaps, late arrivals taken back
+    reordered: int = 0  # frames that arrived behind a newer one of the same component
+    duplicates: int = 0  # frames with the sequence number of the one before
     dropped: int = 0  # decoded but nobody subscribed to this sysid
     rejected_values: int = 0  # decoded records refused: a value not finite or out of range
     last_seq: dict[int, int] = field(default_factory=dict)  # per compid
@@ -371,9 +379,19 @@ class MavlinkLink:
             sstats.received += 1
             last_seq = sstats.last_seq
             last = last_seq.get(compid)
-            if last is not None:
-                sstats.lost += (seq - last - 1) & 0xFF
-            last_seq[compid] = seq
+            if last is None:
+                last_seq[compid] = seq
+            else:
+                ahead = (seq - last) & 0xFF
+                if ahead == 0:
+                    sstats.duplicates += 1
+                elif ahead < _SEQ_BEHIND:  # a gap of ahead - 1 frames (none in order)
+                    sstats.lost += ahead - 1
+                    last_seq[compid] = seq
+                else:  # behind the newest: counted missing when the gap opened, here now
+                    sstats.reordered += 1
+                    if sstats.lost:
+                        sstats.lost -= 1
             if routes.get(sysid) is not peer:
                 self._on_route(sysid, peer)
             for handler in any_subscribers:

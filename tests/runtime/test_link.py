@@ -79,6 +79,25 @@ async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
         assert link.stats.per_sysid[3].loss_fraction == pytest.approx(1 / 5)
 
 
+async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None:
+    """Latency with jitter reorders datagrams: a frame that comes behind a newer one was
+    counted missing when the gap opened and is taken back; a repeated one is a duplicate."""
+    port = free_udp_port()
+    seen: list[Any] = []
+    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
+                                                  heartbeat_rate_hz=0) as link:
+        link.subscribe(3, seen.append)
+        v = await start_vehicle(3, gcs_port=port)
+        vs.append(v)
+        frames = [v.pack(v.position_msg()) for _ in range(6)]  # sequence numbers n .. n + 5
+        for i in (0, 2, 1, 3, 3, 5):  # 1 late, 3 twice, 4 never
+            v.send_raw(frames[i])
+        await eventually(lambda: len(seen) == 6)
+        stats = link.stats.per_sysid[3]
+        assert (stats.lost, stats.reordered, stats.duplicates) == (1, 1, 1)
+        assert stats.loss_fraction == pytest.approx(1 / 7)
+
+
 async def test_a_failing_handler_does_not_stop_dispatch() -> None:
     port = free_udp_port()
     good: list[Any] = []

@@ -19,6 +19,7 @@ from nsf_gcs.mission.summary import (
     Percentiles,
     WallTime,
 )
+from nsf_gcs.runtime.link import SysidStats
 
 __all__ = ["flight_summary", "write_flight_plots"]
 
@@ -62,9 +63,7 @@ def flight_summary(ctx: FlightContext, outcome: FlightOutcome, recorder: FlightR
     loop = ctx.loop
     stats = loop.stats if loop is not None else None
     closest = loop.supervisor.min_separation_seen_m if loop is not None else math.inf
-    links = {sysid: LinkSummary(v.telemetry.link.received, v.telemetry.link.lost,
-                                v.telemetry.link.loss_fraction, v.telemetry.link.rejected_values)
-             for sysid, v in ctx.vehicles.items()}  # fmt: skip
+    links = {sysid: _link_summary(v.telemetry.link) for sysid, v in ctx.vehicles.items()}
     return FlightSummary(
         exit_code=outcome.code, exit_reason=outcome.reason, formations=formations,
         control_rate_hz=ctx.runtime.control_rate_hz, setpoint=ctx.runtime.setpoint,
@@ -92,3 +91,8 @@ async def write_flight_plots(ctx: FlightContext, recorder: FlightRecorder) -> No
             await asyncio.to_thread(write_plots, result, out)
         except Exception:  # the flight is over and its data written: plots are extras
             log.exception("plots of formation %s could not be written", f.name)
+
+
+def _link_summary(link: SysidStats) -> LinkSummary:
+    return LinkSummary(link.received, link.lost, link.loss_fraction, link.rejected_values,
+                       link.reordered, link.duplicates)
