@@ -49,6 +49,7 @@ from pydantic import (
 from nsf_gcs.formation.expressions import ExpressionError, parse_expression
 from nsf_gcs.formation.safety_tasks import SAFETY_TASK_NAMES
 from nsf_gcs.formation.tasks import TASK_ROWS
+from nsf_gcs.runtime.urls import LinkUrlError, parse_link_url
 
 __all__ = [
     "DEFAULT_TASKS",
@@ -113,6 +114,17 @@ class VehicleConfig(_Strict):
     @property
     def ground(self) -> bool:
         return self.kind == "rover"
+
+    @field_validator("link_url")
+    @classmethod
+    def _usable_url(cls, url: str | None) -> str | None:
+        # Checked here, with the file and field named (exit 2), not when the link opens.
+        if url is not None:
+            try:
+                parse_link_url(url)
+            except LinkUrlError as exc:
+                raise ValueError(str(exc)) from None
+        return url
 
     @model_validator(mode="after")
     def _kind_limits(self) -> Self:

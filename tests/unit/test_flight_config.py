@@ -78,3 +78,12 @@ def test_reference_table_grid_and_midpoint_feedforward() -> None:
     assert np.max(np.abs(secant - table.q_ref_dot[:-1])) < 1e-3
     with pytest.raises(ValueError, match="duration_s > 0"):
         ReferenceTable.build(reference, 0.0, dt)
+
+
+def test_a_bad_link_url_is_refused_naming_the_field(tmp_path: Path) -> None:
+    text = (MISSIONS / "table1_3uav.toml").read_text()
+    path = tmp_path / "url.toml"
+    path.write_text(text.replace('name = "uav1"\n', 'name = "uav1"\nlink_url = "udpx://x:-5"\n', 1))
+    with pytest.raises(ConfigError, match=r"vehicles\[0\]\.link_url: bad connection URL") as err:
+        load_mission(path)
+    assert str(path) in str(err.value) and "unsupported scheme 'udpx'" in str(err.value)
