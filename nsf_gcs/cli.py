@@ -341,7 +341,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.sitl = True
             return _fly([mission_path(DEMO_MISSION)], args.out, args)
         mission_file = args.mission if args.command == "simulate" else mission_path(DEMO_MISSION)
-        return _simulate(mission_file, args)
+        try:
+            return _simulate(mission_file, args)
+        except InfeasibleReference as exc:  # named with its file, as `run` names it
+            print(f"nsf-gcs: infeasible reference: {mission_file}: reference cannot be flown: "
+                  f"{exc}", file=sys.stderr)
+            return ExitCode.BAD_CONFIG
     except (ConfigError, ReferenceDefinitionError, InfeasibleReference) as exc:
         kind = "infeasible reference" if isinstance(exc, InfeasibleReference) else "error"
         print(f"nsf-gcs: {kind}: {exc}", file=sys.stderr)

@@ -99,7 +99,7 @@ def test_infeasible_reference_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFi
     out = tmp_path / "o"
     assert main(["simulate", str(mission), "--out", str(out)]) == ExitCode.BAD_CONFIG
     err = capsys.readouterr().err
-    assert "infeasible reference" in err
+    assert f"infeasible reference: {mission}: reference cannot be flown" in err
     assert "R2 (uav1): altitude -2.311 m at t = 0.00 s" in err
     assert not out.exists()  # nothing simulated, nothing written
 
