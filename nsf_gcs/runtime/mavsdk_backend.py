@@ -65,7 +65,7 @@ from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, V
 from nsf_gcs.mavlink import frames, messages
 from nsf_gcs.mavlink.decoders import CommandAck
 from nsf_gcs.mavlink.messages import CommandSpec, SetpointError
-from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_request
+from nsf_gcs.mavlink.modes import ModeIntent, mode_request
 from nsf_gcs.runtime import mavsdk_records as rec
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.commands import (
@@ -548,11 +548,9 @@ class MavsdkVehicle(TelemetryWaiting):
         if not self._offboard_session:
             return
         tel = self.telemetry
-        hb, flavour = tel.heartbeat, tel.flavour
-        stamp = tel.received_at("heartbeat")
-        if (hb is not None and flavour is not None and stamp is not None
-                and stamp > self._session_started_at + 1.5
-                and intent_of_mode(flavour, hb.custom_mode) is not ModeIntent.OFFBOARD):
+        flavour = tel.flavour
+        if (flavour is not None and tel.heard_after("heartbeat", self._session_started_at + 1.5)
+                and tel.mode_intent is not ModeIntent.OFFBOARD):
             # The vehicle left OFFBOARD by itself (failsafe, RC): leave its mode alone.
             self._offboard_session = False
             return

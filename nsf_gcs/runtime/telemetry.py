@@ -35,8 +35,10 @@ from nsf_gcs.mavlink.decoders import (
 )
 from nsf_gcs.mavlink.modes import (
     Flavour,
+    ModeIntent,
     UnsupportedVehicle,
     flavour_from_heartbeat,
+    intent_of_mode,
     mode_name,
 )
 from nsf_gcs.runtime.link import SysidStats
@@ -190,6 +192,20 @@ class VehicleTelemetry:
             except UnsupportedVehicle:
                 self._flavour = None
         return self._flavour
+
+    @property
+    def mode_intent(self) -> ModeIntent | None:
+        """What the newest heartbeat's mode is for (OFFBOARD, LAND, ...); None without a
+        heartbeat or for a mode no intent maps to."""
+        hb, flavour = self.heartbeat, self.flavour
+        if hb is None or flavour is None:
+            return None
+        return intent_of_mode(flavour, hb.custom_mode)
+
+    def heard_after(self, field: str, clock_s: float) -> bool:
+        """Whether the latest value of `field` arrived after clock time `clock_s`."""
+        stamp = self._stamp.get(field)
+        return stamp is not None and stamp > clock_s
 
     @property
     def mode_name(self) -> str:

@@ -14,7 +14,7 @@ import contextlib
 from collections.abc import Callable
 
 from nsf_gcs.mavlink.decoders import Heartbeat
-from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode
+from nsf_gcs.mavlink.modes import ModeIntent
 from nsf_gcs.runtime.clock import Clock, answer_wait_s
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
@@ -102,8 +102,6 @@ class TelemetryWaiting:
         """Until the latest heartbeat reports the mode of `intent`."""
 
         def in_mode(t: VehicleTelemetry) -> bool:
-            hb, flavour = t.heartbeat, t.flavour
-            return (hb is not None and flavour is not None
-                    and intent_of_mode(flavour, hb.custom_mode) is intent)  # fmt: skip
+            return t.mode_intent is intent
 
         await self.waiters.until(in_mode, timeout_s, f"mode {intent.value}")

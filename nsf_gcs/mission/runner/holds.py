@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from nsf_gcs.mavlink.modes import intent_of_mode
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, MissionAborted, OperatorHold
 from nsf_gcs.mission.runner.departure import MODE_CONFIRM_S, command_window_s, driving_intent
@@ -134,9 +133,7 @@ async def _reenter_driving_mode(ctx: FlightContext, sysid: int, v: VehicleBacken
     await v.set_mode(intent)
 
     def switched(t: VehicleTelemetry) -> bool:
-        hb, flavour, stamp = t.heartbeat, t.flavour, t.received_at("heartbeat")
-        return (hb is not None and flavour is not None and stamp is not None
-                and stamp > sent_at and intent_of_mode(flavour, hb.custom_mode) is intent)
+        return t.heard_after("heartbeat", sent_at) and t.mode_intent is intent
 
     await v.wait_until(switched, MODE_CONFIRM_S, f"mode {intent.value}")
     ctx.mode_confirmed_at[sysid] = ctx.clock.now()

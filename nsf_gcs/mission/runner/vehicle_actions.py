@@ -19,7 +19,7 @@ import asyncio
 import logging
 
 from nsf_gcs.mavlink.errors import MavlinkError
-from nsf_gcs.mavlink.modes import ModeIntent, intent_of_mode, mode_name
+from nsf_gcs.mavlink.modes import ModeIntent
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase
 from nsf_gcs.mission.runner.departure import driving_intent
 from nsf_gcs.runtime.control_loop import FormationSlot
@@ -76,15 +76,13 @@ def take_out_vehicles_off_mode(ctx: FlightContext) -> None:
         for v in slot.vehicles:
             confirmed = ctx.mode_confirmed_at.get(v.sysid)
             t = ctx.vehicles[v.sysid].telemetry
-            hb, flavour, stamp = t.heartbeat, t.flavour, t.received_at("heartbeat")
-            if confirmed is None or hb is None or flavour is None or stamp is None \
-                    or stamp <= confirmed:  # fmt: skip
+            if confirmed is None or t.flavour is None or not t.heard_after("heartbeat",
+                                                                           confirmed):
                 continue
             intent = driving_intent(ctx, v.sysid)
-            if intent_of_mode(flavour, hb.custom_mode) is not intent:
-                now = mode_name(flavour, hb.custom_mode)
-                reason = (f"vehicle {v.sysid} left {intent.value.upper()} for {now} on its own "
-                          "(its failsafe, an RC switch or another ground station)")
+            if t.mode_intent is not intent:
+                reason = (f"vehicle {v.sysid} left {intent.value.upper()} for {t.mode_name} "
+                          "on its own (its failsafe, an RC switch or another ground station)")
                 ctx.vehicle_failures.append(reason)
                 _take_out(ctx, slot, v.sysid, None, reason)
                 break
