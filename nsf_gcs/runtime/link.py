@@ -1,17 +1,22 @@
 """An asyncio MAVLink link over UDP or TCP, with pymavlink used as a codec only.
 
 One `MavlinkLink` serves one connection URL and any number of vehicles on it, told apart by
-sysid. Inbound bytes go to one pymavlink parser per peer address (robust parsing, so junk is
-skipped and counted; a datagram may carry several frames; frames may split across TCP reads),
-fronted by a `LeanParser` that decodes the plain frames (whole, unsigned MAVLink 2 frames of
-known messages) into the very objects pymavlink would build, at a quarter of the cost; each
-decoded message is dispatched to the subscribers of its sysid. Outbound messages are packed
-by one encoder carrying the GCS ids and the sequence number, then written to the peer that owns
-the target sysid. For `udpin` a vehicle's address is learned from its first packet.
+sysid. Inbound bytes pass three doors before anything reads them: a size limit (a UDP datagram
+larger than `MAX_DATAGRAM_B` is refused unparsed), the sender's byte budget (`peers`: a flood
+is dropped before it costs parsing time), and a junk skip (a datagram that does not start
+with a MAVLink magic byte is searched for one at C speed, not byte by byte in Python). Then one
+pymavlink parser per peer address (robust parsing; a datagram may carry several frames;
+frames may split across TCP reads), fronted by a `LeanParser` that decodes the plain frames
+itself at a quarter of the cost. A decoded frame is used only if it comes from its sysid's
+route (`routes`: on a listening URL a vehicle's address earns the route with its heartbeats;
+frames for it from anywhere else are dropped and counted as forged), then dispatched to the
+subscribers of its sysid. Outbound messages are packed by one encoder carrying the GCS ids and
+the sequence number, then written to the peer that holds the target sysid's route.
 
-Every frame in and out goes to the optional tlog. A housekeeping task (owned by the link's
-TaskGroup) flushes the tlog and broadcasts the GCS heartbeat at `heartbeat_rate_hz` (clock time)
-to every known peer.
+Every frame in and out goes to the optional tlog (forged ones too: the log shows what came).
+A housekeeping task (owned by the link's TaskGroup) flushes the tlog and sends the GCS
+heartbeat at `heartbeat_rate_hz` (clock time) to the vehicles' addresses (routes, and
+addresses that vouched for a sysid), never to every address that ever sent a datagram.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
@@ -31,7 +37,9 @@ from nsf_gcs.mavlink.messages import gcs_heartbeat
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.errors import GcsRuntimeError
+from nsf_gcs.runtime.peers import Peer, PeerTable
 from nsf_gcs.runtime.queues import BoundedQueue
+from nsf_gcs.runtime.routes import CONTEST_S, RouteState, RouteTable
 from nsf_gcs.runtime.urls import LinkUrl, Transport, parse_link_url
 
 __all__ = [
@@ -40,6 +48,7 @@ __all__ = [
     "LinkStats",
     "MavlinkLink",
     "NoRouteError",
+    "RouteState",
     "SysidStats",
 ]
 
@@ -55,6 +64,11 @@ Address = Any  # (host, port) for UDP/TCP peers
 _MSG_ID_BAD_DATA = -1
 _MSG_ID_UNKNOWN = -2
 _HOUSEKEEPING_PERIOD_S = 0.25  # real seconds: tlog flushes well inside the 1 s budget
+#: A UDP datagram above this is refused unparsed: MAVLink frames are at most 280 bytes, and a
+#: sender packs a few per datagram (the emulator one step's worth), never 29 of them.
+MAX_DATAGRAM_B = 8192
+_MAGIC_V1, _MAGIC_V2 = 0xFE, 0xFD
+_HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 
 
 class NoRouteError(GcsRuntimeError):
@@ -77,7 +91,19 @@ class SysidStats:
     duplicates: int = 0  # frames with the sequence number of the one before
     dropped: int = 0  # decoded but nobody subscribed to this sysid
     rejected_values: int = 0  # decoded records refused: a value not finite or out of range
+    implausible_jumps: int = 0  # positions refused: a jump no vehicle can make in the time
+    forged: int = 0  # frames for this sysid from an address that is not its route: dropped
+    before_route: int = 0  # frames dropped before any address had vouched for this sysid
+    route_conflicts: int = 0  # episodes: a second address vouching for it
+    route: RouteState = RouteState.UNCHECKED
+    rival: Any = None  # the other address of the latest conflict
+    rival_heard_at: float = -math.inf  # clock time of the rival's latest heartbeat
     last_seq: dict[int, int] = field(default_factory=dict)  # per compid
+
+    def route_conflict_active(self, now: float) -> bool:
+        """Whether a second address kept vouching for this sysid within the last CONTEST_S
+        (a settled route's rival, or a contest that no address has won yet)."""
+        return self.route is RouteState.CONTESTED or now - self.rival_heard_at < CONTEST_S
 
     @property
     def loss_fraction(self) -> float:
@@ -99,7 +125,13 @@ class LinkStats:
     handler_errors: int = 0
     no_route: int = 0
     socket_errors: int = 0
-    route_conflicts: int = 0  # a known sysid heard from a second address
+    route_conflicts: int = 0  # episodes of a second address vouching for a known sysid
+    forged_frames: int = 0  # frames from an address that is not their sysid's route
+    flood_dropped: int = 0  # datagrams (TCP reads) over their sender's budget: not parsed
+    flood_dropped_bytes: int = 0
+    oversized: int = 0  # UDP datagrams above MAX_DATAGRAM_B: not parsed
+    peers_evicted: int = 0  # stale sources forgotten to keep the peer table bounded
+    peers_refused: int = 0  # datagrams from new sources while the table was full of routes
     per_sysid: dict[int, SysidStats] = field(default_factory=dict)
 
     def sysid(self, sysid: int) -> SysidStats:
@@ -109,25 +141,12 @@ class LinkStats:
         return s
 
 
-class _Peer:
-    """One remote address: its own parser (own buffer, own sequence tracking) and writer."""
-
-    __slots__ = ("address", "parser", "transport")
-
-    def __init__(
-        self, address: Address, parser: Any, transport: asyncio.BaseTransport | None
-    ) -> None:
-        self.address = address
-        self.parser = parser
-        self.transport = transport  # TCP: the connection; UDP: None (the link's socket)
-
-
 class _UdpProtocol(asyncio.DatagramProtocol):
     def __init__(self, link: MavlinkLink) -> None:
         self._link = link
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
-        self._link._on_bytes(self._link._udp_peer(addr), data)
+        self._link._on_datagram(data, addr)
 
     def error_received(self, exc: Exception) -> None:
         # Loopback ICMP "port unreachable" lands here when a vehicle is not up yet.
@@ -137,10 +156,12 @@ class _UdpProtocol(asyncio.DatagramProtocol):
 class _TcpProtocol(asyncio.Protocol):
     def __init__(self, link: MavlinkLink) -> None:
         self._link = link
-        self._peer: _Peer | None = None
+        self._peer: Peer | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._peer = self._link._new_peer(transport.get_extra_info("peername"), transport)
+        if self._peer is None:
+            transport.close()  # the peer table is full of vehicles' routes
 
     def data_received(self, data: bytes) -> None:
         if self._peer is not None:
@@ -181,9 +202,10 @@ class MavlinkLink:
         self.connect_timeout_s = connect_timeout_s
         self.stats = LinkStats()
         self._encoder = mavlink.MAVLink(None, gcs_sysid, gcs_compid)
-        self._peers: dict[Address, _Peer] = {}
-        self._routes: dict[int, _Peer] = {}
-        self._default_peer: _Peer | None = None  # udpout / tcpout: the one remote
+        self._peers = PeerTable(self._new_parser)
+        self._route_table = RouteTable(self.url, self.url.listens, self.stats, self._warn_once)
+        self._routes = self._route_table.routes  # sysid -> Peer (read on every frame)
+        self._default_peer: Peer | None = None  # udpout / tcpout: the one remote
         self._subscribers: dict[int, list[Handler]] = {}
         self._any_subscribers: list[Handler] = []
         self._warned: set[object] = set()
@@ -236,7 +258,7 @@ class MavlinkLink:
                     lambda: _UdpProtocol(self), remote_addr=(url.host, url.port)
                 )
                 self._udp = transport
-                self._default_peer = self._udp_peer(transport.get_extra_info("peername"))
+                self._default_peer = self._new_peer(transport.get_extra_info("peername"), None)
             elif url.transport is Transport.TCP_OUT:
                 tcp, _ = await loop.create_connection(
                     lambda: _TcpProtocol(self), url.host, url.port
@@ -255,7 +277,7 @@ class MavlinkLink:
 
     def _close_transport(self) -> None:
         self._open = False
-        for peer in list(self._peers.values()):
+        for peer in self._peers.values():
             if peer.transport is not None:
                 peer.transport.close()
         if self._udp is not None:
@@ -276,7 +298,7 @@ class MavlinkLink:
         next_heartbeat = self.clock.now()
         while True:
             if heartbeat_period is not None and self.clock.now() >= next_heartbeat:
-                self.broadcast(gcs_heartbeat())
+                self.beacon(gcs_heartbeat())
                 next_heartbeat += heartbeat_period
                 # After a stall do not burst the missed beats: resynchronise.
                 next_heartbeat = max(next_heartbeat, self.clock.now())
@@ -289,28 +311,29 @@ class MavlinkLink:
 
     # --- peers and routes -------------------------------------------------------------------
 
-    def _new_peer(self, address: Address, transport: asyncio.BaseTransport | None) -> _Peer:
+    def _new_parser(self) -> LeanParser:
         parser = mavlink.MAVLink(None, self.gcs_sysid, self.gcs_compid)
         parser.robust_parsing = True
-        peer = _Peer(address, LeanParser(parser), transport)
-        self._peers[address] = peer
+        return LeanParser(parser)
+
+    def _new_peer(self, address: Address, transport: asyncio.BaseTransport | None) -> Peer | None:
+        claimants = self._route_table.claimants() if len(self._peers) else set()
+        peer = self._peers.add(address, transport, lambda p: p.address in claimants or
+                               p is self._default_peer)  # fmt: skip
+        self.stats.peers_evicted = self._peers.evicted
+        self.stats.peers_refused = self._peers.refused
         return peer
 
-    def _udp_peer(self, address: Address) -> _Peer:
-        peer = self._peers.get(address)
-        return peer if peer is not None else self._new_peer(address, None)
-
-    def _drop_peer(self, peer: _Peer) -> None:
-        self._peers.pop(peer.address, None)
-        for sysid in [s for s, p in self._routes.items() if p is peer]:
-            del self._routes[sysid]
+    def _drop_peer(self, peer: Peer) -> None:
+        self._peers.remove(peer)
+        self._route_table.forget_peer(peer)
         if peer is self._default_peer:
             self._default_peer = None
             self._open = False
             log.warning("link %s: TCP connection to %s lost", self.url, peer.address)
 
     def known_sysids(self) -> list[int]:
-        """Sysids heard on this link so far (those with a route)."""
+        """Sysids with a route on this link (provisional or settled)."""
         return sorted(self._routes)
 
     def peer_address(self, sysid: int) -> Address | None:
@@ -354,10 +377,46 @@ class MavlinkLink:
 
     # --- inbound ----------------------------------------------------------------------------
 
-    def _on_bytes(self, peer: _Peer, data: bytes) -> None:
+    def _on_datagram(self, data: bytes, addr: Address) -> None:
+        """A UDP datagram: the size door, then its sender's peer (made if new)."""
+        if len(data) > MAX_DATAGRAM_B:
+            self.stats.bytes_received += len(data)
+            self.stats.oversized += 1
+            self._warn_once("oversized", "link %s: refusing datagrams over %d bytes unparsed "
+                            "(first from %s, %d bytes)", self.url, MAX_DATAGRAM_B, addr,
+                            len(data))  # fmt: skip
+            return
+        peer = self._peers.get(addr)
+        if peer is None:
+            peer = self._new_peer(addr, None)
+            if peer is None:
+                self.stats.bytes_received += len(data)
+                return
+        self._on_bytes(peer, data)
+
+    def _on_bytes(self, peer: Peer, data: bytes) -> None:
+        if not data:
+            return  # an empty datagram: nothing to parse, nothing to count against anyone
         stats = self.stats
         stats.bytes_received += len(data)
-        msgs = peer.parser.parse_buffer(data)
+        now = self.clock.now()
+        if not self._peers.admit(peer, len(data), now):
+            stats.flood_dropped += 1
+            stats.flood_dropped_bytes += len(data)
+            self._warn_once(("flood", peer.address), "link %s: %s sends more than its budget: "
+                            "dropping the excess unparsed (counted: flood_dropped)", self.url,
+                            peer.address)  # fmt: skip
+            return
+        parser = peer.parser
+        if data[0] != _MAGIC_V2 and data[0] != _MAGIC_V1 and not _pending_bytes(parser):
+            # Junk in front (or a whole datagram of it): find the first magic byte in C
+            # instead of letting pymavlink reject the bytes one by one.
+            start = _first_magic(data)
+            stats.parse_errors += 1
+            if start < 0:
+                return
+            data = data[start:]
+        msgs = parser.parse_buffer(data)
         if not msgs:
             return
         tlog = self.tlog
@@ -375,6 +434,14 @@ class MavlinkLink:
                 tlog.write(msg.get_msgbuf(), stamp)
             stats.received += 1
             sysid, compid, seq = header.srcSystem, header.srcComponent, header.seq
+            # The route first: a forged frame must not count as the vehicle's (its sequence
+            # numbers would make the vehicle's own look lost).
+            if routes.get(sysid) is not peer:
+                if not self._route_table.admit(sysid, peer, msg, now):
+                    continue
+            elif header.msgId == _HEARTBEAT_ID and not self._route_table.recheck(
+                    sysid, peer, msg, now):  # fmt: skip
+                continue
             sstats = per_sysid.get(sysid) or stats.sysid(sysid)
             sstats.received += 1
             last_seq = sstats.last_seq
@@ -392,8 +459,6 @@ class MavlinkLink:
                     sstats.reordered += 1
                     if sstats.lost:
                         sstats.lost -= 1
-            if routes.get(sysid) is not peer:
-                self._on_route(sysid, peer)
             for handler in any_subscribers:
                 try:
                     handler(msg)
@@ -408,18 +473,6 @@ class MavlinkLink:
                         self._on_handler_error(handler, msg)
             else:
                 sstats.dropped += 1
-
-    def _on_route(self, sysid: int, peer: _Peer) -> None:
-        """A message from `peer` for a sysid routed elsewhere or not at all yet."""
-        route = self._routes.get(sysid)
-        if route is None:
-            self._routes[sysid] = peer
-            log.info("link %s: sysid %d at %s", self.url, sysid, peer.address)
-        else:
-            self.stats.route_conflicts += 1
-            self._warn_once(("conflict", sysid, peer.address),
-                            "link %s: sysid %d also heard from %s (keeping %s)",
-                            self.url, sysid, peer.address, route.address)  # fmt: skip
 
     def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
                            stamp: float) -> None:  # fmt: skip
@@ -458,7 +511,7 @@ class MavlinkLink:
         encoder.seq = (encoder.seq + 1) & 0xFF
         return buf
 
-    def _write(self, peer: _Peer, buf: bytes) -> None:
+    def _write(self, peer: Peer, buf: bytes) -> None:
         if peer.transport is not None:
             peer.transport.write(buf)  # type: ignore[attr-defined]
         elif self._udp is not None:
@@ -486,12 +539,20 @@ class MavlinkLink:
         if self.tlog is not None:
             self.tlog.write(buf)
 
+    def beacon(self, msg: Any) -> int:
+        """Send one packed copy of msg to each vehicle's address (the routes, the addresses that
+        vouched for a sysid, the configured remote); returns how many addresses got it."""
+        claimants = self._route_table.claimants()
+        peers = [p for p in self._peers.values()
+                 if p.routes or p is self._default_peer or p.address in claimants]  # fmt: skip
+        return self._send_to(msg, peers)
+
     def broadcast(self, msg: Any) -> int:
-        """Send one packed copy of msg to every known peer; returns how many peers got it."""
-        if not self._open:
-            return 0
-        peers = list(self._peers.values())
-        if not peers:
+        """Send one packed copy of msg to every peer of the table; returns how many got it."""
+        return self._send_to(msg, self._peers.values())
+
+    def _send_to(self, msg: Any, peers: list[Peer]) -> int:
+        if not self._open or not peers:
             return 0
         buf = self._pack(msg)
         for peer in peers:
@@ -504,3 +565,16 @@ class MavlinkLink:
         if self.tlog is not None:
             self.tlog.write(buf)
         return len(peers)
+
+
+def _first_magic(data: bytes) -> int:
+    """Offset of the first MAVLink magic byte in `data`, -1 if none."""
+    v2, v1 = data.find(_MAGIC_V2), data.find(_MAGIC_V1)
+    if v2 < 0:
+        return v1
+    return v2 if v1 < 0 or v2 < v1 else v1
+
+
+def _pending_bytes(parser: Any) -> int:
+    """Bytes of a partial frame the peer's parser holds (a LeanParser or a pymavlink one)."""
+    return int(getattr(parser, "parser", parser).buf_len())

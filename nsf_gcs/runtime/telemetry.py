@@ -9,6 +9,12 @@ or beyond any flight's range (`MAX_ABS_POSITION_M`, ...) is refused, counted in 
 `rejected_values` and logged, so a broken or hostile sender cannot put NaN into the controller:
 the vehicle's previous value simply ages, and the link-loss rules apply when it is too old.
 
+A position is also checked against the one before it: a jump farther than any vehicle moves in
+the time between them (`MAX_PLAUSIBLE_SPEED_M_S`, plus `JUMP_SLACK_M` of noise) is refused and
+counted (`implausible_jumps`). If the new track persists (`REANCHOR_SAMPLES` positions in a
+row, each plausible after the one before) it is taken, with a warning: an estimator reset moves
+the estimate for good, and the supervisor then judges the vehicle where it now is.
+
 Position arrivals are also counted (`position_seq`) and announced to listeners, so the control
 loop can compute the moment the last vehicle of a formation delivered a fresh position instead
 of polling. Both backends (our `VehicleProxy`, the MAVSDK backend) go through `update`, so both
@@ -43,7 +49,8 @@ from nsf_gcs.mavlink.modes import (
 )
 from nsf_gcs.runtime.link import SysidStats
 
-__all__ = ["FIELDS", "MAX_ABS_POSITION_M", "MAX_ABS_SPEED_M_S", "VehicleTelemetry"]
+__all__ = ["FIELDS", "JUMP_SLACK_M", "MAX_ABS_POSITION_M", "MAX_ABS_SPEED_M_S",
+           "MAX_PLAUSIBLE_SPEED_M_S", "REANCHOR_SAMPLES", "VehicleTelemetry"]
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +62,11 @@ _MAX_ABS_ANGLE_RAD = 10.0  # attitude angles are within +-pi; some slack for wra
 _MAX_ABS_RATE_RAD_S = 100.0
 #: After the first refusal of a vehicle, one log line per this many (the counter has them all).
 _REJECT_LOG_EVERY = 1000
+#: Faster than any vehicle of ours moves (the AR.Drone-like quads do 3 m/s, real multirotors
+#: 20): a position farther from the last one than this allows is a broken or forged estimate.
+MAX_PLAUSIBLE_SPEED_M_S = 50.0
+JUMP_SLACK_M = 0.5  # noise and an estimator's small corrections, whatever the time between
+REANCHOR_SAMPLES = 10
 
 _FIELD_OF_TYPE: dict[type, str] = {
     LocalPosition: "position",
@@ -72,8 +84,8 @@ FIELDS = frozenset(_FIELD_OF_TYPE.values())
 class VehicleTelemetry:
     """Latest record per field ('position', 'attitude', 'heartbeat', ...) with arrival times."""
 
-    __slots__ = ("_flavour", "_flavour_key", "_latest", "_position_listeners", "_stamp", "link",
-                 "position_seq", "updates")  # fmt: skip
+    __slots__ = ("_flavour", "_flavour_key", "_jump", "_jump_streak", "_latest",
+                 "_position_listeners", "_stamp", "link", "position_seq", "updates")  # fmt: skip
 
     def __init__(self, link: SysidStats | None = None) -> None:
         self._latest: dict[str, TelemetryRecord] = {}
@@ -85,6 +97,8 @@ class VehicleTelemetry:
         self.position_seq = 0  # LocalPosition records stored so far (the newest is number seq)
         # A tuple replaced on change, so a listener may remove itself while being called.
         self._position_listeners: tuple[Callable[[], None], ...] = ()
+        self._jump: tuple[LocalPosition, float] | None = None  # the latest refused jump, when
+        self._jump_streak = 0
 
     def update(self, record: TelemetryRecord, now: float) -> bool:
         """Store `record` as the latest of its field at clock time `now`; False if untracked."""
@@ -93,6 +107,8 @@ class VehicleTelemetry:
             return False
         if (name == "position" or name == "attitude") and not _plausible(record):
             self._reject(name, record)
+            return False
+        if name == "position" and not self._continues(record, now):  # type: ignore[arg-type]
             return False
         self._latest[name] = record
         self._stamp[name] = now
@@ -109,6 +125,38 @@ class VehicleTelemetry:
         if link.rejected_values % _REJECT_LOG_EVERY == 1:
             log.warning("refused a %s record with a value not finite or out of range (%d so "
                         "far from this vehicle): %r", name, link.rejected_values, record)
+
+    def _continues(self, record: LocalPosition, now: float) -> bool:
+        """Whether `record` is within reach of the position before it (or, after a jump, of
+        the jumped-to track that has now persisted for REANCHOR_SAMPLES)."""
+        last = self._latest.get("position")
+        if last is None:
+            return True
+        assert isinstance(last, LocalPosition)
+        if _within_reach(last, self._stamp["position"], record, now):
+            self._jump, self._jump_streak = None, 0
+            return True
+        jump = self._jump
+        if jump is not None and _within_reach(jump[0], jump[1], record, now):
+            self._jump_streak += 1
+        else:
+            self._jump_streak = 1
+        self._jump = (record, now)
+        if self._jump_streak >= REANCHOR_SAMPLES:
+            log.warning("position jumped %.2f m from %s and stayed there for %d samples: taken "
+                        "as the new estimate (an estimator reset?)",
+                        math.dist(last.position_enu, record.position_enu), last.position_enu,
+                        self._jump_streak)  # fmt: skip
+            self._jump, self._jump_streak = None, 0
+            return True
+        link = self.link
+        link.implausible_jumps += 1
+        if link.implausible_jumps % _REJECT_LOG_EVERY == 1:
+            log.warning("refused a position %.2f m from the last one, farther than %g m/s "
+                        "allows (%d so far from this vehicle): %r",
+                        math.dist(last.position_enu, record.position_enu),
+                        MAX_PLAUSIBLE_SPEED_M_S, link.implausible_jumps, record)  # fmt: skip
+        return False
 
     def add_position_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
         """Call `listener()` after each position update (already stored, `position_seq` already
@@ -228,6 +276,17 @@ def _within(values: tuple[float, float, float], limit: float) -> bool:
     # Spelled out, not all(...): this runs for every position and attitude (50 Hz a vehicle).
     a, b, c = values
     return -limit < a < limit and -limit < b < limit and -limit < c < limit
+
+
+def _within_reach(before: LocalPosition, before_at: float, after: LocalPosition,
+                  after_at: float) -> bool:  # fmt: skip
+    """Whether a vehicle can get from `before` to `after` in the time between them: the larger
+    of the vehicle's own (time_boot_ms; MAVSDK's may repeat) and the arrival times (a link
+    outage lets a vehicle get far)."""
+    dt = max(abs(after.time_boot_ms - before.time_boot_ms) * 1e-3, abs(after_at - before_at))
+    reach = MAX_PLAUSIBLE_SPEED_M_S * dt + JUMP_SLACK_M
+    (ax, ay, az), (bx, by, bz) = before.position_enu, after.position_enu
+    return (ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2 <= reach * reach
 
 
 def _plausible(record: TelemetryRecord) -> bool:

@@ -136,6 +136,13 @@ async def start_vehicle(sysid: int, *, gcs_port: int | None = None, **kw: Any) -
     return vehicle
 
 
+async def vouch(vehicle: ScriptedVehicle, link: Any, timeout_s: float = 3.0) -> None:
+    """Send the vehicle's heartbeat and wait until the link routes its sysid: on a listening
+    link only a heartbeat earns an address its route (frames before it are dropped)."""
+    vehicle.send(vehicle.heartbeat_msg())
+    await eventually(lambda: vehicle.sysid in link.known_sysids(), timeout_s)
+
+
 def free_udp_port() -> int:
     import socket
 

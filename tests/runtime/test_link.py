@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil  # tests only: reads the tlog back
 from pymavlink.dialects.v20 import common as mavlink
-from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group
+from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group, vouch
 
 from nsf_gcs.mavlink.messages import velocity_setpoint
 from nsf_gcs.mavlink.tlog import TlogWriter
@@ -62,6 +62,8 @@ async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
         link.subscribe(3, seen.append)
         v = await start_vehicle(3, gcs_port=port)
         vs.append(v)
+        await vouch(v, link)
+        seen.clear()
         a, b, c = (v.pack(v.position_msg()) for _ in range(3))
         v.send_raw(b"\x01\x02garbage" + a + b)  # junk, then two frames in one datagram
         v.send_raw(c[:7])  # a frame split across two datagrams
@@ -71,12 +73,12 @@ async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
         v.send_raw(bytes(bad))
         await eventually(lambda: len(seen) == 3 and link.stats.bad_frames == 1)
         assert link.stats.parse_errors >= 1
-        assert link.stats.received == 3
+        assert link.stats.received == 3 + 1  # and the heartbeat that earned the route
         # The corrupted frame consumed a sequence number: counted as lost.
         v.send(v.position_msg())
         await eventually(lambda: len(seen) == 4)
         assert link.stats.per_sysid[3].lost == 1
-        assert link.stats.per_sysid[3].loss_fraction == pytest.approx(1 / 5)
+        assert link.stats.per_sysid[3].loss_fraction == pytest.approx(1 / 6)  # 5 with the heartbeat
 
 
 async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None:
@@ -89,13 +91,15 @@ async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None
         link.subscribe(3, seen.append)
         v = await start_vehicle(3, gcs_port=port)
         vs.append(v)
+        await vouch(v, link)
+        seen.clear()
         frames = [v.pack(v.position_msg()) for _ in range(6)]  # sequence numbers n .. n + 5
         for i in (0, 2, 1, 3, 3, 5):  # 1 late, 3 twice, 4 never
             v.send_raw(frames[i])
         await eventually(lambda: len(seen) == 6)
         stats = link.stats.per_sysid[3]
         assert (stats.lost, stats.reordered, stats.duplicates) == (1, 1, 1)
-        assert stats.loss_fraction == pytest.approx(1 / 7)
+        assert stats.loss_fraction == pytest.approx(1 / 8)  # 6 + the heartbeat received
 
 
 async def test_a_failing_handler_does_not_stop_dispatch() -> None:

@@ -45,7 +45,7 @@ class Harness:
         self.link.subscribe(2, self.fail_on_attitude)
         self.link.subscribe(3, self.subscribe_sysid_4_once)
         self.subscribed_4 = False
-        self.peers = [self.link._udp_peer(address) for address in PEERS]
+        self.peers = [self.link._new_peer(address, None) for address in PEERS]
         if not lean:
             for peer in self.peers:
                 peer.parser = peer.parser.parser  # the wrapped pymavlink parser alone
