@@ -26,8 +26,8 @@ import numpy as np
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.results import RunSummary, SafetyTaskSummary
 
-__all__ = ["FlightEvent", "FlightSummary", "FormationSummary", "LinkSummary", "Percentiles",
-           "WallTime", "json_safe", "write_json"]
+__all__ = ["FlightEvent", "FlightSummary", "FormationSummary", "LinkSummary", "NetworkSummary",
+           "Percentiles", "WallTime", "json_safe", "write_json"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,29 @@ class LinkSummary:
     rejected_values: int = 0  # records refused: a value not finite or out of range
     reordered: int = 0  # frames that came behind a newer one (not lost: late)
     duplicates: int = 0
+    implausible_jumps: int = 0  # positions refused: out of reach of the one before
+    forged: int = 0  # frames for the vehicle's sysid from an address not its route: dropped
+    before_route: int = 0  # frames dropped before its address had earned the route
+    route_conflicts: int = 0  # episodes of a second address vouching for its sysid
+    route: str = "unchecked"  # how far its route was trusted at the end (runtime.routes)
+
+
+@dataclass(frozen=True)
+class NetworkSummary:
+    """The counters of the links themselves (all vehicles'): what reached the GCS that no
+    vehicle sent, and what was refused at the door. Empty for the MAVSDK backend (its server
+    parses the traffic)."""
+
+    bad_frames: int = 0  # failed CRC / length / signature checks
+    parse_errors: int = 0  # junk between frames
+    unknown_messages: int = 0
+    forged_frames: int = 0
+    route_conflicts: int = 0
+    flood_dropped: int = 0  # datagrams over their sender's budget, not parsed
+    flood_dropped_bytes: int = 0
+    oversized: int = 0  # datagrams too large to be MAVLink traffic, not parsed
+    peers_evicted: int = 0
+    peers_refused: int = 0
 
 
 @dataclass(frozen=True)
@@ -142,6 +165,7 @@ class FlightSummary:
     holds: int = 0
     hold_time_s: float = 0.0
     links: Mapping[int, LinkSummary] = field(default_factory=dict)
+    network: NetworkSummary | None = None
     events: tuple[FlightEvent, ...] = ()
     wall: WallTime | None = None
 
@@ -170,6 +194,7 @@ class FlightSummary:
             "holds": self.holds,
             "hold_time_s": self.hold_time_s,
             "links": {str(s): vars(link) for s, link in self.links.items()},
+            "network": None if self.network is None else vars(self.network),
             "events": [e.to_dict() for e in self.events],
         }
         if self.wall is not None:

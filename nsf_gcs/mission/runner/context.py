@@ -29,6 +29,7 @@ from nsf_gcs.runtime.control_loop import ControlLoop, LoopEvent
 from nsf_gcs.runtime.queues import BoundedQueue
 
 __all__ = ["FlightContext", "FlightPhase", "Interrupted", "MissionAborted", "OperatorHold",
+           "RouteConflict",
            "ProgressFn"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
@@ -64,6 +65,16 @@ class Interrupted(MissionError):
 @dataclass(frozen=True, slots=True)
 class OperatorHold:
     """In the runner's inbox beside the loop's events: the operator asked to hold."""
+
+
+@dataclass(frozen=True, slots=True)
+class RouteConflict:
+    """A second address keeps vouching for these vehicles' sysids: what the GCS hears of them
+    may not be theirs, so every formation holds until it stops (then resumes), or lands when
+    it lasts longer than the link-loss limit. The operator may land at any time."""
+
+    sysids: tuple[int, ...]
+    message: str
 
 
 @dataclass

@@ -17,6 +17,7 @@ from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
 from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitudes
 from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.routes import RouteState
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
 __all__ = ["MODE_CONFIRM_S", "arm", "assign_roles", "command_window_s", "connect",
@@ -65,7 +66,8 @@ async def preflight(ctx: FlightContext) -> None:
         def check(t: VehicleTelemetry) -> bool:
             health = t.health
             battery = t.battery
-            return (t.age_s("position", now()) < rt.telemetry_timeout_s
+            return (t.link.route.allows_arming
+                    and t.age_s("position", now()) < rt.telemetry_timeout_s
                     and health is not None and health.gyro_ok and health.accel_ok
                     and battery is not None
                     and not (battery.remaining_frac < rt.min_battery_frac)
@@ -110,6 +112,13 @@ def _refuse_crowded_start(ctx: FlightContext) -> None:
 def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetry) -> str:
     who = f"vehicle {plan.sysid} ({plan.config.name})"
     rt = ctx.runtime
+    route = t.link.route
+    if not route.allows_arming:
+        if route is RouteState.CONTESTED:
+            return (f"{who}: two addresses claim sysid {plan.sysid} (one is {t.link.rival}): "
+                    "not arming a vehicle whose telemetry cannot be trusted; stop the other "
+                    "sender, or connect to the vehicle's address (udpout://HOST:PORT)")
+        return f"{who}: its address has not earned its route (route {route.value})"
     if t.age_s("position", ctx.clock.now()) >= rt.telemetry_timeout_s:
         return f"{who}: no position estimate"
     h = t.health

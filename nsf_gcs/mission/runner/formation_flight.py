@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
-from nsf_gcs.mission.runner.holds import handle_inbox_item
+from nsf_gcs.mission.runner.holds import handle_inbox_item, hold_and_recover, route_conflict
 from nsf_gcs.mission.runner.vehicle_actions import (
     formation_hold_so_far,
     take_out_vehicles_off_mode,
@@ -51,6 +51,10 @@ async def _until_every_formation(ctx: FlightContext, milestone: Progress,
     while not names - ctx.formations_out <= reached:
         ctx.check_interrupt()
         take_out_vehicles_off_mode(ctx)
+        conflict = route_conflict(ctx)
+        if conflict is not None:
+            deadline += await hold_and_recover(ctx, conflict)
+            continue
         remaining = deadline + formation_hold_so_far(ctx) - ctx.clock.now()
         if remaining <= 0.0:
             raise MissionAborted(f"{milestone.value.replace('_', ' ')} not reached within "

@@ -1,7 +1,8 @@
 """Holds: every formation holds where it is, then the flight resumes or lands.
 
 A hold starts with a supervisor finding of severity HOLD (a lost link, a stalled setpoint
-stream) or an operator's hold. The control loop holds every formation at once (position holds
+stream), a route conflict (a second address vouching for a vehicle's sysid) or an operator's
+hold. The control loop holds every formation at once (position holds
 to the vehicles it has fresh data of; nothing to a lost one, whose own failsafe holds it). The
 runner then waits, still noting the loop's events, until the cause is gone (the link is back,
 the operator resumed) or its limit passes (`link_loss_abort_s`, `operator_hold_max_s`: then
@@ -14,14 +15,19 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from nsf_gcs.mission.outcome import ExitCode
-from nsf_gcs.mission.runner.context import FlightContext, MissionAborted, OperatorHold
+from nsf_gcs.mission.runner.context import (
+    FlightContext,
+    MissionAborted,
+    OperatorHold,
+    RouteConflict,
+)
 from nsf_gcs.mission.runner.departure import MODE_CONFIRM_S, command_window_s, driving_intent
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.control_loop import ControlLoop, LoopEvent
 from nsf_gcs.runtime.supervisor import FindingKind, Severity
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
-__all__ = ["handle_inbox_item", "hold_and_recover"]
+__all__ = ["handle_inbox_item", "hold_and_recover", "route_conflict"]
 
 #: Setpoint holds stream for this long (clock s) before the vehicles re-enter their mode.
 _SETTLE_BEFORE_RESUME_S = 0.2
@@ -51,11 +57,28 @@ def _loop(ctx: FlightContext) -> ControlLoop:
     return ctx.loop
 
 
-async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) -> float:
+def route_conflict(ctx: FlightContext) -> RouteConflict | None:
+    """The vehicles whose sysid a second address keeps vouching for, if any (link statistics
+    of our MAVLink stack; never on the MAVSDK backend, whose server routes by itself)."""
+    now = ctx.clock.now()
+    sysids = tuple(s for s, v in ctx.vehicles.items()
+                   if v.telemetry.link.route_conflict_active(now))  # fmt: skip
+    if not sysids:
+        return None
+    rivals = ", ".join(f"vehicle {s} also from {ctx.vehicles[s].telemetry.link.rival}"
+                       for s in sysids)  # fmt: skip
+    return RouteConflict(sysids, f"route conflict: {rivals}")
+
+
+async def hold_and_recover(ctx: FlightContext,
+                           cause: LoopEvent | OperatorHold | RouteConflict) -> float:  # fmt: skip
     rt = ctx.runtime
     loop = _loop(ctx)
     start = ctx.clock.now()
     ctx.holds += 1
+    if isinstance(cause, RouteConflict):
+        loop.hold_all("route conflict")  # the loop found nothing: the runner holds it
+        ctx.note(cause.message, kind="route_conflict", severity=Severity.HOLD.value)
     link_lost = isinstance(cause, LoopEvent) and cause.kind is FindingKind.LINK_LOST
     if link_lost and rt.link_loss == "land":
         assert isinstance(cause, LoopEvent)
@@ -73,11 +96,16 @@ async def hold_and_recover(ctx: FlightContext, cause: LoopEvent | OperatorHold) 
         else:
             ctx.note("every vehicle holds" + (
                 f"; resuming if the link is back within {rt.link_loss_abort_s:g} s"
-                if link_lost else ""))  # fmt: skip
+                if link_lost else "") + (
+                f"; resuming when only the vehicle's own address speaks for it (within "
+                f"{rt.link_loss_abort_s:g} s), else landing"
+                if isinstance(cause, RouteConflict) else ""))  # fmt: skip
             message = cause.message
-        await _hold_while(ctx, lambda: bool(loop.supervisor.lost_sysids), rt.link_loss_abort_s,
-                          MissionAborted(f"link not back within {rt.link_loss_abort_s:g} s "
-                                         f"({message})", ExitCode.VEHICLE_FAILURE))  # fmt: skip
+        await _hold_while(ctx, lambda: bool(loop.supervisor.lost_sysids or route_conflict(ctx)),
+                          rt.link_loss_abort_s,
+                          MissionAborted(f"link not back (or the route conflict not over) "
+                                         f"within {rt.link_loss_abort_s:g} s ({message})",
+                                         ExitCode.VEHICLE_FAILURE))  # fmt: skip
         # Back: vehicles whose offboard-loss failsafe switched them to hold re-enter their
         # mode (the loop has been streaming holds to them since their first fresh position).
         await ctx.within("resume", 1.0, ctx.clock.sleep(_SETTLE_BEFORE_RESUME_S))

@@ -22,6 +22,8 @@ __all__ = ["land_and_disarm"]
 log = logging.getLogger("nsf_gcs.mission.runner")
 _RETRY_S = 0.5
 _DISARM_ATTEMPTS = 3
+#: Above this height over home [m] a vehicle is not on the ground, whatever its landed state.
+_ON_GROUND_BELOW_M = 1.0
 
 
 async def land_and_disarm(ctx: FlightContext) -> None:
@@ -57,7 +59,11 @@ async def land_and_disarm(ctx: FlightContext) -> None:
         loop.stop(slot)
 
     def down(t: VehicleTelemetry) -> bool:
-        return t.landed_state is LandedState.ON_GROUND
+        # A landed state that the position contradicts is not believed (a broken or forged
+        # report must not end a landing early): on the ground means near the ground.
+        position = t.position
+        return t.landed_state is LandedState.ON_GROUND and (
+            position is None or position.position_enu[2] < _ON_GROUND_BELOW_M)
 
     def disarmed(t: VehicleTelemetry) -> bool:
         return not t.armed

@@ -16,10 +16,11 @@ from nsf_gcs.mission.summary import (
     FlightSummary,
     FormationSummary,
     LinkSummary,
+    NetworkSummary,
     Percentiles,
     WallTime,
 )
-from nsf_gcs.runtime.link import SysidStats
+from nsf_gcs.runtime.link import LinkStats, MavlinkLink, SysidStats
 
 __all__ = ["flight_summary", "write_flight_plots"]
 
@@ -72,7 +73,8 @@ def flight_summary(ctx: FlightContext, outcome: FlightOutcome, recorder: FlightR
         guarded_hold_ticks=stats.guarded_hold_ticks if stats else 0,
         loop_latency_ms=Percentiles.of(stats.compute_ms if stats else []),
         min_separation_flight_m=closest if math.isfinite(closest) else None,
-        holds=ctx.holds, hold_time_s=ctx.hold_clock_s, links=links, events=tuple(ctx.events),
+        holds=ctx.holds, hold_time_s=ctx.hold_clock_s, links=links,
+        network=_network_summary(ctx), events=tuple(ctx.events),
         wall=wall)
 
 
@@ -95,4 +97,19 @@ async def write_flight_plots(ctx: FlightContext, recorder: FlightRecorder) -> No
 
 def _link_summary(link: SysidStats) -> LinkSummary:
     return LinkSummary(link.received, link.lost, link.loss_fraction, link.rejected_values,
-                       link.reordered, link.duplicates)
+                       link.reordered, link.duplicates, link.implausible_jumps, link.forged,
+                       link.before_route, link.route_conflicts, link.route.value)
+
+
+def _network_summary(ctx: FlightContext) -> NetworkSummary | None:
+    """The counters of the flight's own MAVLink links (each counted once, however many
+    vehicles share it); None on the MAVSDK backend, whose server does the parsing."""
+    links: dict[int, LinkStats] = {}
+    for v in ctx.vehicles.values():
+        link = getattr(v, "link", None)  # VehicleProxy's; the backend protocol has no link
+        if isinstance(link, MavlinkLink):
+            links[id(link)] = link.stats
+    if not links:
+        return None
+    return NetworkSummary(**{name: sum(getattr(s, name) for s in links.values())
+                             for name in NetworkSummary.__dataclass_fields__})
