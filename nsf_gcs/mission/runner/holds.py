@@ -103,9 +103,8 @@ async def hold_and_recover(ctx: FlightContext,
             message = cause.message
         await _hold_while(ctx, lambda: bool(loop.supervisor.lost_sysids or route_conflict(ctx)),
                           rt.link_loss_abort_s,
-                          MissionAborted(f"link not back (or the route conflict not over) "
-                                         f"within {rt.link_loss_abort_s:g} s ({message})",
-                                         ExitCode.VEHICLE_FAILURE))  # fmt: skip
+                          MissionAborted(f"{_unresolved(cause)} within {rt.link_loss_abort_s:g} "
+                                         f"s ({message})", ExitCode.VEHICLE_FAILURE))  # fmt: skip
         # Back: vehicles whose offboard-loss failsafe switched them to hold re-enter their
         # mode (the loop has been streaming holds to them since their first fresh position).
         await ctx.within("resume", 1.0, ctx.clock.sleep(_SETTLE_BEFORE_RESUME_S))
@@ -122,6 +121,10 @@ async def hold_and_recover(ctx: FlightContext,
             loop.resume(slot)
     ctx.note(f"resumed after holding {held:.2f} s")
     return held
+
+
+def _unresolved(cause: LoopEvent | OperatorHold | RouteConflict) -> str:
+    return "route conflict not over" if isinstance(cause, RouteConflict) else "link not back"
 
 
 async def _operator_pause(ctx: FlightContext) -> None:
