@@ -145,8 +145,7 @@ async def test_a_rival_that_keeps_vouching_holds_the_formation_until_it_stops(
     rival = await attacker(3)
 
     async def attack(runner: FlightRunner) -> None:
-        while runner.ctx.phase is not FlightPhase.TRACK:
-            await asyncio.sleep(0.1)
+        await every(0.1, lambda: None, lambda: runner.ctx.phase is FlightPhase.TRACK)
         await asyncio.sleep(5.0)
         for _ in range(4):  # four heartbeats at 1 Hz, then silence
             rival.send(rival.heartbeat())

@@ -29,8 +29,7 @@ from nsf_gcs.runtime.control_loop import ControlLoop, LoopEvent
 from nsf_gcs.runtime.queues import BoundedQueue
 
 __all__ = ["FlightContext", "FlightPhase", "Interrupted", "MissionAborted", "OperatorHold",
-           "RouteConflict",
-           "ProgressFn"]
+           "ProgressFn", "RouteConflict"]
 
 log = logging.getLogger("nsf_gcs.mission.runner")
 T = TypeVar("T")
