@@ -1,9 +1,10 @@
 """One emulated vehicle on its UDP socket: inbound dispatch, telemetry, faults, signing.
 
 Inbound: datagram -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
-per-message checks (parse errors, target sysid, signing policy) -> a handler from a table.
-Every failure is counted in `EndpointCounters` and ignored; a handler that raises is caught
-and counted, so no input can stop the endpoint.
+per-message checks (parse errors, the signature when a key is set, target sysid) -> a handler
+from a table. Every failure is counted in `EndpointCounters` and ignored (refusals of unsigned
+or wrongly signed frames are also logged, rate-limited); a handler that raises is caught and
+counted, so no input can stop the endpoint.
 
 Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
 from one snapshot and sent. Each packed frame goes to the configured remote address and to
@@ -31,12 +32,13 @@ from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.params import ParamProtocol
+from sitl.mavlink.refusal_log import RefusalLog
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
     SetpointError,
     decode_position_target,
 )
-from sitl.mavlink.signing import configure_signing, message_is_authorised
+from sitl.mavlink.signing import Refusal, SignatureVerifier, configure_signing
 from sitl.mavlink.telemetry import (
     BUILDERS,
     FLAT_CLASSES,
@@ -88,7 +90,10 @@ class EndpointCounters:
     unknown_messages: int = 0
     unhandled_messages: int = 0
     other_target: int = 0
-    signing_rejected: int = 0
+    signing_rejected: int = 0  # the sum of the three below
+    unsigned_refused: int = 0
+    bad_signature_refused: int = 0
+    old_timestamp_refused: int = 0  # replayed, too old for a new stream, or no stream slot
     handler_errors: int = 0
     bad_setpoints: int = 0
     bad_manual_control: int = 0
@@ -141,10 +146,12 @@ class VehicleEndpoint:
         self.downlink = LinkFaults(spec.downlink, seed=fault_seed * 2 + 2)
         self._death_time_s = spec.death_time_s
         self.dead = False
-        self._key = signing_key
         self._out = new_codec(sysid, COMPID_AUTOPILOT)
+        self._verifier: SignatureVerifier | None = None
         if signing_key is not None:
-            configure_signing(self._out, signing_key, sign_outgoing=True)
+            configure_signing(self._out, signing_key)
+            self._verifier = SignatureVerifier(signing_key)
+        self._refusals = RefusalLog(log, sysid)
         # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
         self._flat: FlatCodec | None = (
             None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
@@ -316,10 +323,8 @@ class VehicleEndpoint:
     # ---------------------------------------------------------------- inbound
 
     def _new_parser(self) -> Any:
-        parser = new_codec(self.sysid, COMPID_AUTOPILOT)
-        if self._key is not None:
-            configure_signing(parser, self._key, sign_outgoing=False)
-        return parser
+        # No key in the parser even when signing: SignatureVerifier checks decoded messages.
+        return new_codec(self.sysid, COMPID_AUTOPILOT)
 
     def _on_datagram(self, data: bytes, addr: Address) -> None:
         self.counters.rx_datagrams += 1
@@ -350,29 +355,43 @@ class VehicleEndpoint:
             return
         if not msgs:
             return
-        # Only a frame that decoded as a known message (CRC checked) makes a peer a
-        # destination, and before dispatch so that replies reach it; pymavlink returns unknown
-        # ids without checking their CRC.
-        if addr not in self._destinations and any(
-            not m.get_type().startswith(("BAD_DATA", "UNKNOWN")) for m in msgs
-        ) and self._peers.mark_speaking(addr):
-            self._refresh_destinations()
+        c = self.counters
+        verifier = self._verifier
         for msg in msgs:
+            msg_type = msg.get_type()
+            if msg_type == "BAD_DATA":
+                c.bad_data += 1
+                continue
+            if msg_type.startswith("UNKNOWN"):  # pymavlink does not check their CRC
+                c.unknown_messages += 1
+                continue
+            c.rx_messages += 1
+            if verifier is not None:
+                refusal = verifier.refusal(msg)
+                if refusal is not None:
+                    self._count_refusal(refusal, addr)
+                    continue
+            # Only a frame that decoded as a known message (CRC checked) and passed the
+            # signing check makes a peer a destination, and before dispatch so that replies
+            # reach it.
+            if addr not in self._destinations and self._peers.mark_speaking(addr):
+                self._refresh_destinations()
             self._dispatch(msg)
+
+    def _count_refusal(self, refusal: Refusal, addr: Address) -> None:
+        c = self.counters
+        c.signing_rejected += 1
+        if refusal is Refusal.UNSIGNED:
+            c.unsigned_refused += 1
+        elif refusal is Refusal.BAD_SIGNATURE:
+            c.bad_signature_refused += 1
+        else:
+            c.old_timestamp_refused += 1
+        self._refusals.note(self._now(), refusal.value, addr)
 
     def _dispatch(self, msg: Any) -> None:
         c = self.counters
         msg_type = msg.get_type()
-        if msg_type == "BAD_DATA":
-            if "signature" in str(getattr(msg, "reason", "")):
-                c.signing_rejected += 1
-            else:
-                c.bad_data += 1
-            return
-        if msg_type.startswith("UNKNOWN"):
-            c.unknown_messages += 1
-            return
-        c.rx_messages += 1
         if msg.get_srcSystem() == self.sysid:
             return  # our own frames reflected back, or a sysid clash: never act on them
         target = getattr(msg, "target_system", None)
@@ -384,9 +403,6 @@ class VehicleEndpoint:
         handler = self._handlers.get(msg.get_msgId())
         if handler is None:
             c.unhandled_messages += 1
-            return
-        if not message_is_authorised(msg, self._key is not None):
-            c.signing_rejected += 1
             return
         try:
             handler(msg)
