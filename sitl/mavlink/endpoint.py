@@ -1,10 +1,11 @@
 """One emulated vehicle on its UDP socket: inbound dispatch, telemetry, faults, signing.
 
-Inbound: datagram -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
+Inbound: datagram -> the door (oversized datagrams and floods refused before any parsing,
+sitl.mavlink.admission) -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
 per-message checks (parse errors, the signature when a key is set, target sysid) -> a handler
-from a table. Every failure is counted in `EndpointCounters` and ignored (refusals of unsigned
-or wrongly signed frames are also logged, rate-limited); a handler that raises is caught and
-counted, so no input can stop the endpoint.
+from a table. Every failure is counted in `EndpointCounters` and ignored (refusals at the
+door and of unsigned or wrongly signed frames are also logged, rate-limited); a handler that
+raises is caught and counted, so no input can stop the endpoint.
 
 Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
 from one snapshot and sent. Each packed frame goes to the configured remote address and to
@@ -29,7 +30,7 @@ from sitl.autopilot.types import VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
-from sitl.mavlink import commands
+from sitl.mavlink import admission, commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.refusal_log import RefusalLog
@@ -65,6 +66,8 @@ MAV_AUTOPILOT_INVALID = 8
 STATUSTEXT_LEN = 50
 MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
+#: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
+PARAM_LIST_MIN_INTERVAL_S = 0.5
 
 
 class EmulatedVehicle(commands.VehicleCommands, Protocol):
@@ -85,6 +88,9 @@ class EndpointCounters:
     """Per-endpoint statistics: what came in, what was refused and why, what went out."""
 
     rx_datagrams: int = 0
+    oversized_dropped: int = 0  # refused at the door, unparsed
+    over_budget_dropped: int = 0  # over their source's budget: refused at the door, unparsed
+    over_shared_budget_dropped: int = 0  # over all other sources' budget: ditto
     rx_messages: int = 0
     bad_data: int = 0
     unknown_messages: int = 0
@@ -100,6 +106,7 @@ class EndpointCounters:
     commands: int = 0
     setpoints: int = 0
     gcs_heartbeats: int = 0
+    param_lists_ignored: int = 0  # PARAM_REQUEST_LIST within PARAM_LIST_MIN_INTERVAL_S
     rx_while_dead: int = 0
     tx_messages: int = 0
     tx_datagrams: int = 0
@@ -152,6 +159,8 @@ class VehicleEndpoint:
             configure_signing(self._out, signing_key)
             self._verifier = SignatureVerifier(signing_key)
         self._refusals = RefusalLog(log, sysid)
+        self._door = admission.Door()
+        self._param_list_sent_s: float | None = None
         # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
         self._flat: FlatCodec | None = (
             None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
@@ -183,6 +192,7 @@ class VehicleEndpoint:
         """Bind (host, bind_port) and start sending to (host, remote_port)."""
         self._transport = await opener(host, bind_port, self._on_datagram)
         self._remote = (host, remote_port)
+        self._door.set_gcs(self._remote)
         self._refresh_destinations()
 
     def close(self) -> None:
@@ -327,9 +337,20 @@ class VehicleEndpoint:
         return new_codec(self.sysid, COMPID_AUTOPILOT)
 
     def _on_datagram(self, data: bytes, addr: Address) -> None:
-        self.counters.rx_datagrams += 1
+        c = self.counters
+        c.rx_datagrams += 1
         if self.dead:
-            self.counters.rx_while_dead += 1
+            c.rx_while_dead += 1
+            return
+        refused = self._door.refusal(self._now(), len(data), addr)
+        if refused is not None:
+            if refused is admission.Refusal.OVERSIZED:
+                c.oversized_dropped += 1
+            elif refused is admission.Refusal.OVER_SOURCE_BUDGET:
+                c.over_budget_dropped += 1
+            else:
+                c.over_shared_budget_dropped += 1
+            self._refusals.note(self._now(), refused.value, addr)
             return
         for delay in self.uplink.plan(self._now()):
             if delay <= 0.0:
@@ -470,8 +491,18 @@ class VehicleEndpoint:
                                        msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _on_param_request_list(self, msg: Any) -> None:
-        if self._addressed_to_us(msg):
-            self.send_many(self._params.request_list())
+        if not self._addressed_to_us(msg):
+            return
+        # The whole list goes out at once (to every peer): a flood of requests must not make
+        # the vehicle an amplifier (14 bytes in, 850 out). A GCS whose request falls in the
+        # window asks again after its timeout, as it does when a reply is lost.
+        now = self._now()
+        last = self._param_list_sent_s
+        if last is not None and now - last < PARAM_LIST_MIN_INTERVAL_S:
+            self.counters.param_lists_ignored += 1
+            return
+        self._param_list_sent_s = now
+        self.send_many(self._params.request_list())
 
     def _on_param_request_read(self, msg: Any) -> None:
         if self._addressed_to_us(msg):

@@ -15,6 +15,12 @@ from collections import Counter
 REFUSAL_LOG_PERIOD_S = 5.0
 
 
+def _address(sender: object) -> str:
+    if isinstance(sender, tuple) and len(sender) == 2:
+        return f"{sender[0]}:{sender[1]}"
+    return str(sender)
+
+
 class RefusalLog:
     """Refusals of one vehicle, summarised into at most one warning per period."""
 
@@ -38,11 +44,11 @@ class RefusalLog:
             self._flush(now_s)
 
     def _flush(self, now_s: float) -> None:
-        parts = [f"{n} {reason} (last from {self._senders[reason]})"
+        parts = [f"{n} {reason} (the last from {_address(self._senders[reason])})"
                  for reason, n in self._counts.items()]  # fmt: skip
         since = self._since_s if self._since_s is not None else now_s
-        self._log.warning("vehicle %d refused %s since t = %.1f s", self._sysid,
-                          ", ".join(parts), since)  # fmt: skip
+        self._log.warning("vehicle %d refused, since t = %.1f s: %s", self._sysid, since,
+                          "; ".join(parts))  # fmt: skip
         self._counts.clear()
         self._senders.clear()
         self._since_s = None

@@ -62,9 +62,9 @@ class SigningKeyError(SitlError, ValueError):
 class Refusal(enum.Enum):
     """Why an inbound frame was refused under signing."""
 
-    UNSIGNED = "unsigned"
-    BAD_SIGNATURE = "bad signature"
-    OLD_TIMESTAMP = "replayed or old timestamp"
+    UNSIGNED = "unsigned frame(s)"
+    BAD_SIGNATURE = "frame(s) with a bad signature"
+    OLD_TIMESTAMP = "replayed frame(s) or old timestamp(s)"
 
 
 def signing_timestamp_now(unix_time: Callable[[], float] = time.time) -> int:

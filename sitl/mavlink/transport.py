@@ -4,7 +4,9 @@ per peer address.
 Each peer (ip, port) that sends to us gets its own pymavlink MAVLink codec object with
 `robust_parsing=True`, so sequence numbers, partial frames and signing streams of different
 senders never mix. The peer table is bounded (oldest peer evicted) so random traffic from many
-ports cannot grow memory without limit. Outbound bytes go to the configured remote address and
+ports cannot grow memory without limit, and so is each parser's buffer: datagrams longer than
+MAX_INBOUND_DATAGRAM_BYTES never reach it (sitl.mavlink.admission), and between datagrams it
+keeps at most the start of one frame. Outbound bytes go to the configured remote address and
 to every known peer, so `udpin` clients on any port also receive telemetry.
 """
 
@@ -139,6 +141,10 @@ class PeerTable:
 
 MAX_READS_PER_WAKEUP = 512
 RECEIVE_BUFFER_BYTES = 1 << 20
+#: Longest inbound datagram a vehicle parses: seven MAVLink 2 frames of the largest size, more
+#: than any sender bundles into one datagram (the emulator itself bundles up to 1200 bytes).
+MAX_INBOUND_DATAGRAM_BYTES = 2048
+_READ_BYTES = MAX_INBOUND_DATAGRAM_BYTES + 1  # one more: "longer than the limit" shows
 
 
 class UdpTransport:
@@ -147,9 +153,11 @@ class UdpTransport:
     Not asyncio's DatagramProtocol: its transport reads one datagram per loop iteration per
     socket, which starves a vehicle receiving setpoints at hundreds of Hz while the physics
     loop is busy catching up. Here each wake-up drains everything that is queued (bounded, so
-    a flood cannot monopolise the loop), and a 1 MiB receive buffer absorbs bursts. Socket
-    errors (e.g. ICMP port unreachable when nobody listens on the remote port yet) are counted,
-    never raised.
+    a flood cannot monopolise the loop), and a 1 MiB receive buffer absorbs bursts. A read
+    takes at most MAX_INBOUND_DATAGRAM_BYTES + 1 bytes (the kernel discards the rest of a
+    longer datagram): a 64 KiB datagram costs no more than a short one, and its length alone
+    tells the vehicle's door (sitl.mavlink.admission) to refuse it. Socket errors (e.g. ICMP
+    port unreachable when nobody listens on the remote port yet) are counted, never raised.
     """
 
     def __init__(self, sock: socket.socket, on_datagram: Callable[[bytes, Address], None]
@@ -166,7 +174,7 @@ class UdpTransport:
             return
         for _ in range(MAX_READS_PER_WAKEUP):
             try:
-                data, addr = sock.recvfrom(65535)
+                data, addr = sock.recvfrom(_READ_BYTES)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:

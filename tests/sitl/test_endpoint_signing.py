@@ -122,7 +122,7 @@ async def test_thousands_of_unsigned_and_wrong_key_commands_are_all_refused_and_
                 unsigned.send(_arm(1.0, FORCE))
                 wrong.send(_arm(1.0, FORCE))
                 if i % 10 == 9:
-                    await asyncio.sleep(0.02)  # 1000 datagrams per sim second
+                    await asyncio.sleep(0.04)  # 250 per sim second each: within the door budget
             await sitl.wait_until(lambda: ep.counters.signing_rejected == 2 * n, 10.0,
                                   "all refusals counted")
             assert await _replies_since(unsigned, mark, sim, sitl) == []
