@@ -10,13 +10,21 @@ A bare set name is looked up among the shipped sets (the repository's configs/ve
 as package data), with or without `set_` and `.toml`.
 Command-line fault options apply to every vehicle and override the file's faults. Exit codes:
 0 clean stop, 2 bad configuration or arguments (message on stderr), 1 could not bind a port.
+
+The vehicles' own messages (arming, modes, failsafes) are printed as they happen, and refused
+input (floods, unsigned frames) as rate-limited warnings. `--parent-pid PID` (what nsf-gcs
+passes) makes the emulator outlive that process: once it is gone the vehicles fly their
+failsafes and the emulator stops by itself when all are at rest (sitl.parent_watch).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import importlib.resources
+import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -31,6 +39,9 @@ from sitl.config import (
     validate_vehicle_set,
 )
 from sitl.errors import SitlError
+from sitl.event_log import VehicleEventLog
+from sitl.mavlink.endpoint import VehicleEndpoint
+from sitl.parent_watch import ORPHAN_MAX_S, ParentWatch
 from sitl.runner import Simulation
 
 #: The shipped vehicle sets and profiles (package data; the repository's configs/vehicles).
@@ -51,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base-bind-port", type=int, help="vehicle i binds this + i (14580)")
     p.add_argument("--base-remote-port", type=int, help="vehicle i sends to this + i (14540)")
     p.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    p.add_argument("--parent-pid", type=int, metavar="PID",
+                   help="the process that started the emulator: once it is gone, keep "
+                        "simulating until every vehicle is at rest after its failsafes, then stop")
+    p.add_argument("--orphan-max-s", type=float, default=ORPHAN_MAX_S, metavar="S",
+                   help="with --parent-pid: stop at most S sim seconds after the parent went "
+                        f"({ORPHAN_MAX_S:g})")
     f = p.add_argument_group("faults (all vehicles, both directions unless stated)")
     f.add_argument("--loss", type=float, help="packet loss probability [0, 1]")
     f.add_argument("--latency-ms", type=float, help="one-way latency, ms of sim time")
@@ -129,7 +146,23 @@ def build_config(args: argparse.Namespace) -> VehicleSetConfig:
     return validate_vehicle_set(data, source)
 
 
-async def _serve(sim: Simulation, duration_s: float | None) -> int:
+def _say(line: str) -> None:
+    print(f"nsf-sitl: {line}", flush=True)
+
+
+_REFUSAL_COUNTERS = ("oversized_dropped", "over_budget_dropped", "over_shared_budget_dropped",
+                     "unsigned_refused", "bad_signature_refused", "old_timestamp_refused",
+                     "bad_data")  # fmt: skip
+
+
+def _refusal_summary(sysid: int, endpoint: VehicleEndpoint) -> str | None:
+    counts = [(name, getattr(endpoint.counters, name)) for name in _REFUSAL_COUNTERS]
+    shown = ", ".join(f"{name} {n}" for name, n in counts if n)
+    return f"vehicle sysid {sysid} refused: {shown}" if shown else None
+
+
+async def _serve(sim: Simulation, duration_s: float | None, parent_pid: int | None = None,
+                 orphan_max_s: float = ORPHAN_MAX_S) -> int:  # fmt: skip
     try:
         await sim.open()
     except OSError as err:
@@ -137,18 +170,36 @@ async def _serve(sim: Simulation, duration_s: float | None) -> int:
         return 1
     for ports in sim.vehicles:
         print(ports.describe(), flush=True)
+    events = VehicleEventLog(_say)
+    for endpoint in sim.endpoints:
+        endpoint.on_events = events
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     if duration_s is not None:
         loop.call_later(duration_s, stop.set)
+    watch: asyncio.Task[None] | None = None
+    if parent_pid is not None:
+        _say(f"pid {os.getpid()}, started by pid {parent_pid}: if that process goes, the "
+             f"vehicles fly their failsafes and the emulator stops once all are at rest "
+             f"(at most {orphan_max_s:g} sim s later)")
+        watch = asyncio.create_task(ParentWatch(sim, parent_pid, stop, say=_say,
+                                                max_s=orphan_max_s).run())  # fmt: skip
     try:
         await sim.run(stop)
     finally:
+        if watch is not None:
+            watch.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watch
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
         sim.close()
+    for ports, endpoint in zip(sim.vehicles, sim.endpoints, strict=True):
+        summary = _refusal_summary(ports.sysid, endpoint)
+        if summary is not None:
+            _say(summary)
     print(f"nsf-sitl: stopped at sim time {sim.sim_time():.3f} s "
           f"({sim.stats.steps} steps, {sim.stats.behind_ticks} behind)", flush=True)
     return 0
@@ -161,13 +212,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise VehicleSetError(f"--speedup {args.speedup}: must be in (0, 1000]")
         if args.duration is not None and not args.duration > 0.0:
             raise VehicleSetError(f"--duration {args.duration}: must be > 0 s")
+        if args.parent_pid is not None and args.parent_pid <= 0:
+            raise VehicleSetError(f"--parent-pid {args.parent_pid}: must be a process id > 0")
+        if not args.orphan_max_s > 0.0:
+            raise VehicleSetError(f"--orphan-max-s {args.orphan_max_s}: must be > 0 s")
         config = build_config(args)
         # Construction builds every autopilot: bad profiles or parameter overrides fail here.
         sim = Simulation(config, speedup=args.speedup, seed=args.seed)
     except SitlError as err:  # a bad set, profile, kind or parameter; anything else is a bug
         print(f"nsf-sitl: {err}", file=sys.stderr)
         return 2
-    return asyncio.run(_serve(sim, args.duration))
+    # Refusals (floods, unsigned frames) are warnings of sitl's loggers: one line each.
+    logging.basicConfig(level=logging.WARNING, format="nsf-sitl: %(levelname)s: %(message)s")
+    return asyncio.run(_serve(sim, args.duration, args.parent_pid, args.orphan_max_s))
 
 
 if __name__ == "__main__":

@@ -12,19 +12,20 @@ listens on udpin://127.0.0.1:<remote port of j>.
   emulator stays a peer that knows nothing of the GCS.
 * `run_emulator` (real time): `nsf-sitl` as a subprocess on a free block of loopback ports at a
   speed-up, for clients outside this process (MAVSDK, QGroundControl). Its output goes to
-  `emulator.log`. On Linux the child gets PR_SET_PDEATHSIG, so a GCS killed with SIGKILL does
-  not leave an orphan emulator running.
+  `emulator.log` (with every vehicle's messages: arming, modes, failsafes). The GCS stops it
+  when the block exits. If the GCS is killed instead (SIGKILL), the emulator, started with
+  `--parent-pid`, notices and keeps simulating so the vehicles fly their failsafes (hold,
+  land, disarm), then exits by itself (`sitl.parent_watch`). It runs in a session of its own:
+  a terminal's Ctrl-C or hang-up reaches the GCS only, which lands the vehicles first.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
 import os
 import random
 import re
-import signal
 import socket
 import sys
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
@@ -43,7 +44,6 @@ HOST = "127.0.0.1"
 PX4_BIND_PORT = 14580
 PX4_REMOTE_PORT = 14540
 _READY_LINE = re.compile(r"^vehicle (\d+) sysid (\d+) ")
-_PR_SET_PDEATHSIG = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,14 +210,6 @@ def _read_log(path: Path) -> str:
     return path.read_text(encoding="utf-8", errors="replace")
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    # Best effort, in the forked child before exec (no logging there): without glibc the
-    # child simply does not get the signal.
-    with contextlib.suppress(OSError):
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-
-
 @contextlib.asynccontextmanager
 async def run_emulator(
     vehicles: Sequence[VehicleConfig],
@@ -239,11 +231,11 @@ async def run_emulator(
     config, log_path = _write_config(workdir, vehicle_set_toml(vehicles, base, base + n, faults,
                                                                profile_overrides))
     cmd = [sys.executable, "-m", "sitl.cli", str(config), "--speedup", f"{speedup:g}",
-           "--seed", str(seed)]  # fmt: skip
+           "--seed", str(seed), "--parent-pid", str(os.getpid())]  # fmt: skip
     with open(log_path, "wb") as log:  # noqa: ASYNC230 - opening a local log file is instant
         proc = await asyncio.create_subprocess_exec(
             *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=log, stderr=asyncio.subprocess.STDOUT,
-            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            start_new_session=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
     try:

@@ -392,6 +392,11 @@ class Autopilot:
     def armed(self) -> bool:
         return self._armed
 
+    @property
+    def gcs_link_lost(self) -> bool:
+        """True while the GCS heartbeat has been silent longer than COM_DL_LOSS_T."""
+        return self._link.lost
+
     def snapshot(self) -> VehicleSnapshot:
         """The state telemetry reports (the measurement of the last step; no new noise drawn)."""
         pilot = self._pilot

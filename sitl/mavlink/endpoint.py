@@ -170,6 +170,9 @@ class VehicleEndpoint:
         self._destinations: list[Address] = []
         self._pending: set[asyncio.TimerHandle] = set()
         self._logged: set[str] = set()  # what `_log_once` reported already
+        #: Called with (sysid, sim time, [(MAV_SEVERITY, text)]) for the vehicle's STATUSTEXT
+        #: events before they are sent (nsf-sitl logs them).
+        self.on_events: Callable[[int, float, list[tuple[int, str]]], None] | None = None
         self._handlers: dict[int, Callable[[Any], None]] = {
             common.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             common.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -233,6 +236,8 @@ class VehicleEndpoint:
                     self._send_frames(self._telemetry_frames(due, snap))
         events = self.vehicle.drain_events()
         if events:
+            if self.on_events is not None:
+                self.on_events(self.sysid, now_s, events)
             self.send_many([self._statustext(int(sev), text) for sev, text in events])
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
