@@ -21,6 +21,7 @@ from sitl.mavlink.admission import (
     OTHER_SOURCE_BUDGET,
     OTHER_SOURCES_TOGETHER_BUDGET,
 )
+from sitl.mavlink.endpoint import PARAM_LIST_MIN_INTERVAL_S
 
 TWO_QUADS = [{"kind": "quad"}, {"kind": "quad"}]
 POSITION_HZ = 50.0  # LOCAL_POSITION_NED's default rate
@@ -199,3 +200,27 @@ async def test_an_oversized_flood_at_one_vehicle_does_not_stop_the_others_teleme
     assert after[0] - before[0] >= 0.5 * nominal, "the flooded vehicle's own telemetry"
     assert after[1] - before[1] >= 0.5 * nominal, "the other vehicle's telemetry"
     assert drops >= 100  # the flood was on: ~500 datagrams a second
+
+
+async def test_parameter_list_requests_in_a_burst_get_one_list_not_one_each(sitl: Any) -> None:
+    """PARAM_REQUEST_LIST turns 14 bytes into a whole list: answered at most every
+    PARAM_LIST_MIN_INTERVAL_S, so a stream of requests is not amplified."""
+    async with sitl.sim_with_client([{"kind": "quad"}]) as (sim, client):
+        ep = sim.endpoints[0]
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        request = common.MAVLink_param_request_list_message(1, 1)
+        client.send(request)
+        first = await client.wait_for("PARAM_VALUE", within_s=2.0)
+        t0 = sim.sim_time()
+        for _ in range(100):  # 100 requests a sim second for one second
+            client.send(request)
+            await asyncio.sleep(0.01)
+        elapsed = sim.sim_time() - t0
+        await sitl.sim_sleep(sim, PARAM_LIST_MIN_INTERVAL_S)
+        lists = client.count("PARAM_VALUE") / first.param_count
+        assert lists <= 1 + elapsed / PARAM_LIST_MIN_INTERVAL_S + 1
+        assert ep.counters.param_lists_ignored >= 100 - elapsed / PARAM_LIST_MIN_INTERVAL_S - 1
+        before = client.count("PARAM_VALUE")
+        client.send(request)  # after a quiet interval: answered in full
+        await sitl.wait_until(lambda: client.count("PARAM_VALUE") - before == first.param_count,
+                              3.0, "a whole parameter list")
