@@ -1,9 +1,11 @@
 """One emulated vehicle on its UDP socket: inbound dispatch, telemetry, faults, signing.
 
-Inbound: datagram -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
-per-message checks (parse errors, target sysid, signing policy) -> a handler from a table.
-Every failure is counted in `EndpointCounters` and ignored; a handler that raises is caught
-and counted, so no input can stop the endpoint.
+Inbound: datagram -> the door (oversized datagrams and floods refused before any parsing,
+sitl.mavlink.admission) -> uplink faults (drop / delay / duplicate) -> the peer's parser ->
+per-message checks (parse errors, the signature when a key is set, target sysid) -> a handler
+from a table. Every failure is counted in `EndpointCounters` and ignored (refusals at the
+door and of unsigned or wrongly signed frames are also logged, rate-limited); a handler that
+raises is caught and counted, so no input can stop the endpoint.
 
 Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
 from one snapshot and sent. Each packed frame goes to the configured remote address and to
@@ -28,15 +30,16 @@ from sitl.autopilot.types import VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
-from sitl.mavlink import commands
+from sitl.mavlink import admission, commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.params import ParamProtocol
+from sitl.mavlink.refusal_log import RefusalLog
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
     SetpointError,
     decode_position_target,
 )
-from sitl.mavlink.signing import configure_signing, message_is_authorised
+from sitl.mavlink.signing import Refusal, SignatureVerifier, configure_signing
 from sitl.mavlink.telemetry import (
     BUILDERS,
     FLAT_CLASSES,
@@ -63,6 +66,8 @@ MAV_AUTOPILOT_INVALID = 8
 STATUSTEXT_LEN = 50
 MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
+#: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
+PARAM_LIST_MIN_INTERVAL_S = 0.5
 
 
 class EmulatedVehicle(commands.VehicleCommands, Protocol):
@@ -83,18 +88,25 @@ class EndpointCounters:
     """Per-endpoint statistics: what came in, what was refused and why, what went out."""
 
     rx_datagrams: int = 0
+    oversized_dropped: int = 0  # refused at the door, unparsed
+    over_budget_dropped: int = 0  # over their source's budget: refused at the door, unparsed
+    over_shared_budget_dropped: int = 0  # over all other sources' budget: ditto
     rx_messages: int = 0
     bad_data: int = 0
     unknown_messages: int = 0
     unhandled_messages: int = 0
     other_target: int = 0
-    signing_rejected: int = 0
+    signing_rejected: int = 0  # the sum of the three below
+    unsigned_refused: int = 0
+    bad_signature_refused: int = 0
+    old_timestamp_refused: int = 0  # replayed, too old for a new stream, or no stream slot
     handler_errors: int = 0
     bad_setpoints: int = 0
     bad_manual_control: int = 0
     commands: int = 0
     setpoints: int = 0
     gcs_heartbeats: int = 0
+    param_lists_ignored: int = 0  # PARAM_REQUEST_LIST within PARAM_LIST_MIN_INTERVAL_S
     rx_while_dead: int = 0
     tx_messages: int = 0
     tx_datagrams: int = 0
@@ -141,10 +153,14 @@ class VehicleEndpoint:
         self.downlink = LinkFaults(spec.downlink, seed=fault_seed * 2 + 2)
         self._death_time_s = spec.death_time_s
         self.dead = False
-        self._key = signing_key
         self._out = new_codec(sysid, COMPID_AUTOPILOT)
+        self._verifier: SignatureVerifier | None = None
         if signing_key is not None:
-            configure_signing(self._out, signing_key, sign_outgoing=True)
+            configure_signing(self._out, signing_key)
+            self._verifier = SignatureVerifier(signing_key)
+        self._refusals = RefusalLog(log, sysid)
+        self._door = admission.Door()
+        self._param_list_sent_s: float | None = None
         # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
         self._flat: FlatCodec | None = (
             None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
@@ -154,6 +170,9 @@ class VehicleEndpoint:
         self._destinations: list[Address] = []
         self._pending: set[asyncio.TimerHandle] = set()
         self._logged: set[str] = set()  # what `_log_once` reported already
+        #: Called with (sysid, sim time, [(MAV_SEVERITY, text)]) for the vehicle's STATUSTEXT
+        #: events before they are sent (nsf-sitl logs them).
+        self.on_events: Callable[[int, float, list[tuple[int, str]]], None] | None = None
         self._handlers: dict[int, Callable[[Any], None]] = {
             common.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             common.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -176,6 +195,7 @@ class VehicleEndpoint:
         """Bind (host, bind_port) and start sending to (host, remote_port)."""
         self._transport = await opener(host, bind_port, self._on_datagram)
         self._remote = (host, remote_port)
+        self._door.set_gcs(self._remote)
         self._refresh_destinations()
 
     def close(self) -> None:
@@ -216,6 +236,8 @@ class VehicleEndpoint:
                     self._send_frames(self._telemetry_frames(due, snap))
         events = self.vehicle.drain_events()
         if events:
+            if self.on_events is not None:
+                self.on_events(self.sysid, now_s, events)
             self.send_many([self._statustext(int(sev), text) for sev, text in events])
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
@@ -316,15 +338,24 @@ class VehicleEndpoint:
     # ---------------------------------------------------------------- inbound
 
     def _new_parser(self) -> Any:
-        parser = new_codec(self.sysid, COMPID_AUTOPILOT)
-        if self._key is not None:
-            configure_signing(parser, self._key, sign_outgoing=False)
-        return parser
+        # No key in the parser even when signing: SignatureVerifier checks decoded messages.
+        return new_codec(self.sysid, COMPID_AUTOPILOT)
 
     def _on_datagram(self, data: bytes, addr: Address) -> None:
-        self.counters.rx_datagrams += 1
+        c = self.counters
+        c.rx_datagrams += 1
         if self.dead:
-            self.counters.rx_while_dead += 1
+            c.rx_while_dead += 1
+            return
+        refused = self._door.refusal(self._now(), len(data), addr)
+        if refused is not None:
+            if refused is admission.Refusal.OVERSIZED:
+                c.oversized_dropped += 1
+            elif refused is admission.Refusal.OVER_SOURCE_BUDGET:
+                c.over_budget_dropped += 1
+            else:
+                c.over_shared_budget_dropped += 1
+            self._refusals.note(self._now(), refused.value, addr)
             return
         for delay in self.uplink.plan(self._now()):
             if delay <= 0.0:
@@ -350,29 +381,43 @@ class VehicleEndpoint:
             return
         if not msgs:
             return
-        # Only a frame that decoded as a known message (CRC checked) makes a peer a
-        # destination, and before dispatch so that replies reach it; pymavlink returns unknown
-        # ids without checking their CRC.
-        if addr not in self._destinations and any(
-            not m.get_type().startswith(("BAD_DATA", "UNKNOWN")) for m in msgs
-        ) and self._peers.mark_speaking(addr):
-            self._refresh_destinations()
+        c = self.counters
+        verifier = self._verifier
         for msg in msgs:
+            msg_type = msg.get_type()
+            if msg_type == "BAD_DATA":
+                c.bad_data += 1
+                continue
+            if msg_type.startswith("UNKNOWN"):  # pymavlink does not check their CRC
+                c.unknown_messages += 1
+                continue
+            c.rx_messages += 1
+            if verifier is not None:
+                refusal = verifier.refusal(msg)
+                if refusal is not None:
+                    self._count_refusal(refusal, addr)
+                    continue
+            # Only a frame that decoded as a known message (CRC checked) and passed the
+            # signing check makes a peer a destination, and before dispatch so that replies
+            # reach it.
+            if addr not in self._destinations and self._peers.mark_speaking(addr):
+                self._refresh_destinations()
             self._dispatch(msg)
+
+    def _count_refusal(self, refusal: Refusal, addr: Address) -> None:
+        c = self.counters
+        c.signing_rejected += 1
+        if refusal is Refusal.UNSIGNED:
+            c.unsigned_refused += 1
+        elif refusal is Refusal.BAD_SIGNATURE:
+            c.bad_signature_refused += 1
+        else:
+            c.old_timestamp_refused += 1
+        self._refusals.note(self._now(), refusal.value, addr)
 
     def _dispatch(self, msg: Any) -> None:
         c = self.counters
         msg_type = msg.get_type()
-        if msg_type == "BAD_DATA":
-            if "signature" in str(getattr(msg, "reason", "")):
-                c.signing_rejected += 1
-            else:
-                c.bad_data += 1
-            return
-        if msg_type.startswith("UNKNOWN"):
-            c.unknown_messages += 1
-            return
-        c.rx_messages += 1
         if msg.get_srcSystem() == self.sysid:
             return  # our own frames reflected back, or a sysid clash: never act on them
         target = getattr(msg, "target_system", None)
@@ -384,9 +429,6 @@ class VehicleEndpoint:
         handler = self._handlers.get(msg.get_msgId())
         if handler is None:
             c.unhandled_messages += 1
-            return
-        if not message_is_authorised(msg, self._key is not None):
-            c.signing_rejected += 1
             return
         try:
             handler(msg)
@@ -454,8 +496,18 @@ class VehicleEndpoint:
                                        msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _on_param_request_list(self, msg: Any) -> None:
-        if self._addressed_to_us(msg):
-            self.send_many(self._params.request_list())
+        if not self._addressed_to_us(msg):
+            return
+        # The whole list goes out at once (to every peer): a flood of requests must not make
+        # the vehicle an amplifier (14 bytes in, 850 out). A GCS whose request falls in the
+        # window asks again after its timeout, as it does when a reply is lost.
+        now = self._now()
+        last = self._param_list_sent_s
+        if last is not None and now - last < PARAM_LIST_MIN_INTERVAL_S:
+            self.counters.param_lists_ignored += 1
+            return
+        self._param_list_sent_s = now
+        self.send_many(self._params.request_list())
 
     def _on_param_request_read(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
