@@ -7,6 +7,8 @@
     nsf-gcs simulate MISSION.toml --out DIR   offline, perfect velocity tracking
     nsf-gcs campaign CAMPAIGN.toml --out DIR [--workers N] [--scheduler ADDRESS] [--case ID]
                 many seeded flights on all cores or a Dask cluster: a table and a report
+    nsf-gcs keygen KEYFILE   a new MAVLink 2 signing key (owner-only file); fly signed vehicles
+                with `run ... --key-file KEYFILE`
 
 Exit codes (`nsf_gcs.mission.outcome.ExitCode`): 0 flown (or simulated) within the pass
 criteria; 1 flown but outside them (or aborted by the safety supervisor); 2 bad configuration or
@@ -26,6 +28,7 @@ from pathlib import Path
 
 from nsf_gcs.formation.constraints import InfeasibleReference
 from nsf_gcs.formation.references import ReferenceDefinitionError
+from nsf_gcs.mavlink.signing import KeyFileError, SigningKeys, readable_by_others, write_key_file
 from nsf_gcs.mission.flight import Flight, load_flight
 from nsf_gcs.mission.library import mission_path
 from nsf_gcs.mission.loader import ConfigError, load_mission
@@ -82,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
                       help="vehicle link: our MAVLink stack (default) or MAVSDK")
     _campaign_parser(commands)
+    keygen = commands.add_parser(
+        "keygen", help="write a new MAVLink 2 signing key file (readable by its owner only)")
+    keygen.add_argument("keyfile", type=Path, help="the key file to create (never overwritten)")
     return parser
 
 
@@ -131,6 +137,10 @@ def _flight_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("mavlink", "mavsdk"), default=None,
                         help="vehicle link: our MAVLink stack or MAVSDK (default: the "
                              "mission's [runtime] backend, else mavlink)")
+    parser.add_argument("--key-file", type=Path, default=None, metavar="KEYFILE",
+                        help="MAVLink 2 signing keys (nsf-gcs keygen): sign what the GCS "
+                             "sends, refuse what the vehicles send unsigned or wrongly signed; "
+                             "with --sitl the emulated vehicles hold the same keys")
 
 
 def _simulation_options(parser: argparse.ArgumentParser) -> None:
@@ -252,13 +262,14 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
 
     flight = load_flight(mission_paths)
     timing = _timing(args, flight)
+    signing = _signing_keys(getattr(args, "key_file", None))
     out = out_dir or _default_out(flight)
     display = _Display()
     flying = fly(
         flight, out, sitl=args.sitl, lockstep=timing.lockstep, speedup=timing.speedup or 1.0,
         seed=args.seed or 0, say=display.say, progress=display.progress,
         plots=not args.no_plots, handle_signals=True, backend=args.backend,
-        control_socket=getattr(args, "control", None))
+        control_socket=getattr(args, "control", None), signing=signing)
     if timing.lockstep:
         import lockstep
 
@@ -271,6 +282,24 @@ def _fly(mission_paths: Sequence[Path], out_dir: Path | None, args: argparse.Nam
     assert outcome.summary is not None  # fly() always returns one
     print(flight_report(outcome.summary, out))
     return int(outcome.code)
+
+
+def _signing_keys(path: Path | None) -> SigningKeys | None:
+    """The key file's keys (KeyFileError, a ConfigError's sibling, names what is wrong)."""
+    if path is None:
+        return None
+    keys = SigningKeys.load(path)
+    if readable_by_others(path):
+        print(f"nsf-gcs: warning: {path} is readable by other users: anyone who reads it can "
+              "command your vehicles (chmod 600)", file=sys.stderr)
+    return keys
+
+
+def _keygen(path: Path) -> int:
+    write_key_file(path)
+    print(f"nsf-gcs: wrote a new signing key to {path} (readable by you only); fly with "
+          f"--key-file {path}")
+    return ExitCode.OK
 
 
 def _default_out(flight: Flight) -> Path:
@@ -317,6 +346,8 @@ def _run_arguments(mission_paths: Sequence[Path], args: argparse.Namespace,
         out.append("--no-plots")
     if args.backend is not None:
         out += ["--backend", args.backend]
+    if args.key_file is not None:
+        out += ["--key-file", str(args.key_file)]
     return out
 
 
@@ -333,6 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "campaign":
             return _campaign(args)
+        if args.command == "keygen":
+            return _keygen(args.keyfile)
         if args.command == "run":
             return _fly(args.mission, args.out, args)
         if args.command == "console":
@@ -347,7 +380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"nsf-gcs: infeasible reference: {mission_file}: reference cannot be flown: "
                   f"{exc}", file=sys.stderr)
             return ExitCode.BAD_CONFIG
-    except (ConfigError, ReferenceDefinitionError, InfeasibleReference) as exc:
+    except (ConfigError, ReferenceDefinitionError, InfeasibleReference, KeyFileError) as exc:
         kind = "infeasible reference" if isinstance(exc, InfeasibleReference) else "error"
         print(f"nsf-gcs: {kind}: {exc}", file=sys.stderr)
         return ExitCode.BAD_CONFIG

@@ -27,11 +27,13 @@ import re
 import signal
 import socket
 import sys
-from collections.abc import AsyncIterator, Callable, Mapping, Sequence
+import tempfile
+from collections.abc import AsyncIterator, Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from nsf_gcs.mavlink.signing import SigningKeys
 from nsf_gcs.mission.errors import ConfigError, EmulatorError
 from nsf_gcs.mission.model import VehicleConfig
 
@@ -90,10 +92,12 @@ async def run_emulator_in_loop(
     seed: int = 0,
     faults: Mapping[int, Mapping[str, Any]] | None = None,
     profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
+    signing: SigningKeys | None = None,
 ) -> AsyncIterator[EmulatorRun]:
     """Run the emulator with `vehicles` on the running virtual-time loop until the block exits
     (lockstep, see the module docstring). `faults` and `profile_overrides` as in
-    `vehicle_set_toml`.
+    `vehicle_set_toml`; with `signing` each vehicle holds its key (set in memory: the vehicle
+    set written next to the results never holds a key).
 
     Raises ConfigError for a vehicle the emulator does not know, or when the running loop is
     not a `lockstep.VirtualTimeLoop` (on another loop the emulator would run on the wall clock
@@ -112,6 +116,10 @@ async def run_emulator_in_loop(
         config = load_vehicle_set(config_path)
     except VehicleSetError as exc:
         raise ConfigError(f"the emulator refused the vehicle set: {exc}") from exc
+    if signing is not None:
+        config = config.model_copy(update={"vehicles": [
+            v.model_copy(update={"signing_key_hex": signing.hex_for(j + 1)})
+            for j, v in enumerate(config.vehicles)]})  # fmt: skip
     async with run_vehicles_on_loop(config, seed=seed) as sim:
         yield EmulatorRun(_vehicles_at(n, PX4_BIND_PORT, PX4_REMOTE_PORT), sim.exit_reason)
 
@@ -228,32 +236,67 @@ async def run_emulator(
     faults: Mapping[int, Mapping[str, Any]] | None = None,
     profile_overrides: Mapping[int, Mapping[str, float]] | None = None,
     start_timeout_s: float = 20.0,
+    signing: SigningKeys | None = None,
 ) -> AsyncIterator[EmulatorRun]:
     """Run `nsf-sitl` with `vehicles` until the block exits; yields where each vehicle is.
+    With `signing` each vehicle holds its key: the emulator then reads a copy of the vehicle
+    set with the keys from a private temporary file (owner-only, deleted when it stops), never
+    from the one next to the results.
 
     Raises ConfigError for a vehicle the emulator does not know (before starting anything) and
     EmulatorError when it does not come up within `start_timeout_s` real seconds.
     """
     n = len(vehicles)
     base = free_port_block(2 * n)
-    config, log_path = _write_config(workdir, vehicle_set_toml(vehicles, base, base + n, faults,
-                                                               profile_overrides))
+    text = vehicle_set_toml(vehicles, base, base + n, faults, profile_overrides)
+    config, log_path = _write_config(workdir, text)
+    keyed = contextlib.ExitStack()
+    if signing is not None:
+        config = keyed.enter_context(_keyed_copy(text, signing, n))
     cmd = [sys.executable, "-m", "sitl.cli", str(config), "--speedup", f"{speedup:g}",
            "--seed", str(seed)]  # fmt: skip
-    with open(log_path, "wb") as log:  # noqa: ASYNC230 - opening a local log file is instant
-        proc = await asyncio.create_subprocess_exec(
-            *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=log, stderr=asyncio.subprocess.STDOUT,
-            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
+    with keyed:  # the key file goes once the emulator has read it (it is ready)
+        with open(log_path, "wb") as log:  # noqa: ASYNC230 - opening a local log is instant
+            proc = await asyncio.create_subprocess_exec(
+                *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=log,
+                stderr=asyncio.subprocess.STDOUT,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            )
+        try:
+            ready = await _wait_ready(proc, log_path, n, start_timeout_s)
+        except BaseException:
+            await _stop(proc)
+            raise
     try:
-        ready = await _wait_ready(proc, log_path, n, start_timeout_s)
         if ready != list(range(1, n + 1)):
             raise EmulatorError(f"the emulator numbered the vehicles {ready}, not 1..{n}")
         yield EmulatorRun(_vehicles_at(n, base, base + n), _process_exit_reason(proc, log_path),
                           proc.pid)
     finally:
         await _stop(proc)
+
+
+@contextlib.contextmanager
+def _keyed_copy(text: str, signing: SigningKeys, n: int) -> Iterator[Path]:
+    """The vehicle set with each vehicle's key, in an owner-only temporary file."""
+    lines = text.splitlines()
+    out: list[str] = []
+    j = 0
+    for line in lines:
+        out.append(line)
+        if line.startswith("kind = "):  # the first key of each [[vehicles]] table
+            key = signing.hex_for(j + 1)
+            if key is not None:
+                out.append(f'signing_key_hex = "{key}"')
+            j += 1
+    assert j == n, "one kind line per vehicle"
+    with tempfile.TemporaryDirectory(prefix="nsf-sitl-keys-") as private:
+        path = Path(private) / "vehicles.toml"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write("\n".join(out) + "\n")
+        yield path
 
 
 async def _wait_ready(proc: asyncio.subprocess.Process, log_path: Path, n: int,

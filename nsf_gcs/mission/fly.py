@@ -13,6 +13,7 @@ from collections.abc import AsyncIterator, Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
+from nsf_gcs.mavlink.signing import SigningKeys
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.mission.control_server import ControlServer, serve_control
 from nsf_gcs.mission.emulator import EmulatorError, run_emulator, run_emulator_in_loop
@@ -55,6 +56,8 @@ async def fly(
     operator: OperatorChannel | None = None,
     on_runner: Callable[[FlightRunner], None] | None = None,
     control_socket: Path | None = None,
+    signing: SigningKeys | None = None,
+    emulator_signing: SigningKeys | None = None,
 ) -> FlightOutcome:
     """Fly `flight` and write the results in `out_dir`.
 
@@ -67,13 +70,16 @@ async def fly(
     `backend` overrides ``[runtime] backend``. `operator` is the channel the console acts
     through (`handle_signals` puts SIGINT, SIGTERM and SIGHUP on it too); `on_runner` is
     called with the runner once the links are open; `control_socket` serves the flight's
-    status and takes operator requests there (`control_server`). Settings that do not fit
-    together give exit 2 before anything starts.
+    status and takes operator requests there (`control_server`). With `signing` the GCS signs
+    what it sends and refuses unsigned or wrongly signed frames from the vehicles it has keys
+    for; the built-in emulator's vehicles then hold the same keys, unless `emulator_signing`
+    gives theirs (a test of a wrong or missing key). Settings that do not fit together give
+    exit 2 before anything starts.
     """
     operator = operator or OperatorChannel()
     chosen = backend or flight.runtime.backend
     try:
-        _check_options(flight, chosen, sitl=sitl, lockstep=lockstep)
+        _check_options(flight, chosen, sitl=sitl, lockstep=lockstep, signing=signing)
     except ConfigError as exc:
         return _written(out_dir, FlightOutcome(ExitCode.BAD_CONFIG, str(exc)), make_dir=False)
     _make_dir(out_dir)
@@ -89,11 +95,12 @@ async def fly(
             try:
                 async with _maybe_emulator(flight, out_dir, sitl, lockstep, speedup, seed,
                                            faults, profile_overrides,
+                                           emulator_signing or signing,
                                            ) as (urls, source_check):  # fmt: skip
                     clock = _clock(lockstep, follow=sitl or speedup != 1.0, speedup=speedup)
                     outcome = await _fly_on_links(
                         flight.linked(urls), out_dir, clock, chosen, own_emulator=sitl,
-                        operator=operator, say=say, source_check=source_check,
+                        signing=signing, operator=operator, say=say, source_check=source_check,
                         progress=progress, plots=plots, on_runner=runner_ready)
             except ConfigError as exc:
                 outcome = FlightOutcome(ExitCode.BAD_CONFIG, str(exc))
@@ -115,9 +122,13 @@ async def _maybe_control(path: Path | None,
         yield server
 
 
-def _check_options(flight: Flight, backend: str, *, sitl: bool, lockstep: bool) -> None:
+def _check_options(flight: Flight, backend: str, *, sitl: bool, lockstep: bool,
+                   signing: SigningKeys | None) -> None:  # fmt: skip
     if backend not in BACKENDS:
         raise ConfigError(f"backend {backend!r} unknown; allowed: {', '.join(BACKENDS)}")
+    if signing is not None and backend == "mavsdk":
+        raise ConfigError("MAVSDK does not sign MAVLink (no signing API: mavlink/MAVSDK#1060): "
+                          "fly signed vehicles with backend = \"mavlink\"")
     if lockstep and not sitl:
         raise ConfigError("lockstep needs the built-in emulator (--sitl): real vehicles live "
                           "on the wall clock")  # fmt: skip
@@ -162,15 +173,17 @@ async def _maybe_emulator(flight: Flight, out_dir: Path, sitl: bool, lockstep: b
                           speedup: float, seed: int,
                           faults: Mapping[int, Mapping[str, Any]] | None,
                           profile_overrides: Mapping[int, Mapping[str, float]] | None,
+                          signing: SigningKeys | None,
                           ) -> AsyncIterator[tuple[dict[int, str], SourceCheck | None]]:
     if not sitl:
         yield {}, None
         return
     vehicles = [v.config for v in flight.vehicles]  # sysid order: emulator vehicle j = sysid j+1
     emulator = (run_emulator_in_loop(vehicles, out_dir, seed=seed, faults=faults,
-                                     profile_overrides=profile_overrides) if lockstep
-                else run_emulator(vehicles, out_dir, speedup=speedup, seed=seed, faults=faults,
-                                  profile_overrides=profile_overrides))
+                                     profile_overrides=profile_overrides, signing=signing)
+                if lockstep else
+                run_emulator(vehicles, out_dir, speedup=speedup, seed=seed, faults=faults,
+                             profile_overrides=profile_overrides, signing=signing))
     async with emulator as emulated:
         yield {e.sysid: e.gcs_url for e in emulated}, emulated.exit_reason
 
@@ -189,7 +202,8 @@ def _clock(lockstep: bool, *, follow: bool, speedup: float) -> Clock:
 
 @contextlib.asynccontextmanager
 async def _open_backend(backend: Backend, flight: Flight, clock: Clock, tlog: TlogWriter,
-                        own_emulator: bool) -> AsyncIterator[dict[int, VehicleBackend]]:
+                        own_emulator: bool,
+                        signing: SigningKeys | None) -> AsyncIterator[dict[int, VehicleBackend]]:
     """The vehicles on `backend`, with a FollowedClock fed from the followed vehicles' stamps:
     every vehicle of the built-in emulator (one sim time), or only the first of an external
     one (it may be several processes with different boot times)."""
@@ -200,7 +214,8 @@ async def _open_backend(backend: Backend, flight: Flight, clock: Clock, tlog: Tl
     if backend == "mavlink":
         async with open_vehicles(endpoints, clock=clock, tlog=tlog,
                                  command_timeout_s=rt.command_timeout_s,
-                                 command_retries=rt.command_retries) as proxies:  # fmt: skip
+                                 command_retries=rt.command_retries,
+                                 signing=signing) as proxies:  # fmt: skip
             if isinstance(clock, FollowedClock):
                 handler = clock.follow(*followed)
                 for sysid in followed:
@@ -230,7 +245,8 @@ def _unix_time_of(clock: Clock) -> Callable[[], float]:
 
 
 async def _fly_on_links(flight: Flight, out_dir: Path, clock: Clock, backend: Backend, *,
-                        own_emulator: bool, operator: OperatorChannel,
+                        own_emulator: bool, signing: SigningKeys | None,
+                        operator: OperatorChannel,
                         say: Callable[[str], None] | None, source_check: SourceCheck | None,
                         progress: ProgressFn | None, plots: bool,
                         on_runner: Callable[[FlightRunner], None] | None,
@@ -238,7 +254,8 @@ async def _fly_on_links(flight: Flight, out_dir: Path, clock: Clock, backend: Ba
     with TlogWriter(out_dir / "flight.tlog", flush_interval_s=_TLOG_FLUSH_S,
                     time_source=_unix_time_of(clock)) as tlog:
         try:
-            async with _open_backend(backend, flight, clock, tlog, own_emulator) as vehicles:
+            async with _open_backend(backend, flight, clock, tlog, own_emulator,
+                                     signing) as vehicles:  # fmt: skip
                 runner = FlightRunner(flight, vehicles, clock, out_dir, operator=operator,
                                       say=say, progress=progress, plots=plots,
                                       source_check=source_check)  # fmt: skip

@@ -117,6 +117,10 @@ class LinkSummary:
     before_route: int = 0  # frames dropped before its address had earned the route
     route_conflicts: int = 0  # episodes of a second address vouching for its sysid
     route: str = "unchecked"  # how far its route was trusted at the end (runtime.routes)
+    signs: bool = False  # its frames were signed
+    unsigned_refused: int = 0  # with a key for it: unsigned frames, dropped
+    bad_signature: int = 0  # with a key for it: frames signed with another key, dropped
+    replayed: int = 0  # with a key for it: frames with old timestamps, dropped
 
 
 @dataclass(frozen=True)

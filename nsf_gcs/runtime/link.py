@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from nsf_gcs.mavlink.lean_parser import LeanParser
 from nsf_gcs.mavlink.messages import gcs_heartbeat
+from nsf_gcs.mavlink.signing import SignatureCheck, SigningKeys, Verdict, sign_with
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.errors import GcsRuntimeError
@@ -95,6 +96,11 @@ class SysidStats:
     forged: int = 0  # frames for this sysid from an address that is not its route: dropped
     before_route: int = 0  # frames dropped before any address had vouched for this sysid
     route_conflicts: int = 0  # episodes: a second address vouching for it
+    signs: bool = False  # its frames are signed (with a key of the GCS or not)
+    verified: bool = False  # one of its frames passed the signature check with our key
+    unsigned_refused: int = 0  # with a key for it: frames without a signature, dropped
+    bad_signature: int = 0  # with a key for it: frames whose signature is not the key's
+    replayed: int = 0  # with a key for it: signed frames with an old timestamp (a replay)
     route: RouteState = RouteState.UNCHECKED
     rival: Any = None  # the other address of the latest conflict
     rival_heard_at: float = -math.inf  # clock time of the rival's latest heartbeat
@@ -185,6 +191,8 @@ class MavlinkLink:
         tlog: TlogWriter | None = None,
         heartbeat_rate_hz: float = 1.0,
         connect_timeout_s: float = 5.0,
+        signing: SigningKeys | None = None,
+        signing_link_id: int = 0,
     ) -> None:
         self.url = url if isinstance(url, LinkUrl) else parse_link_url(url)
         if not 1 <= gcs_sysid <= 255:
@@ -202,6 +210,10 @@ class MavlinkLink:
         self.connect_timeout_s = connect_timeout_s
         self.stats = LinkStats()
         self._encoder = mavlink.MAVLink(None, gcs_sysid, gcs_compid)
+        # With keys: frames to a vehicle are signed with its key, frames from it checked.
+        self.signing = signing
+        self._signature = None if signing is None else SignatureCheck(signing)
+        self._signing_link_id = signing_link_id
         self._peers = PeerTable(self._new_parser)
         self._route_table = RouteTable(self.url, self.url.listens, self.stats, self._warn_once)
         self._routes = self._route_table.routes  # sysid -> Peer (read on every frame)
@@ -434,6 +446,8 @@ class MavlinkLink:
                 tlog.write(msg.get_msgbuf(), stamp)
             stats.received += 1
             sysid, compid, seq = header.srcSystem, header.srcComponent, header.seq
+            if self._signature is not None and not self._signed_well(msg, sysid):
+                continue
             # The route first: a forged frame must not count as the vehicle's (its sequence
             # numbers would make the vehicle's own look lost).
             if routes.get(sysid) is not peer:
@@ -444,6 +458,8 @@ class MavlinkLink:
                 continue
             sstats = per_sysid.get(sysid) or stats.sysid(sysid)
             sstats.received += 1
+            if header.incompat_flags and not sstats.signs:
+                sstats.signs = bool(header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED)
             last_seq = sstats.last_seq
             last = last_seq.get(compid)
             if last is None:
@@ -473,6 +489,29 @@ class MavlinkLink:
                         self._on_handler_error(handler, msg)
             else:
                 sstats.dropped += 1
+
+    def _signed_well(self, msg: Any, sysid: int) -> bool:
+        """Whether a frame passes the signature check (see `mavlink.signing`); counts and
+        warns (once per vehicle and reason) about the ones that do not."""
+        assert self._signature is not None
+        verdict = self._signature.verdict(msg)
+        if verdict is Verdict.GOOD:
+            if not self.stats.sysid(sysid).verified and msg.get_header().incompat_flags:
+                self.stats.sysid(sysid).verified = True
+            return True
+        if verdict is Verdict.ALLOWED_UNSIGNED or verdict is Verdict.UNVERIFIED:
+            return True  # UNVERIFIED: no key for it; preflight refuses to arm such a vehicle
+        sstats = self.stats.sysid(sysid)
+        if verdict is Verdict.UNSIGNED:
+            sstats.unsigned_refused += 1
+        elif verdict is Verdict.BAD_SIGNATURE:
+            sstats.bad_signature += 1
+        else:
+            sstats.replayed += 1
+        self._warn_once(("signing", sysid, verdict), "link %s: refusing %s frames for sysid %d "
+                        "(first: %s); counted per vehicle", self.url, verdict.value, sysid,
+                        msg.get_type())  # fmt: skip
+        return False
 
     def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
                            stamp: float) -> None:  # fmt: skip
@@ -505,8 +544,10 @@ class MavlinkLink:
 
     # --- outbound ---------------------------------------------------------------------------
 
-    def _pack(self, msg: Any) -> bytes:
+    def _pack(self, msg: Any, key: bytes | None = None) -> bytes:
         encoder = self._encoder
+        if self.signing is not None:
+            sign_with(encoder, key, self._signing_link_id)
         buf: bytes = msg.pack(encoder)
         encoder.seq = (encoder.seq + 1) & 0xFF
         return buf
@@ -532,7 +573,7 @@ class MavlinkLink:
             self.stats.no_route += 1
             raise NoRouteError(f"link {self.url}: no address known for sysid {sysid} yet "
                                "(it has not sent anything)")  # fmt: skip
-        buf = self._pack(msg)
+        buf = self._pack(msg, None if self.signing is None else self.signing.key_for(sysid))
         self._write(peer, buf)
         self.stats.sent += 1
         self.stats.bytes_sent += len(buf)
@@ -552,19 +593,34 @@ class MavlinkLink:
         return self._send_to(msg, self._peers.values())
 
     def _send_to(self, msg: Any, peers: list[Peer]) -> int:
+        """One packed copy per signing key among `peers` (one copy without signing)."""
         if not self._open or not peers:
             return 0
-        buf = self._pack(msg)
+        packed: dict[bytes | None, bytes] = {}
         for peer in peers:
+            key = self._key_of_peer(peer)
+            buf = packed.get(key)
+            if buf is None:
+                buf = packed[key] = self._pack(msg, key)
+                if self.tlog is not None:
+                    self.tlog.write(buf)
             try:
                 self._write(peer, buf)
             except (OSError, LinkClosedError):
                 self.stats.socket_errors += 1
-        self.stats.sent += 1
-        self.stats.bytes_sent += len(buf) * len(peers)
-        if self.tlog is not None:
-            self.tlog.write(buf)
+            self.stats.bytes_sent += len(buf)
+        self.stats.sent += len(packed)
         return len(peers)
+
+    def _key_of_peer(self, peer: Peer) -> bytes | None:
+        """The key of the vehicle `peer` speaks for (the default key before it has a route)."""
+        signing = self.signing
+        if signing is None:
+            return None
+        for sysid, routed in self._routes.items():
+            if routed is peer:
+                return signing.key_for(sysid)
+        return signing.default_key
 
 
 def _first_magic(data: bytes) -> int:

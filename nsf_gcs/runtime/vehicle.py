@@ -19,6 +19,7 @@ from typing import Any, assert_never
 from nsf_gcs.mavlink import messages
 from nsf_gcs.mavlink.decoders import DECODERS, CommandAck
 from nsf_gcs.mavlink.modes import Autopilot, Flavour, ModeIntent, mode_request
+from nsf_gcs.mavlink.signing import SigningKeys
 from nsf_gcs.mavlink.tlog import TlogWriter
 from nsf_gcs.runtime.clock import Clock, ScaledClock
 from nsf_gcs.runtime.commands import CommandChannel
@@ -199,8 +200,10 @@ async def open_vehicles(
     heartbeat_rate_hz: float = 1.0,
     command_timeout_s: float = 0.5,
     command_retries: int = 8,
+    signing: SigningKeys | None = None,
 ) -> AsyncIterator[dict[int, VehicleProxy]]:
-    """Open one link per distinct URL and a proxy per vehicle; yields {sysid: proxy}.
+    """Open one link per distinct URL and a proxy per vehicle; yields {sysid: proxy}. With
+    `signing` every link signs with, and checks against, each vehicle's key.
 
     Everything (links, their housekeeping tasks, proxies) is closed on exit.
     """
@@ -218,7 +221,7 @@ async def open_vehicles(
             if link is None:
                 link = await stack.enter_async_context(MavlinkLink(
                     endpoint.url, gcs_sysid=gcs_sysid, gcs_compid=gcs_compid, clock=clock,
-                    tlog=tlog, heartbeat_rate_hz=heartbeat_rate_hz))  # fmt: skip
+                    tlog=tlog, heartbeat_rate_hz=heartbeat_rate_hz, signing=signing))  # fmt: skip
                 links[key] = link
             proxy = VehicleProxy(link, endpoint.sysid, endpoint.compid,
                                  command_timeout_s=command_timeout_s,

@@ -17,6 +17,7 @@ from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
 from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitudes
 from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.link import SysidStats
 from nsf_gcs.runtime.routes import RouteState
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
@@ -42,9 +43,16 @@ async def connect(ctx: FlightContext) -> None:
     ctx.note(f"connecting to {len(ctx.vehicles)} vehicles (timeout {rt.connect_timeout_s:g} s)")
 
     async def one(sysid: int, v: VehicleBackend) -> None:
-        await v.wait_heartbeat(rt.connect_timeout_s)
-        hb = v.telemetry.heartbeat
         plan = ctx.plan(sysid)
+        try:
+            await v.wait_heartbeat(rt.connect_timeout_s)
+        except TimeoutError:
+            why = _signing_problem(v.telemetry.link)
+            if why is not None:
+                raise MissionAborted(f"vehicle {sysid} ({plan.config.name}): {why}",
+                                     ExitCode.BAD_CONFIG) from None  # fmt: skip
+            raise
+        hb = v.telemetry.heartbeat
         if hb is None or v.telemetry.flavour is None:
             raise MissionAborted(f"vehicle {sysid} ({plan.config.name}): unsupported "
                                  "autopilot or vehicle type", ExitCode.BAD_CONFIG)
@@ -55,6 +63,20 @@ async def connect(ctx: FlightContext) -> None:
                 f"{plan.config.kind} but reports MAV_TYPE {hb.mav_type}", ExitCode.BAD_CONFIG)
 
     await ctx.each_vehicle("connect", rt.connect_timeout_s + 1.0, one)
+
+
+def _signing_problem(link: SysidStats) -> str | None:
+    """Why a vehicle was not heard, when signing is why (its frames were refused)."""
+    if link.bad_signature:
+        return (f"{link.bad_signature} of its frames failed the signature check: the key "
+                "given for it is not the vehicle's")
+    if link.replayed:
+        return f"{link.replayed} of its frames carried old signing timestamps (replays?)"
+    if link.unsigned_refused:
+        return (f"it does not sign its frames ({link.unsigned_refused} refused), but a key "
+                "is given for it: provision the vehicle (nsf-gcs provision-key) or drop the "
+                "key")
+    return None
 
 
 async def preflight(ctx: FlightContext) -> None:
@@ -76,6 +98,12 @@ async def preflight(ctx: FlightContext) -> None:
 
     async def one(sysid: int, v: VehicleBackend) -> None:
         plan = ctx.plan(sysid)
+        link = v.telemetry.link
+        if link.signs and not link.verified:
+            raise MissionAborted(
+                f"vehicle {sysid} ({plan.config.name}) signs its frames and the GCS has no key "
+                "for it: not arming a vehicle that would refuse every command (--key-file)",
+                ExitCode.BAD_CONFIG)
         try:
             await v.wait_until(ready(plan), 10.0, "preflight")
         except TimeoutError:

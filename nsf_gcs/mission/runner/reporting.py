@@ -98,7 +98,8 @@ async def write_flight_plots(ctx: FlightContext, recorder: FlightRecorder) -> No
 def _link_summary(link: SysidStats) -> LinkSummary:
     return LinkSummary(link.received, link.lost, link.loss_fraction, link.rejected_values,
                        link.reordered, link.duplicates, link.implausible_jumps, link.forged,
-                       link.before_route, link.route_conflicts, link.route.value)
+                       link.before_route, link.route_conflicts, link.route.value, link.signs,
+                       link.unsigned_refused, link.bad_signature, link.replayed)
 
 
 def _network_summary(ctx: FlightContext) -> NetworkSummary | None:
