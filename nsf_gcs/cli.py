@@ -9,6 +9,8 @@
                 many seeded flights on all cores or a Dask cluster: a table and a report
     nsf-gcs keygen KEYFILE   a new MAVLink 2 signing key (owner-only file); fly signed vehicles
                 with `run ... --key-file KEYFILE`
+    nsf-gcs provision-key URL --sysid N --key-file KEYFILE [--current-key-file OLD]
+                give one vehicle its key (SETUP_SIGNING) over a link you trust, and check it
 
 Exit codes (`nsf_gcs.mission.outcome.ExitCode`): 0 flown (or simulated) within the pass
 criteria; 1 flown but outside them (or aborted by the safety supervisor); 2 bad configuration or
@@ -34,6 +36,7 @@ from nsf_gcs.mission.library import mission_path
 from nsf_gcs.mission.loader import ConfigError, load_mission
 from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.report import flight_report, simulation_report
+from nsf_gcs.runtime.urls import LinkUrlError
 
 __all__ = ["main"]
 
@@ -88,6 +91,17 @@ def _parser() -> argparse.ArgumentParser:
     keygen = commands.add_parser(
         "keygen", help="write a new MAVLink 2 signing key file (readable by its owner only)")
     keygen.add_argument("keyfile", type=Path, help="the key file to create (never overwritten)")
+    provision = commands.add_parser(
+        "provision-key", help="send one vehicle its signing key (SETUP_SIGNING) over a link "
+                              "you trust, then check that it signs with it")
+    provision.add_argument("url", help="the vehicle's connection URL, e.g. udpin://:14540")
+    provision.add_argument("--sysid", type=int, required=True, help="the vehicle's sysid")
+    provision.add_argument("--key-file", type=Path, required=True, metavar="KEYFILE",
+                           help="the key file with the vehicle's new key")
+    provision.add_argument("--current-key-file", type=Path, default=None, metavar="OLD",
+                           help="the key the vehicle holds now, if any (signs the request)")
+    provision.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                           help="seconds to wait for the vehicle (default 10)")
     return parser
 
 
@@ -302,6 +316,24 @@ def _keygen(path: Path) -> int:
     return ExitCode.OK
 
 
+def _provision(args: argparse.Namespace) -> int:
+    from nsf_gcs.runtime.provision import ProvisionError, provision_key
+    from nsf_gcs.runtime.urls import parse_link_url
+
+    parse_link_url(args.url)  # LinkUrlError (a ValueError) names the URL: exit 2
+    keys = _signing_keys(args.key_file)
+    assert keys is not None
+    current = _signing_keys(args.current_key_file)
+    try:
+        asyncio.run(provision_key(args.url, args.sysid, keys, current=current,
+                                  timeout_s=args.timeout))  # fmt: skip
+    except ProvisionError as exc:
+        print(f"nsf-gcs: provision-key: {exc}", file=sys.stderr)
+        return ExitCode.VEHICLE_FAILURE
+    print(f"nsf-gcs: sysid {args.sysid} now signs with the key of {args.key_file}")
+    return ExitCode.OK
+
+
 def _default_out(flight: Flight) -> Path:
     return Path("runs") / flight.name
 
@@ -366,6 +398,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _campaign(args)
         if args.command == "keygen":
             return _keygen(args.keyfile)
+        if args.command == "provision-key":
+            return _provision(args)
         if args.command == "run":
             return _fly(args.mission, args.out, args)
         if args.command == "console":
@@ -380,7 +414,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"nsf-gcs: infeasible reference: {mission_file}: reference cannot be flown: "
                   f"{exc}", file=sys.stderr)
             return ExitCode.BAD_CONFIG
-    except (ConfigError, ReferenceDefinitionError, InfeasibleReference, KeyFileError) as exc:
+    except (ConfigError, ReferenceDefinitionError, InfeasibleReference, KeyFileError,
+            LinkUrlError) as exc:
         kind = "infeasible reference" if isinstance(exc, InfeasibleReference) else "error"
         print(f"nsf-gcs: {kind}: {exc}", file=sys.stderr)
         return ExitCode.BAD_CONFIG
