@@ -104,6 +104,12 @@ class SlotPhase(enum.Enum):
     DONE = "done"
 
 
+# Members as module constants for the per-tick code (an enum member lookup goes through
+# EnumType's attribute hook on Python 3.11).
+_IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
+_ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
+
+
 class SetpointKind(enum.Enum):
     VELOCITY = "velocity"
     POSITION_VELOCITY = "position_velocity"
@@ -528,28 +534,39 @@ class ControlLoop:
             offset = now - grid_t
             dt = now - last if last is not None and now > last else self.period_s * (1 + missed)
         self._last_tick_t = now
-        n = len(self._vehicles)
-        x = np.zeros((n, 3))
-        v = np.zeros((n, 3))
-        age = np.full(n, math.inf)
-        newest = np.full(n, -math.inf)
-        sp_age = np.full(n, math.nan)
-        airborne = np.zeros(n, dtype=bool)
+        # The snapshot as plain lists first (one numpy array of each at the end): element
+        # stores into numpy arrays cost more than the rest of this loop.
+        positions: list[Sequence[float]] = []
+        velocities: list[Sequence[float]] = []
+        age: list[float] = []
+        newest: list[float] = []
+        sp_age: list[float] = []
+        airborne: list[bool] = []
+        used_seq, slot_of, driven = self._used_seq, self._slot_of_vehicle, self._driven
         for i, vehicle in enumerate(self._vehicles):
             tel = vehicle.telemetry
             pos = tel.position
             stamp = tel.received_at("position")
-            self._used_seq[i] = tel.position_seq
+            used_seq[i] = tel.position_seq
             if pos is not None and stamp is not None:
-                x[i] = pos.position_enu
-                v[i] = pos.velocity_enu
-                age[i] = now - stamp
-                newest[i] = stamp
-            phase = self._slot_of_vehicle[i].phase
+                positions.append(pos.position_enu)
+                velocities.append(pos.velocity_enu)
+                age.append(now - stamp)
+                newest.append(stamp)
+            else:
+                positions.append(_ORIGIN)
+                velocities.append(_ORIGIN)
+                age.append(math.inf)
+                newest.append(-math.inf)
+            phase = slot_of[i].phase
             sent_at = vehicle.last_setpoint_sent_at
-            if self._driven[i] and phase is not SlotPhase.IDLE and sent_at is not None:
-                sp_age[i] = now - sent_at
-            airborne[i] = phase in (SlotPhase.FORMUP, SlotPhase.TRACK)
+            if driven[i] and phase is not _IDLE and sent_at is not None:
+                sp_age.append(now - sent_at)
+            else:
+                sp_age.append(math.nan)
+            airborne.append(phase is _FORMUP or phase is _TRACK)
+        x = np.array(positions, dtype=float).reshape(len(positions), 3)
+        v = np.array(velocities, dtype=float).reshape(len(velocities), 3)
         findings, fresh_mask = self.supervisor.check_links(self._sysids, age, sp_age)
         if findings:
             self._react(findings, now)
@@ -582,7 +599,7 @@ class ControlLoop:
             sample = self._step(slot, xs, now, missed, dt, offset, v[rows], obstacles)
             if sample is not None and self.on_sample is not None:
                 sample.compute_ms = (clock.now() - t0) / k * 1e3
-                sample.age_ms = (now - float(newest[rows].max())) / k * 1e3
+                sample.age_ms = (now - max(newest[rows])) / k * 1e3
                 self.on_sample(sample)
         # The geometric checks run after the setpoints went out (the latency the GCS adds
         # is what a vehicle waits for its setpoint); a formation they put on hold gets its
@@ -737,7 +754,7 @@ class ControlLoop:
             x, np.asarray(pos.velocity_enu), att.yaw_rad, p_ref, v_ref, dt)
         vehicle.send(ManualSetpoint(*sticks))
 
-    def _lost_obstacles(self, x: FloatArray, newest: FloatArray, now: float,
+    def _lost_obstacles(self, x: FloatArray, newest: Sequence[float], now: float,
                         lost: frozenset[int]) -> tuple[Obstacle, ...]:  # fmt: skip
         """Every vehicle whose link is lost, as a ball around where it was last heard."""
         if not lost:

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +34,10 @@ __all__ = ["Finding", "FindingKind", "SafetyLimits", "SafetySupervisor", "Severi
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+#: The checks take numpy arrays or plain sequences alike.
+Rows = FloatArray | Sequence[Sequence[float]]  # (N, 3)
+Vector = FloatArray | Sequence[float]  # (N,)
+Flags = BoolArray | Sequence[bool]  # (N,)
 
 
 class Severity(enum.Enum):
@@ -138,13 +143,13 @@ class SafetySupervisor:
     def check(
         self,
         sysids: tuple[int, ...],
-        positions: FloatArray,
-        velocities: FloatArray,
-        position_age_s: FloatArray,
-        setpoint_age_s: FloatArray,
-        aerial: BoolArray,
-        airborne: BoolArray,
-        max_speed_m_s: FloatArray,
+        positions: Rows,
+        velocities: Rows,
+        position_age_s: Vector,
+        setpoint_age_s: Vector,
+        aerial: Flags,
+        airborne: Flags,
+        max_speed_m_s: Vector,
     ) -> list[Finding]:
         """Findings for N vehicles: ``check_links`` then ``check_state``.
 
@@ -160,114 +165,119 @@ class SafetySupervisor:
         return findings
 
     def check_links(
-        self, sysids: tuple[int, ...], position_age_s: FloatArray, setpoint_age_s: FloatArray,
-    ) -> tuple[list[Finding], BoolArray]:
+        self, sysids: tuple[int, ...], position_age_s: Vector, setpoint_age_s: Vector,
+    ) -> tuple[list[Finding], list[bool]]:
         """Link loss and setpoint age (see ``check``), and which vehicles are fresh.
 
         The control loop runs this before computing setpoints: it decides who may be driven.
         """
         lim, ep = self.limits, self._episodes
         findings: list[Finding] = []
-        fresh = position_age_s <= lim.telemetry_timeout_s
+        ages, sp_ages = _values(position_age_s), _values(setpoint_age_s)
+        timeout, max_sp_age = lim.telemetry_timeout_s, lim.setpoint_max_age_s
+        fresh = [age <= timeout for age in ages]
+        lost = ep.lost
         for i, s in enumerate(sysids):
-            if not fresh[i] and s not in ep.lost:
-                ep.lost.add(s)
-                age = position_age_s[i]
+            if not fresh[i] and s not in lost:
+                lost.add(s)
+                age = ages[i]
                 text = "never received" if math.isinf(age) else f"{age:.2f} s old"
                 findings.append(Finding(FindingKind.LINK_LOST, (s,),
                                         f"vehicle {s}: link lost (position {text})"))
-            elif fresh[i] and s in ep.lost:
-                ep.lost.discard(s)
+            elif fresh[i] and s in lost:
+                lost.discard(s)
                 findings.append(Finding(FindingKind.LINK_REGAINED, (s,),
                                         f"vehicle {s}: link regained"))
-        stale_sp = fresh & (setpoint_age_s > lim.setpoint_max_age_s)  # NaN compares False
+        # NaN (a vehicle not driven) compares False.
+        stale_sp = [i for i, a in enumerate(sp_ages) if fresh[i] and a > max_sp_age]
         self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
-                          lambda i: f"last setpoint {setpoint_age_s[i]:.2f} s old (loop stall)")
+                          lambda i: f"last setpoint {sp_ages[i]:.2f} s old (loop stall)")
         return findings, fresh
 
     def check_state(
         self,
         sysids: tuple[int, ...],
-        positions: FloatArray,
-        velocities: FloatArray,
-        fresh: BoolArray,
-        aerial: BoolArray,
-        airborne: BoolArray,
-        max_speed_m_s: FloatArray,
+        positions: Rows,
+        velocities: Rows,
+        fresh: Flags,
+        aerial: Flags,
+        airborne: Flags,
+        max_speed_m_s: Vector,
     ) -> list[Finding]:
         """Geofence, altitude, speed and separation of the fresh vehicles (see ``check``).
 
         The control loop runs this right after sending the tick's setpoints (they do not
-        wait for it) and sends the holds of any reaction in the same tick.
+        wait for it) and sends the holds of any reaction in the same tick. Plain Python over
+        the rows: for the few vehicles of a mission numpy's per-call cost was most of it.
         """
         n = len(sysids)
-        if positions.shape != (n, 3) or velocities.shape != (n, 3):
+        p, v = _rows(positions), _rows(velocities)
+        if _shape(positions, p) != (n, 3) or _shape(velocities, v) != (n, 3):
             raise ValueError(f"positions and velocities must have shape ({n}, 3), got "
-                             f"{positions.shape} and {velocities.shape}")  # fmt: skip
+                             f"{_shape(positions, p)} and {_shape(velocities, v)}")  # fmt: skip
+        ok, is_aerial, is_airborne = _values(fresh), _values(aerial), _values(airborne)
+        limits = _values(max_speed_m_s)
         lim, ep = self.limits, self._episodes
         findings: list[Finding] = []
-        lo = np.asarray(lim.geofence_min_m)
-        hi = np.asarray(lim.geofence_max_m)
-        outside = fresh & np.any((positions < lo) | (positions > hi), axis=1)
+        (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = lim.geofence_min_m, lim.geofence_max_m
+        fresh_rows = [i for i in range(n) if ok[i]]
+        outside = [i for i in fresh_rows
+                   if (p[i][0] < x_lo or p[i][0] > x_hi or p[i][1] < y_lo or p[i][1] > y_hi
+                       or p[i][2] < z_lo or p[i][2] > z_hi)]  # fmt: skip
         self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
-                          lambda i: f"outside the geofence at {_fmt(positions[i])}")
-        guarded = fresh & airborne & aerial
-        z = positions[:, 2]
+                          lambda i: f"outside the geofence at {_fmt(p[i])}")
+        guarded = [i for i in fresh_rows if is_airborne[i] and is_aerial[i]]
         # One warning episode for the whole time below the minimum (the abort included), so
         # a vehicle coming back up through the band is not warned again.
-        self._per_vehicle(findings, sysids, guarded & (z < lim.min_altitude_m), ep.low_warn,
-                          FindingKind.ALTITUDE_WARNING,
-                          lambda i: f"altitude {z[i]:.2f} m below the minimum "
+        self._per_vehicle(findings, sysids, [i for i in guarded if p[i][2] < lim.min_altitude_m],
+                          ep.low_warn, FindingKind.ALTITUDE_WARNING,
+                          lambda i: f"altitude {p[i][2]:.2f} m below the minimum "
                                     f"{lim.min_altitude_m:g} m")  # fmt: skip
-        low = guarded & (z < lim.abort_altitude_m)
-        self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
-                          lambda i: f"altitude {z[i]:.2f} m below the abort altitude "
+        self._per_vehicle(findings, sysids,
+                          [i for i in guarded if p[i][2] < lim.abort_altitude_m], ep.low,
+                          FindingKind.MIN_ALTITUDE,
+                          lambda i: f"altitude {p[i][2]:.2f} m below the abort altitude "
                                     f"{lim.abort_altitude_m:g} m")  # fmt: skip
-        speed = np.hypot(velocities[:, 0], velocities[:, 1])
-        fast = fresh & (speed > lim.speed_margin * max_speed_m_s)
+        margin = lim.speed_margin
+        fast = [i for i in fresh_rows if _faster(v[i][0], v[i][1], margin * limits[i])]
         self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
-                          lambda i: f"speed {speed[i]:.2f} m/s above {lim.speed_margin:g} x "
-                                    f"its limit {max_speed_m_s[i]:g} m/s")  # fmt: skip
-        self._separation(findings, sysids, positions, fresh)
+                          lambda i: f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s "
+                                    f"above {margin:g} x its limit {limits[i]:g} m/s")  # fmt: skip
+        self._separation(findings, sysids, p, fresh_rows)
         return findings
 
     @staticmethod
-    def _per_vehicle(findings: list[Finding], sysids: tuple[int, ...], mask: BoolArray,
+    def _per_vehicle(findings: list[Finding], sysids: tuple[int, ...], bad: list[int],
                      episode: set[int], kind: FindingKind,
                      describe: Callable[[int], str]) -> None:  # fmt: skip
-        if not episode and not mask.any():
+        """`bad`: the rows (in order) for which the check fails now."""
+        if not episode and not bad:
             return  # the common case, kept cheap: this runs every tick
-        now_bad = {sysids[i] for i in np.flatnonzero(mask)}
-        for i in np.flatnonzero(mask):
+        now_bad = {sysids[i] for i in bad}
+        for i in bad:
             s = sysids[i]
             if s not in episode:
-                findings.append(Finding(kind, (s,), f"vehicle {s}: {describe(int(i))}"))
+                findings.append(Finding(kind, (s,), f"vehicle {s}: {describe(i)}"))
         episode.intersection_update(now_bad)
         episode.update(now_bad)
 
     def _separation(self, findings: list[Finding], sysids: tuple[int, ...],
-                    positions: FloatArray, fresh: BoolArray) -> None:  # fmt: skip
-        idx = np.flatnonzero(fresh)
-        if idx.size < 2:
+                    positions: list[list[float]], rows: list[int]) -> None:  # fmt: skip
+        """Closest pair among `rows` (the fresh vehicles) and the pairs below the limits."""
+        if len(rows) < 2:
             return
-        p = positions[idx]
-        diff = p[:, None, :] - p[None, :, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        np.fill_diagonal(dist, np.inf)
-        closest = float(dist.min())
+        lim, ep = self.limits, self._episodes
+        closest, close = _closest_pairs(positions, rows, lim.min_separation_m)
         if closest < self.min_separation_seen_m:
             self.min_separation_seen_m = closest
-        lim, ep = self.limits, self._episodes
-        if closest >= lim.min_separation_m:
+        if closest >= lim.min_separation_m:  # (a NaN closest goes on to the pairs, as ever)
             ep.close_warn.clear()
             ep.close_abort.clear()
             return
-        a_idx, b_idx = np.nonzero(np.triu(dist < lim.min_separation_m))
         warn_now: set[tuple[int, int]] = set()
         abort_now: set[tuple[int, int]] = set()
-        for a, b in zip(a_idx.tolist(), b_idx.tolist(), strict=True):
-            pair = (sysids[idx[a]], sysids[idx[b]])
-            d = dist[a, b]
+        for a, b, d in close:
+            pair = (sysids[a], sysids[b])
             if d < lim.abort_separation_m:
                 abort_now.add(pair)
                 if pair not in ep.close_abort:
@@ -284,5 +294,60 @@ class SafetySupervisor:
         ep.close_abort = abort_now
 
 
-def _fmt(v: FloatArray) -> str:
-    return "(" + ", ".join(f"{c:.2f}" for c in v.tolist()) + ") m"
+def _fmt(v: list[float]) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in v) + ") m"
+
+
+def _rows(a: Rows) -> list[list[float]]:
+    return a.tolist() if isinstance(a, np.ndarray) else [list(r) for r in a]
+
+
+def _values(a: Vector | Flags) -> list[Any]:
+    return a.tolist() if isinstance(a, np.ndarray) else list(a)
+
+
+def _shape(given: Rows, rows: list[list[float]]) -> tuple[int, ...]:
+    if isinstance(given, np.ndarray):
+        return tuple(given.shape)
+    widths = {len(r) for r in rows}
+    return (len(rows), widths.pop()) if len(widths) == 1 else (len(rows), -1)
+
+
+def _horizontal_speed(vx: float, vy: float) -> float:
+    """numpy's hypot (the C library's), as the supervisor always computed it."""
+    return float(np.hypot(vx, vy))
+
+
+def _faster(vx: float, vy: float, limit: float) -> bool:
+    """hypot(vx, vy) > limit, exactly; the hypot is skipped when the squares show the speed
+    well below the limit (its error is an ulp, the margin here 1 %: nothing can flip)."""
+    if limit > 0.0 and vx * vx + vy * vy < 0.98 * (limit * limit):
+        return False
+    return _horizontal_speed(vx, vy) > limit
+
+
+def _closest_pairs(p: list[list[float]], rows: list[int], limit: float
+                   ) -> tuple[float, list[tuple[int, int, float]]]:  # fmt: skip
+    """The smallest distance between two of `rows` (NaN if any distance is NaN) and the pairs
+    (a, b, distance), a < b in order, closer than `limit`.
+
+    The sum of squares is (dx^2 + dz^2) + dy^2: the order numpy's einsum summed the three terms
+    in on this code's reference machine (its SIMD lanes), written out so that it is the same
+    on every machine."""
+    sqrt = math.sqrt
+    closest = math.inf
+    has_nan = False
+    close: list[tuple[int, int, float]] = []
+    for k, a in enumerate(rows):
+        ax, ay, az = p[a]
+        for b in rows[k + 1:]:
+            bx, by, bz = p[b]
+            dx, dy, dz = ax - bx, ay - by, az - bz
+            d = sqrt((dx * dx + dz * dz) + dy * dy)
+            if d < closest:
+                closest = d
+            elif d != d:
+                has_nan = True
+            if d < limit:
+                close.append((a, b, d))
+    return (math.nan if has_nan else closest), close

@@ -30,6 +30,7 @@ from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
+from sitl.mavlink.lean_decode import new_lean_codec
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
@@ -316,7 +317,7 @@ class VehicleEndpoint:
     # ---------------------------------------------------------------- inbound
 
     def _new_parser(self) -> Any:
-        parser = new_codec(self.sysid, COMPID_AUTOPILOT)
+        parser = new_lean_codec(self.sysid, COMPID_AUTOPILOT)
         if self._key is not None:
             configure_signing(parser, self._key, sign_outgoing=False)
         return parser

@@ -32,7 +32,7 @@ _MAGIC_V2 = bytes((common.PROTOCOL_MARKER_V2,))
 _CRC_INIT = 0xFFFF
 
 
-def _x25crc(data: bytes, crc: int) -> int:
+def _x25crc(data: bytes | bytearray, crc: int) -> int:
     acc = common.x25crc()
     acc.crc = crc
     acc.accumulate(data)
@@ -42,7 +42,7 @@ def _x25crc(data: bytes, crc: int) -> int:
 #: pymavlink's CRC-16/MCRF4XX of ``data`` continued from ``crc`` (0xFFFF to start): the
 #: fastcrc function pymavlink itself uses when it is installed, called directly (pymavlink's
 #: x25crc wrapper object costs ~0.3 us a frame), otherwise pymavlink's x25crc.
-_crc16: Callable[[bytes, int], int] = getattr(common, "mcrf4xx", None) or _x25crc
+crc16: Callable[[bytes | bytearray, int], int] = getattr(common, "mcrf4xx", None) or _x25crc
 
 
 class FramingError(SitlError, ValueError):
@@ -102,7 +102,7 @@ class FlatCodec:
         body = payload.rstrip(b"\x00") or payload[:1]
         covered = _HEADER_AFTER_MAGIC.pack(len(body), 0, 0, seq, sysid, compid, lay.id_low,
                                            lay.id_high) + body
-        crc = _crc16(lay.crc_extra, _crc16(covered, _CRC_INIT))
+        crc = crc16(lay.crc_extra, crc16(covered, _CRC_INIT))
         return _MAGIC_V2 + covered + _CRC.pack(crc)
 
 

@@ -71,10 +71,10 @@ def test_frame_crc_is_pymavlinks_with_or_without_fastcrc() -> None:
     for n in range(0, 300, 7):
         data = bytes(rnd.randrange(256) for _ in range(n))
         start = framing._CRC_INIT
-        assert framing._crc16(data, start) == framing._x25crc(data, start) == (
+        assert framing.crc16(data, start) == framing._x25crc(data, start) == (
             common.x25crc(data).crc)
         head, tail = data[: n // 3], data[n // 3:]  # continued, as frame() does
-        assert framing._crc16(tail, framing._crc16(head, start)) == common.x25crc(data).crc
+        assert framing.crc16(tail, framing.crc16(head, start)) == common.x25crc(data).crc
         assert framing._x25crc(tail, framing._x25crc(head, start)) == common.x25crc(data).crc
 
 
