@@ -110,6 +110,17 @@ _IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
 _ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
 
 
+def _norm3(v: Sequence[float]) -> float:
+    """numpy's norm of a row of a (n, 3) array (axis=1): the squares summed left to right."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def _distance(p: Sequence[float], q: Sequence[float]) -> float:
+    """`_norm3` of p - q."""
+    dx, dy, dz = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 class SetpointKind(enum.Enum):
     VELOCITY = "velocity"
     POSITION_VELOCITY = "position_velocity"
@@ -262,13 +273,13 @@ class FormationSlot:
         self.resume_phase: SlotPhase | None = None
         self._formup_ok_since: float | None = None
         # Acceleration feed-forward: derivative of the commanded velocities, low-passed.
-        self.prev_velocity: FloatArray | None = None
-        self.accel: FloatArray = np.zeros((3, 3))
+        self.prev_velocity: list[list[float]] | None = None
+        self.accel: list[list[float]] = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
         # Position reference x_d = integral of the commanded velocities, kept within
         # max_position_lead_m of the measured positions (anti-windup: a vehicle that cannot
         # keep up must not be pulled by an ever-growing position error on top of the
         # formation controller's own feedback).
-        self.position_ref: FloatArray | None = None
+        self.position_ref: list[list[float]] | None = None
         self.controller_steps = 0
 
     @property
@@ -581,7 +592,7 @@ class ControlLoop:
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
             obstacles = lost_balls if not several else \
-                (*lost_balls, *self._neighbours(index, x, lost))  # fmt: skip
+                (*lost_balls, *self._neighbours(index, positions, lost))  # fmt: skip
             if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
             if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
@@ -693,56 +704,75 @@ class ControlLoop:
                           out.error, out.velocity, out.mode != "nullspace", 0.0, 0.0, missed,
                           airborne, out.safety)
 
-    def _feedforward(self, slot: FormationSlot, velocity: FloatArray, dt: float) -> FloatArray:
-        """Low-passed derivative of the commanded velocities (3, 3) [m/s^2], norm-limited."""
+    def _feedforward(self, slot: FormationSlot, velocity: list[list[float]],
+                     dt: float) -> list[list[float]]:  # fmt: skip
+        """Low-passed derivative of the commanded velocities (3 rows) [m/s^2], norm-limited.
+
+        Plain floats (the same operations, in the same order, as numpy would do them on the
+        3 x 3 arrays, whose per-call cost was most of this step)."""
         prev = slot.prev_velocity
-        slot.prev_velocity = velocity.copy()
+        slot.prev_velocity = velocity
         if prev is None:
-            slot.accel = np.zeros((3, 3))
+            slot.accel = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
             return slot.accel
         alpha = dt / (self.accel_filter_s + dt)
-        slot.accel = slot.accel + alpha * ((velocity - prev) / dt - slot.accel)
-        norms = np.linalg.norm(slot.accel, axis=1)
-        over = norms > self.max_accel_m_s2
-        if over.any():
-            slot.accel[over] *= (self.max_accel_m_s2 / norms[over])[:, None]
-        return slot.accel
+        limit = self.max_accel_m_s2
+        accel: list[list[float]] = []
+        for v_row, p_row, a_row in zip(velocity, prev, slot.accel, strict=True):
+            row = [a + alpha * ((v - p) / dt - a) for v, p, a in zip(v_row, p_row, a_row,
+                                                                     strict=True)]  # fmt: skip
+            norm = _norm3(row)
+            if norm > limit:
+                scale = limit / norm
+                row = [c * scale for c in row]
+            accel.append(row)
+        slot.accel = accel
+        return accel
 
-    def _position_ref(self, slot: FormationSlot, velocity: FloatArray, x: FloatArray,
-                      dt: float) -> FloatArray:  # fmt: skip
-        """x_d advanced by velocity * dt, then clipped to within the lead of x (3, 3) [m]."""
+    def _position_ref(self, slot: FormationSlot, velocity: list[list[float]],
+                      x: list[list[float]], dt: float) -> list[list[float]]:  # fmt: skip
+        """x_d advanced by velocity * dt, then clipped to within the lead of x (3 rows) [m]
+        (plain floats, as in `_feedforward`)."""
         base = x if slot.position_ref is None else slot.position_ref
-        xd = base + velocity * dt
-        lead = xd - x
-        norms = np.linalg.norm(lead, axis=1)
-        over = norms > self.max_position_lead_m
-        if over.any():
-            xd[over] = x[over] + lead[over] * (self.max_position_lead_m / norms[over])[:, None]
+        limit = self.max_position_lead_m
+        xd: list[list[float]] = []
+        for b_row, v_row, x_row in zip(base, velocity, x, strict=True):
+            row = [b + v * dt for b, v in zip(b_row, v_row, strict=True)]
+            lead = [r - c for r, c in zip(row, x_row, strict=True)]
+            norm = _norm3(lead)
+            if norm > limit:
+                scale = limit / norm
+                row = [c + d * scale for c, d in zip(x_row, lead, strict=True)]
+            xd.append(row)
         slot.position_ref = xd
         return xd
 
     def _send(self, slot: FormationSlot, velocity: FloatArray, x: FloatArray,
               dt: float) -> None:  # fmt: skip
         kind = self.setpoint
-        position_ref = self._position_ref(slot, velocity, x, dt) if kind is not \
-            SetpointKind.VELOCITY else x  # fmt: skip
-        accel = self._feedforward(slot, velocity, dt) if self.acceleration_feedforward else None
+        velocities: list[list[float]] = velocity.tolist()
+        rows: list[list[float]] = x.tolist()
+        position_ref = self._position_ref(slot, velocities, rows, dt) if kind is not \
+            SetpointKind.VELOCITY else rows  # fmt: skip
+        accel = self._feedforward(slot, velocities, dt) if self.acceleration_feedforward \
+            else None  # fmt: skip
         for i, vehicle in enumerate(slot.vehicles):
-            vel = velocity[i].tolist()
+            vel = list(velocities[i])
             ground = slot.ground[i]
             if ground:
                 vel[2] = 0.0
             # Rovers ignore an acceleration feed-forward: send them none.
-            acc = None if accel is None or ground else accel[i].tolist()
+            acc = None if accel is None or ground else list(accel[i])
             if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and ground):
                 vehicle.send(VelocitySetpoint(vel, acc))
             elif kind is SetpointKind.POSITION_VELOCITY:
-                p = position_ref[i].tolist()
+                p = list(position_ref[i])
                 if ground:
                     p[2] = 0.0
                 vehicle.send(PositionSetpoint(p, vel, acc))
             else:
-                self._send_manual(vehicle, x[i], position_ref[i], np.asarray(vel), dt)
+                self._send_manual(vehicle, x[i], np.array(position_ref[i]), np.asarray(vel),
+                                  dt)  # fmt: skip
 
     def _send_manual(self, vehicle: VehicleBackend, x: FloatArray, p_ref: FloatArray,
                      v_ref: FloatArray, dt: float) -> None:  # fmt: skip
@@ -765,17 +795,24 @@ class ControlLoop:
             for i, sysid in enumerate(self._sysids)
             if sysid in lost and math.isfinite(newest[i]))  # fmt: skip
 
-    def _neighbours(self, index: int, x: FloatArray, lost: frozenset[int]) -> tuple[Obstacle, ...]:
-        """The heard robots of the other formations within reach of formation `index`."""
-        own = x[3 * index:3 * index + 3]
-        centre = own.mean(axis=0)
-        reach = float(np.linalg.norm(own - centre, axis=1).max()) + self.obstacle_reach_m
-        near = [i for i in np.flatnonzero(np.linalg.norm(x - centre, axis=1) <= reach)
-                if i // 3 != index and self._sysids[i] not in lost
-                and self._slot_of_vehicle[i].phase is not SlotPhase.IDLE]  # fmt: skip
+    def _neighbours(self, index: int, rows: Sequence[Sequence[float]],
+                    lost: frozenset[int]) -> tuple[Obstacle, ...]:  # fmt: skip
+        """The heard robots of the other formations within reach of formation `index` (rows:
+        every vehicle's position; plain floats, the operations numpy's mean and norm do)."""
+        a, b, c = rows[3 * index:3 * index + 3]
+        centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3, (a[2] + b[2] + c[2]) / 3)
+        spread = [_distance(r, centre) for r in (a, b, c)]
+        if any(d != d for d in spread):
+            return ()  # a NaN position: numpy's max was NaN and nothing compared near
+        reach = max(spread) + self.obstacle_reach_m
+        sysids, slot_of = self._sysids, self._slot_of_vehicle
+        near = [i for i, r in enumerate(rows)
+                if i // 3 != index and _distance(r, centre) <= reach and sysids[i] not in lost
+                and slot_of[i].phase is not _IDLE]  # fmt: skip
         if not near:
             return ()
-        return robots_as_obstacles(x[near], [f"vehicle {self._sysids[i]}" for i in near])
+        return robots_as_obstacles([rows[i] for i in near],
+                                   [f"vehicle {sysids[i]}" for i in near])  # fmt: skip
 
     def _guard_hold(self, slot: FormationSlot, x: FloatArray, velocities: FloatArray,
                     obstacles: Sequence[Obstacle]) -> bool:  # fmt: skip
