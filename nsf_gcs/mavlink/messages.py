@@ -12,6 +12,7 @@ given `confirmation` count.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from nsf_gcs.mavlink import frames
 from nsf_gcs.mavlink.errors import MavlinkError
+from nsf_gcs.mavlink.lean_pack import lean_packing
 from nsf_gcs.mavlink.modes import ModeRequest
 
 __all__ = [
@@ -75,6 +77,10 @@ _ACCEL_BITS = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 
 _INT16_RANGE = 1000  # MANUAL_CONTROL axes are scaled to [-1000, 1000]
 
+#: The streamed setpoint messages pack themselves (`lean_pack`: pymavlink's bytes, faster).
+_SetPositionTargetLocalNed = lean_packing(mavlink.MAVLink_set_position_target_local_ned_message)
+_ManualControl = lean_packing(mavlink.MAVLink_manual_control_message)
+
 
 class SetpointError(MavlinkError):
     """A setpoint or command argument is missing, non-finite or out of its allowed range."""
@@ -90,8 +96,16 @@ def _finite(name: str, value: float) -> float:
 def _vec3(name: str, value: Sequence[float]) -> frames.Vec3:
     if len(value) != 3:
         raise SetpointError(f"{name} must have 3 components (east, north, up), got {len(value)}")
-    return (_finite(f"{name}[0]", value[0]), _finite(f"{name}[1]", value[1]),
-            _finite(f"{name}[2]", value[2]))  # fmt: skip
+    try:
+        x, y, z = float(value[0]), float(value[1]), float(value[2])
+    except (TypeError, ValueError):
+        x = y = z = math.nan  # the component by component path raises what it always raised
+    # One check for the common case (a sum of finite floats is finite unless it overflows);
+    # otherwise each component in turn, for the error naming the bad one.
+    if not math.isfinite(x + y + z):
+        return (_finite(f"{name}[0]", value[0]), _finite(f"{name}[1]", value[1]),
+                _finite(f"{name}[2]", value[2]))  # fmt: skip
+    return x, y, z
 
 
 def _in_unit_range(name: str, value: float) -> float:
@@ -121,6 +135,14 @@ def type_mask_for(
     if not yaw_rate:
         mask |= IGNORE_YAW_RATE
     return mask
+
+
+#: type_mask_for of every (position, velocity, acceleration, yaw, yaw_rate), for the builders.
+_TYPE_MASKS = {
+    used: type_mask_for(position=used[0], velocity=used[1], acceleration=used[2], yaw=used[3],
+                        yaw_rate=used[4])
+    for used in itertools.product((False, True), repeat=5)
+}
 
 
 @dataclass(frozen=True, slots=True)
@@ -208,14 +230,10 @@ def position_target_local_ned(
     yaw_rate = 0.0
     if yaw_rate_enu_rad_s is not None:
         yaw_rate = frames.yaw_rate_enu_to_ned(_finite("yaw_rate_enu_rad_s", yaw_rate_enu_rad_s))
-    mask = type_mask_for(
-        position=position_enu is not None,
-        velocity=velocity_enu is not None,
-        acceleration=acceleration_enu is not None,
-        yaw=yaw_enu_rad is not None,
-        yaw_rate=yaw_rate_enu_rad_s is not None,
-    )
-    return mavlink.MAVLink_set_position_target_local_ned_message(
+    mask = _TYPE_MASKS[(position_enu is not None, velocity_enu is not None,
+                        acceleration_enu is not None, yaw_enu_rad is not None,
+                        yaw_rate_enu_rad_s is not None)]  # fmt: skip
+    return _SetPositionTargetLocalNed(
         time_boot_ms, target_system, target_component, MAV_FRAME_LOCAL_NED, mask,
         p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], yaw, yaw_rate,
     )  # fmt: skip
@@ -277,7 +295,7 @@ def manual_control(
     r = round(_INT16_RANGE * _in_unit_range("yaw_cw", yaw_cw))
     if not 0 <= buttons <= 0xFFFF:
         raise SetpointError(f"buttons must be a uint16 bitmask, got {buttons}")
-    return mavlink.MAVLink_manual_control_message(target_system, x, y, z, r, buttons)
+    return _ManualControl(target_system, x, y, z, r, buttons)
 
 
 # --- commands -------------------------------------------------------------------------------
