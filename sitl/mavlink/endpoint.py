@@ -32,6 +32,7 @@ from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import admission, commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
+from sitl.mavlink.lean_decode import new_lean_codec
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.refusal_log import RefusalLog
 from sitl.mavlink.setpoints import (
@@ -339,7 +340,7 @@ class VehicleEndpoint:
 
     def _new_parser(self) -> Any:
         # No key in the parser even when signing: SignatureVerifier checks decoded messages.
-        return new_codec(self.sysid, COMPID_AUTOPILOT)
+        return new_lean_codec(self.sysid, COMPID_AUTOPILOT)
 
     def _on_datagram(self, data: bytes, addr: Address) -> None:
         c = self.counters
