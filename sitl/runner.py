@@ -102,7 +102,8 @@ class Simulation:
             autopilot = Autopilot(
                 v.plugin.name, params, position=v.position_enu_m, yaw=v.yaw_rad,
                 rng=np.random.default_rng(derive_seed(seed, i, "vehicle")),
-                param_overrides={"SYSID_THISMAV": float(sysid), **v.params},
+                param_overrides={"SYSID_THISMAV": float(sysid), "MAV_SYS_ID": float(sysid),
+                                 **v.params},
             )
             ctx = TelemetryContext(sysid, origin.lat_deg, origin.lon_deg, origin.alt_m,
                                    self.clock.unix_usec)

@@ -15,6 +15,9 @@ POSCTL     yes  yes   sticks command velocities; centred sticks hold position (r
 AUTO.TAKEOFF yes no   climb to MIS_TAKEOFF_ALT above home, then AUTO.LOITER
 AUTO.LOITER yes yes   hold the point where the hold began (rover: stop)
 AUTO.LAND  yes  no    descend at MPC_LAND_SPEED, touch down, auto-disarm
+AUTO.MISSION yes yes  fly the uploaded mission (sitl.autopilot.navigator)
+AUTO.RTL   yes  yes   return home (quad: climb to RTL_RETURN_ALT, fly home, land; rover: drive
+                      home and stop)
 OFFBOARD   yes  yes   follow SET_POSITION_TARGET setpoints while they are fresh
 ========== ==== ===== ===============================================================
 """
@@ -68,6 +71,8 @@ class FlightMode(enum.Enum):
     AUTO_TAKEOFF = "AUTO.TAKEOFF"
     AUTO_LOITER = "AUTO.LOITER"
     AUTO_LAND = "AUTO.LAND"
+    AUTO_MISSION = "AUTO.MISSION"
+    AUTO_RTL = "AUTO.RTL"
     OFFBOARD = "OFFBOARD"
 
     # Identity hash, in C: members are singletons compared by identity, so it agrees with ==.
@@ -91,6 +96,8 @@ _CUSTOM_MODE: dict[FlightMode, int] = {
     FlightMode.AUTO_TAKEOFF: encode_custom_mode(Px4MainMode.AUTO, Px4AutoSubMode.TAKEOFF),
     FlightMode.AUTO_LOITER: encode_custom_mode(Px4MainMode.AUTO, Px4AutoSubMode.LOITER),
     FlightMode.AUTO_LAND: encode_custom_mode(Px4MainMode.AUTO, Px4AutoSubMode.LAND),
+    FlightMode.AUTO_MISSION: encode_custom_mode(Px4MainMode.AUTO, Px4AutoSubMode.MISSION),
+    FlightMode.AUTO_RTL: encode_custom_mode(Px4MainMode.AUTO, Px4AutoSubMode.RTL),
     FlightMode.OFFBOARD: encode_custom_mode(Px4MainMode.OFFBOARD),
 }
 _BY_CUSTOM_MODE: dict[int, FlightMode] = {v: k for k, v in _CUSTOM_MODE.items()}
@@ -98,14 +105,17 @@ _BY_CUSTOM_MODE: dict[int, FlightMode] = {v: k for k, v in _CUSTOM_MODE.items()}
 #: Every mode: what a kind that flies implements.
 ALL_MODES = frozenset(FlightMode)
 #: What a ground vehicle implements (no takeoff, no landing).
-GROUND_MODES = frozenset(
-    {FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.OFFBOARD}
-)
+GROUND_MODES = frozenset({
+    FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.AUTO_MISSION,
+    FlightMode.AUTO_RTL, FlightMode.OFFBOARD,
+})
 
-# Modes from which a disarmed vehicle may arm (PX4 refuses arming in takeoff/land).
-ARMABLE_MODES = frozenset(
-    {FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.OFFBOARD}
-)
+# Modes from which a disarmed vehicle may arm (PX4 refuses arming in takeoff, land and return;
+# arming in mission mode starts the mission, as in PX4).
+ARMABLE_MODES = frozenset({
+    FlightMode.MANUAL, FlightMode.POSCTL, FlightMode.AUTO_LOITER, FlightMode.AUTO_MISSION,
+    FlightMode.OFFBOARD,
+})
 
 
 def mode_from_custom_mode(custom_mode: int) -> FlightMode | None:
@@ -146,6 +156,7 @@ def check_transition(
     armed: bool,
     offboard_setpoints_fresh: bool,
     manual_input_fresh: bool,
+    mission_available: bool = False,
 ) -> tuple[CommandResult, str]:
     """Whether a vehicle may enter ``target`` now; (result, reason for the operator).
 
@@ -155,7 +166,9 @@ def check_transition(
     - OFFBOARD needs setpoints younger than COM_OF_LOSS_T: otherwise TEMPORARILY_REJECTED;
     - MANUAL while armed needs fresh MANUAL_CONTROL input: otherwise TEMPORARILY_REJECTED
       (without it the manual-loss failsafe would fire at once);
-    - AUTO.TAKEOFF and AUTO.LAND need an armed vehicle (arm first, as with MAVSDK): DENIED.
+    - AUTO.TAKEOFF, AUTO.LAND and AUTO.RTL need an armed vehicle (arm first, as with MAVSDK):
+      DENIED;
+    - AUTO.MISSION needs a mission (``mission_available``): DENIED otherwise, as PX4 does.
     Everything else is ACCEPTED. Re-entering the current mode is ACCEPTED by the caller.
     """
     if target not in supported_modes:
@@ -168,4 +181,8 @@ def check_transition(
         return CommandResult.DENIED, "Takeoff denied: vehicle not armed"
     if target is FlightMode.AUTO_LAND and not armed:
         return CommandResult.DENIED, "Land denied: vehicle not armed"
+    if target is FlightMode.AUTO_RTL and not armed:
+        return CommandResult.DENIED, "Return denied: vehicle not armed"
+    if target is FlightMode.AUTO_MISSION and not mission_available:
+        return CommandResult.DENIED, "Mission denied: no mission uploaded"
     return CommandResult.ACCEPTED, ""

@@ -23,7 +23,11 @@ Behaviour (PX4 commander, simplified; see modes.py for the mode table):
   first one) -> NAV_DLL_ACT (land; rover: stop); battery below BAT_CRIT_THR -> land (rover:
   stop); a quad auto-disarms COM_DISARM_LAND after touching down and COM_DISARM_PRFLT after
   arming if it never took off (a rover never auto-disarms, as in PX4);
-- takeoff on a rover is UNSUPPORTED; land on a rover means stop (AUTO.LOITER).
+- takeoff on a rover is UNSUPPORTED; land on a rover means stop (AUTO.LOITER);
+- AUTO.MISSION flies the uploaded mission and AUTO.RTL returns home (sitl.autopilot.navigator);
+  mission mode needs a mission; arming in it starts the mission;
+- geofence (uploaded zones, GF_MAX_HOR_DIST / GF_MAX_VER_DIST): a breach while armed triggers
+  GF_ACTION once per episode (default hold, as PX4), and arming outside the fence is refused.
 Every mode change and failsafe queues a STATUSTEXT (severity, text <= 50 chars).
 """
 
@@ -45,7 +49,9 @@ from sitl.autopilot.failsafe import (
     LinkLossMonitor,
     setpoint_is_fresh,
 )
+from sitl.autopilot.fence_monitor import FenceMonitor, fence_violation
 from sitl.autopilot.live_params import LiveParams
+from sitl.autopilot.mission_plan import Geofence, MissionPlan
 from sitl.autopilot.modes import (
     ARMABLE_MODES,
     FlightMode,
@@ -53,7 +59,17 @@ from sitl.autopilot.modes import (
     mode_from_custom_mode,
     px4_mode_name,
 )
+from sitl.autopilot.navigator import Leg, MissionExecutor, NavContext, ReturnExecutor
 from sitl.autopilot.params import DLL_ACT_DISABLED, DLL_ACT_HOLD, ParamTable
+from sitl.autopilot.px4_params import (
+    GF_ACTION_HOLD,
+    GF_ACTION_LAND,
+    GF_ACTION_NONE,
+    GF_ACTION_RETURN,
+    GF_ACTION_TERMINATE,
+    GF_ACTION_WARN,
+    NavLiveParams,
+)
 from sitl.autopilot.sticks import CENTRED, Sticks
 from sitl.autopilot.types import CommandResult, Severity, VehicleSnapshot
 from sitl.control.setpoint import Setpoint
@@ -67,11 +83,19 @@ _OFFBOARD = FlightMode.OFFBOARD
 _MANUAL = FlightMode.MANUAL
 _AUTO_TAKEOFF = FlightMode.AUTO_TAKEOFF
 _AUTO_LAND = FlightMode.AUTO_LAND
+_AUTO_MISSION = FlightMode.AUTO_MISSION
+_AUTO_RTL = FlightMode.AUTO_RTL
 # Per-mode telemetry values as plain dicts: enum properties cost ~0.3 us per access.
 _CUSTOM_MODE = {m: m.custom_mode for m in FlightMode}
 _MODE_NAME = {m: m.px4_name for m in FlightMode}
 MAX_QUEUED_EVENTS = 64  # nobody draining must not grow memory; oldest events are dropped
 _R = CommandResult
+# MISSION_STATE values (MAVLink MISSION_CURRENT.mission_state), as PX4 reports them.
+MISSION_STATE_UNKNOWN = 0
+MISSION_STATE_NOT_STARTED = 2
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_PAUSED = 4
+MISSION_STATE_COMPLETE = 5
 
 
 class Autopilot:
@@ -114,6 +138,13 @@ class Autopilot:
         self._plant_battery = self._pilot.plant.battery  # read every step and every snapshot
         self._disarm_timer = AutoDisarmTimer()
         self._events: deque[tuple[int, str]] = deque(maxlen=MAX_QUEUED_EVENTS)
+        self._nav_params = NavLiveParams(self.params)
+        self._mission = MissionExecutor()
+        self._return = ReturnExecutor()
+        self._fence = Geofence()
+        self._rally: tuple[tuple[float, float, float], ...] = ()
+        self._fence_monitor = FenceMonitor()
+        self._entered_leg: int | None = None  # serial of the navigator leg the pilot entered
         self._pilot.enter(self._mode)
 
     # --- helpers -------------------------------------------------------------------------
@@ -129,6 +160,7 @@ class Autopilot:
     def _refresh_params(self) -> None:
         if self.params.version != self._lp.version:
             self._lp.refresh(self.params)
+            self._nav_params.refresh(self.params)
             self._pilot.refresh_params(self.params)
 
     def _switch(self, mode: FlightMode, reason: str | None = None,
@@ -137,7 +169,16 @@ class Autopilot:
         """Enter ``mode`` now and queue its STATUSTEXT (``reason`` replaces the default)."""
         self._mode = mode
         self._pilot.enter(mode, takeoff_z=takeoff_z, hold_point=hold_point)
+        self._restart_navigation()
         self._emit(severity, reason or f"Mode: {mode.px4_name}")
+
+    def _restart_navigation(self) -> None:
+        """AUTO.MISSION and AUTO.RTL plan their next leg from the vehicle's state now."""
+        if self._mode is _AUTO_MISSION:
+            self._mission.restart()
+        elif self._mode is _AUTO_RTL:
+            self._return.restart()
+        self._entered_leg = None
 
     def _in_air(self) -> bool:
         return not self._pilot.on_ground
@@ -167,12 +208,16 @@ class Autopilot:
             return _R.TEMPORARILY_REJECTED, "Arming denied: no offboard setpoints"
         if self._mode is FlightMode.MANUAL and not self._sticks_fresh(now_s):
             return _R.TEMPORARILY_REJECTED, "Arming denied: no manual control"
+        if self._mode is _AUTO_MISSION and not self._mission.plan.items:
+            return _R.DENIED, "Arming denied: no mission uploaded"
+        if self._nav_params.fence_action != GF_ACTION_NONE and self._fence_violation():
+            return _R.DENIED, "Arming denied: vehicle outside the geofence"
         return None
 
     def _do_disarm(self, text: str, severity: Severity = Severity.INFO) -> None:
         self._armed = False
         self._emit(severity, text)
-        if self._mode in (FlightMode.AUTO_TAKEOFF, FlightMode.AUTO_LAND):
+        if self._mode in (FlightMode.AUTO_TAKEOFF, FlightMode.AUTO_LAND, FlightMode.AUTO_RTL):
             # Arming is refused in these modes: leave the vehicle ready for the next flight.
             self._switch(FlightMode.AUTO_LOITER)
 
@@ -192,6 +237,7 @@ class Autopilot:
         if self._mode is FlightMode.AUTO_LAND or self._mode is FlightMode.AUTO_TAKEOFF:
             self._mode = FlightMode.AUTO_LOITER  # forced arming in a non-armable mode
         self._pilot.enter(self._mode)  # hold where the vehicle is now
+        self._restart_navigation()
         self._emit(Severity.INFO, "Armed (forced)" if refusal is not None else "Armed")
         return _R.ACCEPTED
 
@@ -273,6 +319,7 @@ class Autopilot:
             vehicle_noun=self.plugin.noun, armed=self._armed,
             offboard_setpoints_fresh=self._offboard_fresh(now_s),
             manual_input_fresh=self._sticks_fresh(now_s),
+            mission_available=bool(self._mission.plan.items),
         )
         if result is not _R.ACCEPTED:
             self._emit(Severity.WARNING if result is _R.UNSUPPORTED else Severity.CRITICAL,
@@ -299,6 +346,47 @@ class Autopilot:
 
     def on_gcs_heartbeat(self, now_s: float) -> None:
         self._link.heartbeat(now_s)
+
+    # --- mission, fence and rally (the mission protocol's API) -----------------------------
+    def load_mission(self, plan: MissionPlan) -> None:
+        """A new mission (empty: cleared). In AUTO.MISSION it is flown from its current item at
+        once; with no items left there the vehicle holds (quad) or stops (rover)."""
+        self._mission.load(plan)
+        self._entered_leg = None
+
+    def load_fence(self, fence: Geofence) -> None:
+        self._fence = fence
+        self._fence_monitor = FenceMonitor()
+
+    def load_rally(self, points: tuple[tuple[float, float, float], ...]) -> None:
+        """Rally points are stored (and reported) only: the return flies home."""
+        self._rally = points
+
+    def set_mission_current(self, seq: int) -> bool:
+        """Fly mission item ``seq`` next; False if there is no such item."""
+        if not self._mission.set_current(seq):
+            return False
+        self._entered_leg = None
+        return True
+
+    def mission_status(self) -> tuple[int, int, int, int]:
+        """(current seq, last reached seq or -1, item count, MISSION_STATE) as PX4 reports
+        them in MISSION_CURRENT / MISSION_ITEM_REACHED."""
+        m = self._mission
+        total = len(m.plan.items)
+        if total == 0:
+            state = MISSION_STATE_UNKNOWN
+        elif m.reached_seq < 0 and not (self._mode is _AUTO_MISSION and self._armed):
+            state = MISSION_STATE_NOT_STARTED
+        elif m.finished:
+            state = MISSION_STATE_COMPLETE
+        elif self._mode is _AUTO_MISSION:
+            state = MISSION_STATE_ACTIVE
+        elif self._mode is FlightMode.AUTO_LOITER:
+            state = MISSION_STATE_PAUSED
+        else:
+            state = MISSION_STATE_UNKNOWN
+        return m.current_seq, m.reached_seq, total, state
 
     def kill(self, now_s: float) -> None:
         """The "vehicle dies" fault: motors off for good (a quad falls), ``alive`` False."""
@@ -337,8 +425,12 @@ class Autopilot:
             self._check_failsafes(now_s, offboard_fresh, sticks_fresh)
         mode = self._mode
         armed = self._armed
-        pilot.fly(mode, dt, armed, self._offboard_sp if offboard_fresh else None,
-                  self._sticks if sticks_fresh else CENTRED)  # control from the last sense
+        if armed and (mode is _AUTO_MISSION or mode is _AUTO_RTL):
+            leg = self._navigate(now_s)
+            pilot.fly(leg.pilot_mode, dt, armed, leg.setpoint, CENTRED)
+        else:
+            pilot.fly(mode, dt, armed, self._offboard_sp if offboard_fresh else None,
+                      self._sticks if sticks_fresh else CENTRED)  # control from the last sense
         pilot.sense()  # the estimate at now_s: what telemetry and the next step use
         if not armed or not self._flies:
             return
@@ -351,8 +443,57 @@ class Autopilot:
             self._do_disarm("Auto-disarmed after landing" if reason is DisarmReason.LANDED
                             else "Auto-disarmed: no takeoff")
 
+    def _navigate(self, now_s: float) -> Leg:
+        """The navigator's leg for this step; the pilot enters its mode when it is a new one."""
+        pilot = self._pilot
+        nav = self._nav_params
+        flies = self._flies
+        ctx = NavContext(
+            position=pilot.position_xyz(), on_ground=pilot.on_ground, home=self._home,
+            flies=flies, ceiling_z=pilot.altitude_max_m if flies else math.inf,
+            acceptance_radius_m=nav.acceptance_radius_m, altitude_radius_m=nav.altitude_radius_m,
+            takeoff_alt_m=pilot.default_takeoff_alt_m if flies else 0.0,
+            return_alt_m=nav.return_alt_m,
+        )
+        executor = self._mission if self._mode is _AUTO_MISSION else self._return
+        leg = executor.update(now_s, ctx)
+        if leg.serial != self._entered_leg:
+            self._entered_leg = leg.serial
+            pilot.enter(leg.pilot_mode, takeoff_z=leg.takeoff_z)
+        return leg
+
+    def _fence_violation(self) -> str | None:
+        nav = self._nav_params
+        if not (self._fence.zones or nav.max_horizontal_m > 0.0 or nav.max_vertical_m > 0.0):
+            return None
+        return fence_violation(self._fence, self._pilot.position_xyz(), self._home,
+                               nav.max_horizontal_m, nav.max_vertical_m)
+
+    def _check_fence(self) -> None:
+        """GF_ACTION on the start of a breach while armed (PX4's geofence failsafe)."""
+        action = self._nav_params.fence_action
+        if action == GF_ACTION_NONE:
+            return
+        reason = self._fence_monitor.check(self._fence_violation())
+        if reason is None:
+            return
+        text = f"geofence breached ({reason})"
+        if action == GF_ACTION_WARN:
+            self._emit(Severity.WARNING, f"Geofence: {reason}")
+        elif action == GF_ACTION_HOLD:
+            self._failsafe_action(text, land=False)
+        elif action == GF_ACTION_RETURN:
+            if self._mode is not _AUTO_RTL:
+                self._switch(_AUTO_RTL, f"Failsafe: {text}, returning", Severity.CRITICAL)
+        elif action == GF_ACTION_LAND:
+            self._failsafe_action(text)
+        elif action == GF_ACTION_TERMINATE:
+            self._do_disarm(f"Flight termination: {text}", Severity.EMERGENCY)
+
     def _check_failsafes(self, now_s: float, offboard_fresh: bool, sticks_fresh: bool) -> None:
         lp = self._lp
+        if self._armed:
+            self._check_fence()
         mode = self._mode
         if mode is _OFFBOARD and not offboard_fresh:
             self._switch(FlightMode.AUTO_LOITER, "Failsafe: offboard lost, holding",

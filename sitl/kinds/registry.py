@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from sitl.autopilot.params import ParamSpec, common_param_specs
+from sitl.autopilot.px4_params import ground_station_param_specs, navigation_param_specs
 from sitl.errors import SitlError
 from sitl.kinds import ackermann, quad, rover
 from sitl.kinds.plugin import KindPlugin, VehicleClass
@@ -71,9 +72,10 @@ def default_profile(vehicle_class: str) -> str:
 
 def vehicle_param_specs(kind: str | KindPlugin, params: Any = None) -> list[ParamSpec]:
     """The whole parameter table of a vehicle of ``kind`` in index order: the common
-    parameters, then the kind's own with defaults from ``params`` (its profile; None: the
-    kind's default profile)."""
+    parameters, the kind's own with defaults from ``params`` (its profile; None: the kind's
+    default profile), the navigator's, then those ground stations read at connect."""
     plugin = kind if isinstance(kind, KindPlugin) else kind_plugin(kind)
     if params is None:
         params = plugin.params_type(**plugin.profiles[plugin.default_profile])
-    return common_param_specs(plugin.mav_type) + plugin.param_specs(params)
+    return (common_param_specs(plugin.mav_type) + plugin.param_specs(params)
+            + navigation_param_specs(plugin.flies) + ground_station_param_specs(plugin.flies))

@@ -4,6 +4,10 @@
 requested message of MAV_CMD_REQUEST_MESSAGE, AUTOPILOT_VERSION for capabilities requests).
 Non-finite or out-of-range parameters are DENIED, unknown commands UNSUPPORTED.
 
+Missions: MAV_CMD_DO_SET_MISSION_CURRENT (param1 the item, -1 unchanged) and
+MAV_CMD_MISSION_START (param1 the first item, -1 or NaN the current one; then AUTO.MISSION),
+DENIED for an item that does not exist.
+
 Takeoff altitude: MAVSDK sends param 7 = NaN, meaning MIS_TAKEOFF_ALT (passed on as None).
 A finite param 7 is AMSL (PX4/QGroundControl semantics) for COMMAND_LONG and for COMMAND_INT in
 a global frame; COMMAND_INT in a *_RELATIVE_ALT frame gives it relative to home.
@@ -26,6 +30,7 @@ MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
 
 ARM_FORCE_MAGIC = 21196.0
+AUTO_MISSION_CUSTOM_MODE = (4 << 16) | (4 << 24)  # PX4 main mode AUTO, sub mode MISSION
 RELATIVE_ALT_FRAMES = frozenset({
     common.MAV_FRAME_GLOBAL_RELATIVE_ALT, common.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
 })
@@ -39,6 +44,7 @@ class VehicleCommands(Protocol):
     def takeoff(self, now_s: float, altitude_m: float | None) -> int: ...
     def land(self, now_s: float) -> int: ...
     def set_mode(self, now_s: float, custom_mode: int) -> int: ...
+    def set_mission_current(self, seq: int) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,15 @@ def execute(
         if mode is None:
             return CommandOutcome(MAV_RESULT_DENIED)
         return CommandOutcome(int(vehicle.set_mode(now_s, mode)))
+    if cmd == common.MAV_CMD_DO_SET_MISSION_CURRENT:
+        if not _finite(p1) or p1 != int(p1) or p1 < -1:
+            return CommandOutcome(MAV_RESULT_DENIED)
+        ok = p1 == -1 or vehicle.set_mission_current(int(p1))
+        return CommandOutcome(MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED)
+    if cmd == common.MAV_CMD_MISSION_START:
+        if _finite(p1) and p1 >= 0 and (p1 != int(p1) or not vehicle.set_mission_current(int(p1))):
+            return CommandOutcome(MAV_RESULT_DENIED)
+        return CommandOutcome(int(vehicle.set_mode(now_s, AUTO_MISSION_CUSTOM_MODE)))
     if cmd == common.MAV_CMD_REQUEST_MESSAGE:
         if not _finite(p1) or int(p1) not in BUILDERS:
             return CommandOutcome(MAV_RESULT_UNSUPPORTED if _finite(p1) else MAV_RESULT_DENIED)

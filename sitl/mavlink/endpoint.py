@@ -30,6 +30,7 @@ from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
+from sitl.mavlink.mission_protocol import MissionProtocol, MissionVehicle
 from sitl.mavlink.params import ParamProtocol
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
@@ -65,7 +66,7 @@ MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 
 
-class EmulatedVehicle(commands.VehicleCommands, Protocol):
+class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
     """What the endpoint needs from sitl.autopilot.vehicle.Autopilot."""
 
     params: ParamTable
@@ -162,12 +163,15 @@ class VehicleEndpoint:
             common.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
             common.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
             common.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
-            common.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
             common.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             common.MAVLINK_MSG_ID_PING: self._on_ping,
             common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
             common.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
         }
+        self.missions = MissionProtocol(
+            vehicle, sysid=sysid, compid=COMPID_AUTOPILOT, ctx=ctx, now=sim_now,
+            send=self.send_many, statustext=self.send_statustext)
+        self._handlers.update(self.missions.handlers())
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -214,6 +218,7 @@ class VehicleEndpoint:
                     return
                 if self._transport is not None:
                     self._send_frames(self._telemetry_frames(due, snap))
+        self.missions.on_step(now_s)
         events = self.vehicle.drain_events()
         if events:
             self.send_many([self._statustext(int(sev), text) for sev, text in events])
@@ -470,11 +475,6 @@ class VehicleEndpoint:
             self.send(reply)
         if error:
             self.send_statustext(4, error)  # MAV_SEVERITY_WARNING
-
-    def _on_mission_request_list(self, msg: Any) -> None:
-        if self._addressed_to_us(msg):
-            self.send(common.MAVLink_mission_count_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request; answer with our (sim) boot time in ns

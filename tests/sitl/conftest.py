@@ -128,6 +128,27 @@ class MavClient(asyncio.DatagramProtocol):
         finally:
             self._waiters.remove(entry)
 
+    async def wait_for_any(self, msg_types: set[str], pred: Callable[[Any], bool] | None = None,
+                           within_s: float = 5.0, since: int | None = None) -> Any:
+        """`wait_for` for the first message of any of `msg_types`."""
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[Any] = loop.create_future()
+
+        def match(m: Any) -> bool:
+            return m.get_type() in msg_types and (pred is None or pred(m))
+
+        if since is not None:
+            for m in self.messages[since:]:
+                if match(m):
+                    return m
+        entry = (match, fut)
+        self._waiters.append(entry)
+        try:
+            async with asyncio.timeout(within_s):
+                return await fut
+        finally:
+            self._waiters.remove(entry)
+
     async def command(self, sysid: int, command: int, *params: float,
                       within_s: float = 3.0) -> int:
         """COMMAND_LONG and its COMMAND_ACK result."""

@@ -291,8 +291,8 @@ def test_kill_makes_the_vehicle_fall_and_die() -> None:
 
 def test_unknown_mode_unsupported_and_bad_kind_rejected() -> None:
     ap = make_quad()
-    rtl = (4 << 16) | (5 << 24)
-    assert ap.set_mode(0.0, rtl) is CommandResult.UNSUPPORTED
+    ready = (4 << 16) | (1 << 24)  # AUTO.READY: not emulated
+    assert ap.set_mode(0.0, ready) is CommandResult.UNSUPPORTED
     assert ap.snapshot().mode_name == "POSCTL"
     with pytest.raises(ValueError, match="kind"):
         Autopilot("boat", load_profile("ardrone2", {}))  # type: ignore[arg-type]
