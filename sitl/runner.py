@@ -31,6 +31,7 @@ from sitl.autopilot.vehicle import Autopilot
 from sitl.clock import SimClock
 from sitl.config import VehicleSetConfig
 from sitl.faults import derive_seed
+from sitl.mavlink.connect import ordered_modes
 from sitl.mavlink.endpoint import VehicleEndpoint
 from sitl.mavlink.telemetry import TelemetryContext, default_rates
 from sitl.mavlink.transport import TransportOpener, open_loop_udp, open_udp
@@ -106,7 +107,8 @@ class Simulation:
                                  **v.params},
             )
             ctx = TelemetryContext(sysid, origin.lat_deg, origin.lon_deg, origin.alt_m,
-                                   self.clock.unix_usec)
+                                   self.clock.unix_usec,
+                                   ordered_modes(v.plugin.supported_modes))
             endpoint = VehicleEndpoint(
                 autopilot, sysid=sysid, clock=self.clock, sim_now=self.sim_time, ctx=ctx,
                 rates_hz=rates, faults=v.faults.to_spec(),

@@ -1,7 +1,10 @@
 """COMMAND_LONG / COMMAND_INT / SET_MODE handling: decode, act on the autopilot, choose the ACK.
 
 `execute` returns the MAV_RESULT for the COMMAND_ACK and any messages to send after it (the
-requested message of MAV_CMD_REQUEST_MESSAGE, AUTOPILOT_VERSION for capabilities requests).
+requested message of MAV_CMD_REQUEST_MESSAGE, AUTOPILOT_VERSION for capabilities requests,
+PROTOCOL_VERSION for MAV_CMD_REQUEST_PROTOCOL_VERSION). REQUEST_MESSAGE also serves
+PROTOCOL_VERSION (300), AVAILABLE_MODES (435; param2 the mode index, 0 all: an index that does
+not exist is DENIED) and CURRENT_MODE (436), see sitl.mavlink.connect.
 Non-finite or out-of-range parameters are DENIED, unknown commands UNSUPPORTED.
 
 Missions: MAV_CMD_DO_SET_MISSION_CURRENT (param1 the item, -1 unchanged) and
@@ -21,7 +24,9 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot.modes import mode_from_custom_mode
 from sitl.autopilot.types import VehicleSnapshot
+from sitl.mavlink import connect
 from sitl.mavlink.telemetry import BUILDERS, IntervalScheduler, TelemetryContext
 
 MAV_RESULT_ACCEPTED = 0
@@ -122,6 +127,10 @@ def execute(
         if _finite(p1) and p1 >= 0 and (p1 != int(p1) or not vehicle.set_mission_current(int(p1))):
             return CommandOutcome(MAV_RESULT_DENIED)
         return CommandOutcome(int(vehicle.set_mode(now_s, AUTO_MISSION_CUSTOM_MODE)))
+    if cmd == common.MAV_CMD_REQUEST_PROTOCOL_VERSION:
+        return CommandOutcome(MAV_RESULT_ACCEPTED, [connect.protocol_version()])
+    if cmd == common.MAV_CMD_REQUEST_MESSAGE and _finite(p1) and int(p1) in _CONNECT_MESSAGES:
+        return _connect_message(int(p1), p2, snapshot, ctx)
     if cmd == common.MAV_CMD_REQUEST_MESSAGE:
         if not _finite(p1) or int(p1) not in BUILDERS:
             return CommandOutcome(MAV_RESULT_UNSUPPORTED if _finite(p1) else MAV_RESULT_DENIED)
@@ -135,6 +144,24 @@ def execute(
         ok = scheduler.set_interval_us(int(p1), p2, now_s)
         return CommandOutcome(MAV_RESULT_ACCEPTED if ok else MAV_RESULT_UNSUPPORTED)
     return CommandOutcome(MAV_RESULT_UNSUPPORTED)
+
+
+_CONNECT_MESSAGES = frozenset({connect.MSG_ID_PROTOCOL_VERSION, connect.MSG_ID_AVAILABLE_MODES,
+                               connect.MSG_ID_CURRENT_MODE})
+
+
+def _connect_message(msg_id: int, p2: float, snapshot: VehicleSnapshot,
+                     ctx: TelemetryContext) -> CommandOutcome:
+    if msg_id == connect.MSG_ID_PROTOCOL_VERSION:
+        return CommandOutcome(MAV_RESULT_ACCEPTED, [connect.protocol_version()])
+    if msg_id == connect.MSG_ID_AVAILABLE_MODES:
+        index = int(p2) if _finite(p2) and p2 == int(p2) else -1
+        replies = connect.available_modes(ctx.modes, index)
+        return CommandOutcome(MAV_RESULT_ACCEPTED if replies else MAV_RESULT_DENIED, replies)
+    mode = mode_from_custom_mode(snapshot.custom_mode)
+    if mode is None:  # cannot happen: the autopilot is always in one of its modes
+        return CommandOutcome(MAV_RESULT_DENIED)
+    return CommandOutcome(MAV_RESULT_ACCEPTED, [connect.current_mode(mode)])
 
 
 def command_ack(command: int, result: int, target_system: int, target_component: int) -> object:

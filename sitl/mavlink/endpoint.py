@@ -23,21 +23,26 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot.modes import FlightMode
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.types import VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import commands
+from sitl.mavlink.connect import ModeReporter
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
+from sitl.mavlink.ftp import FtpServer
 from sitl.mavlink.mission_protocol import MissionProtocol, MissionVehicle
-from sitl.mavlink.params import ParamProtocol
+from sitl.mavlink.params import ParamProtocol, ParamReply
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
+    ForceSetpointError,
     SetpointError,
     decode_position_target,
 )
 from sitl.mavlink.signing import configure_signing, message_is_authorised
+from sitl.mavlink.statustext import StatusTextWriter
 from sitl.mavlink.telemetry import (
     BUILDERS,
     FLAT_CLASSES,
@@ -61,7 +66,6 @@ log = logging.getLogger("sitl.endpoint")
 COMPID_AUTOPILOT = 1
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
-STATUSTEXT_LEN = 50
 MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 
@@ -71,6 +75,8 @@ class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
 
     params: ParamTable
 
+    @property
+    def mode(self) -> FlightMode: ...
     def snapshot(self) -> VehicleSnapshot: ...
     def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
     def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None: ...
@@ -172,6 +178,11 @@ class VehicleEndpoint:
             vehicle, sysid=sysid, compid=COMPID_AUTOPILOT, ctx=ctx, now=sim_now,
             send=self.send_many, statustext=self.send_statustext)
         self._handlers.update(self.missions.handlers())
+        self.ftp = FtpServer(sysid=sysid, compid=COMPID_AUTOPILOT, send=self.send)
+        self._handlers.update(self.ftp.handlers())
+        self._mode_reports = ModeReporter()
+        self._statustexts = StatusTextWriter()
+        self._next_force_note_s = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -219,9 +230,13 @@ class VehicleEndpoint:
                 if self._transport is not None:
                     self._send_frames(self._telemetry_frames(due, snap))
         self.missions.on_step(now_s)
+        reports = self._mode_reports.due(now_s, self.vehicle.mode)
+        if reports:
+            self.send_many(reports)
         events = self.vehicle.drain_events()
         if events:
-            self.send_many([self._statustext(int(sev), text) for sev, text in events])
+            self.send_many([m for sev, text in events
+                            for m in self._statustexts.messages(int(sev), text)])
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
         """Pack the due streams in order (one sequence number each). Flat messages skip the
@@ -239,13 +254,9 @@ class VehicleEndpoint:
             out.seq = (out.seq + 1) & 0xFF
         return frames
 
-    @staticmethod
-    def _statustext(severity: int, text: str) -> object:
-        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_LEN]
-        return common.MAVLink_statustext_message(severity, raw, 0, 0)
-
     def send_statustext(self, severity: int, text: str) -> None:
-        self.send(self._statustext(severity, text))
+        """One STATUSTEXT, chunked if longer than 50 characters (sitl.mavlink.statustext)."""
+        self.send_many(self._statustexts.messages(severity, text))
 
     def send(self, msg: Any) -> None:
         """Pack `msg` (one sequence number) and send it to every destination."""
@@ -464,17 +475,19 @@ class VehicleEndpoint:
 
     def _on_param_request_read(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
-            for reply in self._params.request_read(msg.param_id, int(msg.param_index)):
-                self.send(reply)
+            self._send_param_reply(self._params.request_read(msg.param_id,
+                                                             int(msg.param_index)))
 
     def _on_param_set(self, msg: Any) -> None:
-        if not self._addressed_to_us(msg):
-            return
-        replies, error = self._params.set(msg.param_id, msg.param_value, int(msg.param_type))
-        for reply in replies:
-            self.send(reply)
-        if error:
-            self.send_statustext(4, error)  # MAV_SEVERITY_WARNING
+        if self._addressed_to_us(msg):
+            self._send_param_reply(self._params.set(msg.param_id, msg.param_value,
+                                                    int(msg.param_type)))
+
+    def _send_param_reply(self, reply: ParamReply) -> None:
+        if reply.messages:
+            self.send_many(reply.messages)
+        if reply.note is not None:
+            self.send_statustext(*reply.note)
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request; answer with our (sim) boot time in ns
@@ -497,8 +510,13 @@ class VehicleEndpoint:
         try:
             # The message has the decoder's field names: no PositionTarget copy per setpoint.
             setpoint = decode_position_target(msg, position_enu_now=here, yaw_enu_now=yaw)
-        except SetpointError:
+        except SetpointError as err:
             self.counters.bad_setpoints += 1
+            now = self._now()
+            if isinstance(err, ForceSetpointError) and now >= self._next_force_note_s:
+                # PX4's answer; at most once a second, as a GCS may stream them.
+                self._next_force_note_s = now + 1.0
+                self.send_statustext(2, "SET_POSITION_TARGET_LOCAL_NED force not supported")
             return
         self.counters.setpoints += 1
         self.vehicle.on_offboard_setpoint(self._now(), setpoint)

@@ -11,9 +11,13 @@ Frames:
 - MAV_FRAME_BODY_NED (8): yaw-aligned body frame (forward, right, down). Velocities and
   accelerations are rotated by the vehicle's current yaw (as PX4 does); positions are offsets from
   the vehicle's current position, rotated the same way.
-Other frames, the force flag, non-finite values in fields that are not ignored, values beyond
-sane limits and a mask that ignores everything are refused with SetpointError (the endpoint
-counts and ignores them; a stale setpoint then simply times out in the autopilot).
+The force bit (512) says the accelerations are forces: as PX4 (mavlink_receiver.cpp), a target
+that uses its accelerations with that bit is refused (ForceSetpointError: PX4 answers
+"SET_POSITION_TARGET_LOCAL_NED force not supported"), and one that ignores them is followed,
+the bit meaning nothing (MAVProxy's ``velocity`` command sends mask 3527 = velocity + 512).
+Other frames, non-finite values in fields that are not ignored, values beyond sane limits and
+a mask that ignores everything are refused with SetpointError (the endpoint counts and ignores
+them; a stale setpoint then simply times out in the autopilot).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ FRAME_BODY_NED = 8
 IGNORE_X, IGNORE_Y, IGNORE_Z = 1, 2, 4
 IGNORE_VX, IGNORE_VY, IGNORE_VZ = 8, 16, 32
 IGNORE_AX, IGNORE_AY, IGNORE_AZ = 64, 128, 256
+ALL_ACCELERATIONS = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 FORCE_SETPOINT = 512
 IGNORE_YAW = 1024
 IGNORE_YAW_RATE = 2048
@@ -44,6 +49,10 @@ MAX_YAW_RATE_RAD_S = 20.0
 
 class SetpointError(SitlError, ValueError):
     """A position target that cannot be followed; the message says which field and why."""
+
+
+class ForceSetpointError(SetpointError):
+    """Accelerations given as forces (type_mask bit 512 with an acceleration not ignored)."""
 
 
 @dataclass(frozen=True)
@@ -166,12 +175,13 @@ def decode_position_target(
         )
     if not 0 <= mask <= 0xFFFF:
         raise SetpointError(f"type_mask {mask} is not a uint16")
-    if mask & FORCE_SETPOINT:
-        raise SetpointError("type_mask force bit (512) set: force setpoints are unsupported")
     pos = _axes((t.x, t.y, t.z), (IGNORE_X, IGNORE_Y, IGNORE_Z), mask, "position",
                 MAX_POSITION_M)
     vel = _axes((t.vx, t.vy, t.vz), (IGNORE_VX, IGNORE_VY, IGNORE_VZ), mask, "velocity",
                 MAX_VELOCITY_M_S)
+    if mask & FORCE_SETPOINT and (mask & ALL_ACCELERATIONS) != ALL_ACCELERATIONS:
+        raise ForceSetpointError(
+            "type_mask force bit (512) with accelerations: force setpoints are unsupported")
     acc = _axes((t.afx, t.afy, t.afz), (IGNORE_AX, IGNORE_AY, IGNORE_AZ), mask,
                 "acceleration", MAX_ACCELERATION_M_S2)
     yaw: float | None = None
@@ -222,6 +232,7 @@ def decode_position_target(
 
 
 __all__ = [
+    "ForceSetpointError",
     "PositionTarget",
     "PositionTargetFields",
     "SetpointError",

@@ -15,6 +15,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot.modes import FlightMode
 from sitl.autopilot.types import VehicleSnapshot
 from sitl.mavlink.frames import EARTH_RADIUS_M, enu_to_ned, yaw_enu_to_ned
 
@@ -49,6 +50,8 @@ CAPABILITIES = (
     | common.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | common.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | common.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | common.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | common.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
 #: Reported firmware version 1.15.0 official (major << 24 | minor << 16 | patch << 8 | type).
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
@@ -63,6 +66,8 @@ class TelemetryContext:
     origin_lon_deg: float
     origin_alt_m: float
     unix_usec: Callable[[float], int]  # sim time (s) -> sim-based Unix time (us)
+    #: The modes this vehicle flies, in AVAILABLE_MODES order (sitl.mavlink.connect).
+    modes: tuple[FlightMode, ...] = ()
     # Derived once (frames.enu_to_geodetic's divisor for east, the same float it computes).
     east_m_per_rad: float = field(init=False, repr=False, compare=False)
 

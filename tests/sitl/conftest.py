@@ -61,10 +61,13 @@ def vehicle_set(vehicles: list[dict[str, Any]], **top: Any) -> VehicleSetConfig:
 class MavClient(asyncio.DatagramProtocol):
     """A GCS-like MAVLink endpoint (sysid 255, compid 190 by default) for tests."""
 
-    def __init__(self, sysid: int = 255, compid: int = 190, key: bytes | None = None) -> None:
+    def __init__(self, sysid: int = 255, compid: int = 190, key: bytes | None = None,
+                 dialect: Any = common) -> None:
+        """`dialect`: the pymavlink dialect module that decodes what arrives (common; the
+        development dialect decodes AVAILABLE_MODES and CURRENT_MODE too)."""
         self.mav = common.MAVLink(None, sysid, compid)
         self.mav.robust_parsing = True
-        self.parser = common.MAVLink(None, sysid, compid)
+        self.parser = dialect.MAVLink(None, sysid, compid)
         self.parser.robust_parsing = True
         if key is not None:
             self.mav.signing.secret_key = key

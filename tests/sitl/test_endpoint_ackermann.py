@@ -38,9 +38,10 @@ async def test_a_ground_rover_with_its_ra_parameters(sitl: Any) -> None:
         client.send(common.MAVLink_param_request_list_message(1, 1))
         first = await client.wait_for("PARAM_VALUE", within_s=3.0)
         count = first.param_count
-        await sitl.wait_until(lambda: client.count("PARAM_VALUE") >= count, 10.0, "all params")
+        await sitl.wait_until(lambda: client.count("PARAM_VALUE") >= count + 1, 10.0,
+                              "all params and _HASH_CHECK")
         values = {m.param_id: m.param_value for m in client.messages
-                  if m.get_type() == "PARAM_VALUE"}
+                  if m.get_type() == "PARAM_VALUE" and m.param_id != "_HASH_CHECK"}
         assert len(values) == count == sim.autopilots[0].params.count
         assert values["RA_WHEEL_BASE"] == pytest.approx(PARAMS.wheel_base_m)
         assert values["RA_MAX_STR_ANG"] == pytest.approx(PARAMS.max_steer_deg)

@@ -128,8 +128,11 @@ async def test_parameter_protocol_list_read_set(sitl: Any) -> None:
         client.send(common.MAVLink_param_request_list_message(1, 1))
         first = await client.wait_for("PARAM_VALUE", within_s=3.0)
         count = first.param_count
-        await sitl.wait_until(lambda: client.count("PARAM_VALUE") >= count, 5.0, "all params")
-        values = [m for m in client.messages if m.get_type() == "PARAM_VALUE"]
+        assert first.param_id == "_HASH_CHECK"  # first, as PX4
+        await sitl.wait_until(lambda: client.count("PARAM_VALUE") >= count + 1, 5.0,
+                              "all params")
+        values = [m for m in client.messages
+                  if m.get_type() == "PARAM_VALUE" and m.param_id != "_HASH_CHECK"]
         assert sorted({m.param_index for m in values}) == list(range(count))
         assert {m.param_count for m in values} == {count}
         assert count == sim.autopilots[0].params.count

@@ -83,7 +83,7 @@ def test_body_ned_position_is_an_offset_from_the_vehicle() -> None:
     ("t", "fragment"),
     [
         (target(2503, frame=0), "coordinate_frame"),
-        (target(2503 | 512), "force"),
+        (target(2055 | 512), "force"),  # accelerations used, as forces
         (target(2503, vx=NAN), "velocity x"),
         (target(2552, z=math.inf), "position z"),
         (target(2503, vy=1e6), "exceeds"),
@@ -97,6 +97,13 @@ def test_body_ned_position_is_an_offset_from_the_vehicle() -> None:
 def test_bad_targets_are_refused_with_a_reason(t: PositionTarget, fragment: str) -> None:
     with pytest.raises(SetpointError, match=fragment):
         decode(t)
+
+
+def test_force_bit_with_ignored_accelerations_is_followed_as_px4() -> None:
+    # MAVProxy's `velocity` command: velocity only, mask 0xFC7 = 4039 (bit 512 set).
+    sp = decode(target(4039, vx=1.0, vy=-0.5, vz=0.0))
+    assert sp.velocity == pytest.approx((-0.5, 1.0, 0.0))
+    assert sp.acceleration == (None, None, None)
 
 
 def test_nan_in_ignored_fields_is_fine() -> None:

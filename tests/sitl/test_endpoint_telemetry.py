@@ -13,7 +13,7 @@ from sitl.autopilot.params import ParamTable, ParamType
 from sitl.autopilot.types import LandedState, VehicleSnapshot
 from sitl.kinds.registry import vehicle_param_specs
 from sitl.mavlink import telemetry as tm
-from sitl.mavlink.params import ParamProtocol, decode_value, encode_value
+from sitl.mavlink.params import ParamProtocol, decode_value, encode_value, param_hash
 
 CTX = tm.TelemetryContext(3, 47.0, 8.0, 500.0, lambda t: int(1.7e15 + t * 1e6))
 
@@ -157,7 +157,10 @@ def test_scheduler_due_equals_the_definition_across_interval_changes(seed: int) 
 def test_param_protocol_consistent_indexes_and_bytewise_ints() -> None:
     table = ParamTable(vehicle_param_specs("quad"), {"SYSID_THISMAV": 3})
     proto = ParamProtocol(table)
-    values = [roundtrip(m) for m in proto.request_list()]
+    hash_check, *values = [roundtrip(m) for m in proto.request_list()]
+    # PX4 sends _HASH_CHECK first: index -1 (65535 on the wire), type UINT32, the count.
+    assert (hash_check.param_id, hash_check.param_index, hash_check.param_type,  # type: ignore[attr-defined]
+            hash_check.param_count) == ("_HASH_CHECK", 65535, 5, table.count)  # type: ignore[attr-defined]
     assert [v.param_index for v in values] == list(range(table.count))  # type: ignore[attr-defined]
     assert {v.param_count for v in values} == {table.count}  # type: ignore[attr-defined]
     names = [v.param_id for v in values]  # type: ignore[attr-defined]
@@ -166,22 +169,49 @@ def test_param_protocol_consistent_indexes_and_bytewise_ints() -> None:
     assert sysid.param_type == ParamType.INT32  # type: ignore[attr-defined]
     assert struct.unpack("<i", struct.pack("<f", sysid.param_value))[0] == 3  # type: ignore[attr-defined]
     # read by name and by index agree
-    by_name = proto.request_read(b"COM_OF_LOSS_T", -1)[0]
-    by_index = proto.request_read(b"", table.index_of("COM_OF_LOSS_T"))[0]
+    by_name = proto.request_read(b"COM_OF_LOSS_T", -1).messages[0]
+    by_index = proto.request_read(b"", table.index_of("COM_OF_LOSS_T")).messages[0]
     assert roundtrip(by_name).param_value == roundtrip(by_index).param_value  # type: ignore[attr-defined]
-    assert proto.request_read(b"NO_SUCH_PARAM", -1) == []
+    silent = proto.request_read(b"NO_SUCH_PARAM", -1)  # PX4 does not answer
+    assert silent.messages == [] and silent.note is None
+    out_of_range = proto.request_read(b"", table.count)
+    assert out_of_range.messages == []
+    assert out_of_range.note == (6, f"[pm] unknown param ID: {table.count}")
+
+
+def test_param_hash_is_px4s_crc_and_follows_the_values() -> None:
+    table = ParamTable(vehicle_param_specs("rover"))
+    proto = ParamProtocol(table)
+    # PX4's crc32part / QGC::crc32 over name then value bytes, in name order, written out.
+    crc = 0
+    for entry in sorted(table, key=lambda e: e.name):
+        fmt = "<i" if entry.type is ParamType.INT32 else "<f"
+        value = int(entry.value) if entry.type is ParamType.INT32 else entry.value
+        for byte in entry.name.encode() + struct.pack(fmt, value):
+            crc ^= byte
+            for _ in range(8):
+                crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    assert param_hash(table) == crc
+    read = roundtrip(proto.request_read(b"_HASH_CHECK", -1).messages[0])
+    assert struct.unpack("<I", struct.pack("<f", read.param_value))[0] == crc  # type: ignore[attr-defined]
+    table.set("NAV_ACC_RAD", 1.0)
+    assert param_hash(table) != crc
 
 
 def test_param_set_valid_invalid_and_readonly() -> None:
     table = ParamTable(vehicle_param_specs("quad"))
     proto = ParamProtocol(table)
-    replies, err = proto.set(b"COM_OF_LOSS_T", 2.5, ParamType.REAL32)
-    assert err == "" and roundtrip(replies[0]).param_value == pytest.approx(2.5)  # type: ignore[attr-defined]
-    replies, err = proto.set(b"COM_OF_LOSS_T", 1e6, ParamType.REAL32)
-    assert "COM_OF_LOSS_T" in err and table.get("COM_OF_LOSS_T") == 2.5
-    assert roundtrip(replies[0]).param_value == pytest.approx(2.5)  # type: ignore[attr-defined]
-    _, err = proto.set(b"SYSID_THISMAV", encode_value(9, ParamType.INT32), ParamType.INT32)
-    assert "read-only" in err
-    replies, err = proto.set(b"BOGUS", 1.0, ParamType.REAL32)
-    assert replies == [] and "unknown" in err
+    reply = proto.set(b"COM_OF_LOSS_T", 2.5, ParamType.REAL32)
+    assert reply.note is None
+    assert roundtrip(reply.messages[0]).param_value == pytest.approx(2.5)  # type: ignore[attr-defined]
+    reply = proto.set(b"COM_OF_LOSS_T", 1e6, ParamType.REAL32)
+    assert reply.note is not None and "COM_OF_LOSS_T" in reply.note[1]
+    assert reply.note[0] == 4 and table.get("COM_OF_LOSS_T") == 2.5
+    assert roundtrip(reply.messages[0]).param_value == pytest.approx(2.5)  # type: ignore[attr-defined]
+    reply = proto.set(b"SYSID_THISMAV", encode_value(9, ParamType.INT32), ParamType.INT32)
+    assert reply.note is not None and "read-only" in reply.note[1]
+    reply = proto.set(b"BOGUS", 1.0, ParamType.REAL32)  # PX4: an info STATUSTEXT, no value
+    assert reply.messages == [] and reply.note == (6, "[pm] unknown param: BOGUS")
+    reply = proto.set(b"_HASH_CHECK", 0.0, 5)  # "stop the list": no answer, no change
+    assert reply.messages == [] and reply.note is None
     assert decode_value(encode_value(-7, ParamType.INT32), ParamType.INT32) == -7
