@@ -144,6 +144,7 @@ class Autopilot:
         self._fence = Geofence()
         self._rally: tuple[tuple[float, float, float], ...] = ()
         self._fence_monitor = FenceMonitor()
+        self._fence_active = False  # a fence or a distance limit exists (and GF_ACTION acts)
         self._entered_leg: int | None = None  # serial of the navigator leg the pilot entered
         self._pilot.enter(self._mode)
 
@@ -161,6 +162,7 @@ class Autopilot:
         if self.params.version != self._lp.version:
             self._lp.refresh(self.params)
             self._nav_params.refresh(self.params)
+            self._update_fence_active()
             self._pilot.refresh_params(self.params)
 
     def _switch(self, mode: FlightMode, reason: str | None = None,
@@ -210,7 +212,7 @@ class Autopilot:
             return _R.TEMPORARILY_REJECTED, "Arming denied: no manual control"
         if self._mode is _AUTO_MISSION and not self._mission.plan.items:
             return _R.DENIED, "Arming denied: no mission uploaded"
-        if self._nav_params.fence_action != GF_ACTION_NONE and self._fence_violation():
+        if self._fence_active and self._fence_violation():
             return _R.DENIED, "Arming denied: vehicle outside the geofence"
         return None
 
@@ -357,6 +359,12 @@ class Autopilot:
     def load_fence(self, fence: Geofence) -> None:
         self._fence = fence
         self._fence_monitor = FenceMonitor()
+        self._update_fence_active()
+
+    def _update_fence_active(self) -> None:
+        nav = self._nav_params
+        self._fence_active = nav.fence_action != GF_ACTION_NONE and bool(
+            self._fence.zones or nav.max_horizontal_m > 0.0 or nav.max_vertical_m > 0.0)
 
     def load_rally(self, points: tuple[tuple[float, float, float], ...]) -> None:
         """Rally points are stored (and reported) only: the return flies home."""
@@ -464,16 +472,12 @@ class Autopilot:
 
     def _fence_violation(self) -> str | None:
         nav = self._nav_params
-        if not (self._fence.zones or nav.max_horizontal_m > 0.0 or nav.max_vertical_m > 0.0):
-            return None
         return fence_violation(self._fence, self._pilot.position_xyz(), self._home,
                                nav.max_horizontal_m, nav.max_vertical_m)
 
     def _check_fence(self) -> None:
         """GF_ACTION on the start of a breach while armed (PX4's geofence failsafe)."""
         action = self._nav_params.fence_action
-        if action == GF_ACTION_NONE:
-            return
         reason = self._fence_monitor.check(self._fence_violation())
         if reason is None:
             return
@@ -492,7 +496,7 @@ class Autopilot:
 
     def _check_failsafes(self, now_s: float, offboard_fresh: bool, sticks_fresh: bool) -> None:
         lp = self._lp
-        if self._armed:
+        if self._fence_active and self._armed:
             self._check_fence()
         mode = self._mode
         if mode is _OFFBOARD and not offboard_fresh:

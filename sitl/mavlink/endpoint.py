@@ -33,7 +33,7 @@ from sitl.mavlink import commands
 from sitl.mavlink.connect import ModeReporter
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
 from sitl.mavlink.ftp import FtpServer
-from sitl.mavlink.mission_protocol import MissionProtocol, MissionVehicle
+from sitl.mavlink.mission_protocol import POLL_INTERVAL_S, MissionProtocol, MissionVehicle
 from sitl.mavlink.params import ParamProtocol, ParamReply
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
@@ -68,6 +68,8 @@ MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
 MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
+#: How often mission retries, MISSION_CURRENT and CURRENT_MODE are looked at (sim s).
+SERVICE_INTERVAL_S = POLL_INTERVAL_S
 
 
 class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
@@ -183,6 +185,7 @@ class VehicleEndpoint:
         self._mode_reports = ModeReporter()
         self._statustexts = StatusTextWriter()
         self._next_force_note_s = 0.0
+        self._next_service_s = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -229,10 +232,12 @@ class VehicleEndpoint:
                     return
                 if self._transport is not None:
                     self._send_frames(self._telemetry_frames(due, snap))
-        self.missions.on_step(now_s)
-        reports = self._mode_reports.due(now_s, self.vehicle.mode)
-        if reports:
-            self.send_many(reports)
+        if now_s >= self._next_service_s:  # a few times a second, not at every step
+            self._next_service_s = now_s + SERVICE_INTERVAL_S
+            self.missions.on_step(now_s)
+            reports = self._mode_reports.due(now_s, self.vehicle.mode)
+            if reports:
+                self.send_many(reports)
         events = self.vehicle.drain_events()
         if events:
             self.send_many([m for sev, text in events
