@@ -25,22 +25,28 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot.modes import FlightMode
 from sitl.autopilot.params import ParamTable
 from sitl.autopilot.types import VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
 from sitl.mavlink import admission, commands
+from sitl.mavlink.connect import ModeReporter
 from sitl.mavlink.framing import FlatCodec, signs_outgoing
+from sitl.mavlink.ftp import FtpServer
 from sitl.mavlink.lean_decode import new_lean_codec
-from sitl.mavlink.params import ParamProtocol
+from sitl.mavlink.mission_protocol import POLL_INTERVAL_S, MissionProtocol, MissionVehicle
+from sitl.mavlink.params import ParamProtocol, ParamReply
 from sitl.mavlink.refusal_log import RefusalLog
 from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
+    ForceSetpointError,
     SetpointError,
     decode_position_target,
 )
 from sitl.mavlink.signing import Refusal, SignatureVerifier, configure_signing
+from sitl.mavlink.statustext import StatusTextWriter
 from sitl.mavlink.telemetry import (
     BUILDERS,
     FLAT_CLASSES,
@@ -64,18 +70,21 @@ log = logging.getLogger("sitl.endpoint")
 COMPID_AUTOPILOT = 1
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
-STATUSTEXT_LEN = 50
 MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 #: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
 PARAM_LIST_MIN_INTERVAL_S = 0.5
+#: How often mission retries, MISSION_CURRENT and CURRENT_MODE are looked at (sim s).
+SERVICE_INTERVAL_S = POLL_INTERVAL_S
 
 
-class EmulatedVehicle(commands.VehicleCommands, Protocol):
+class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
     """What the endpoint needs from sitl.autopilot.vehicle.Autopilot."""
 
     params: ParamTable
 
+    @property
+    def mode(self) -> FlightMode: ...
     def snapshot(self) -> VehicleSnapshot: ...
     def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
     def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None: ...
@@ -182,12 +191,21 @@ class VehicleEndpoint:
             common.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
             common.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
             common.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
-            common.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
             common.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             common.MAVLINK_MSG_ID_PING: self._on_ping,
             common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
             common.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
         }
+        self.missions = MissionProtocol(
+            vehicle, sysid=sysid, compid=COMPID_AUTOPILOT, ctx=ctx, now=sim_now,
+            send=self.send_many, statustext=self.send_statustext)
+        self._handlers.update(self.missions.handlers())
+        self.ftp = FtpServer(sysid=sysid, compid=COMPID_AUTOPILOT, send=self.send)
+        self._handlers.update(self.ftp.handlers())
+        self._mode_reports = ModeReporter()
+        self._statustexts = StatusTextWriter()
+        self._next_force_note_s = 0.0
+        self._next_service_s = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -235,11 +253,18 @@ class VehicleEndpoint:
                     return
                 if self._transport is not None:
                     self._send_frames(self._telemetry_frames(due, snap))
+        if now_s >= self._next_service_s:  # a few times a second, not at every step
+            self._next_service_s = now_s + SERVICE_INTERVAL_S
+            self.missions.on_step(now_s)
+            reports = self._mode_reports.due(now_s, self.vehicle.mode)
+            if reports:
+                self.send_many(reports)
         events = self.vehicle.drain_events()
         if events:
             if self.on_events is not None:
                 self.on_events(self.sysid, now_s, events)
-            self.send_many([self._statustext(int(sev), text) for sev, text in events])
+            self.send_many([m for sev, text in events
+                            for m in self._statustexts.messages(int(sev), text)])
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
         """Pack the due streams in order (one sequence number each). Flat messages skip the
@@ -257,13 +282,9 @@ class VehicleEndpoint:
             out.seq = (out.seq + 1) & 0xFF
         return frames
 
-    @staticmethod
-    def _statustext(severity: int, text: str) -> object:
-        raw = text.encode("ascii", errors="replace")[:STATUSTEXT_LEN]
-        return common.MAVLink_statustext_message(severity, raw, 0, 0)
-
     def send_statustext(self, severity: int, text: str) -> None:
-        self.send(self._statustext(severity, text))
+        """One STATUSTEXT, chunked if longer than 50 characters (sitl.mavlink.statustext)."""
+        self.send_many(self._statustexts.messages(severity, text))
 
     def send(self, msg: Any) -> None:
         """Pack `msg` (one sequence number) and send it to every destination."""
@@ -512,22 +533,19 @@ class VehicleEndpoint:
 
     def _on_param_request_read(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
-            for reply in self._params.request_read(msg.param_id, int(msg.param_index)):
-                self.send(reply)
+            self._send_param_reply(self._params.request_read(msg.param_id,
+                                                             int(msg.param_index)))
 
     def _on_param_set(self, msg: Any) -> None:
-        if not self._addressed_to_us(msg):
-            return
-        replies, error = self._params.set(msg.param_id, msg.param_value, int(msg.param_type))
-        for reply in replies:
-            self.send(reply)
-        if error:
-            self.send_statustext(4, error)  # MAV_SEVERITY_WARNING
-
-    def _on_mission_request_list(self, msg: Any) -> None:
         if self._addressed_to_us(msg):
-            self.send(common.MAVLink_mission_count_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type))
+            self._send_param_reply(self._params.set(msg.param_id, msg.param_value,
+                                                    int(msg.param_type)))
+
+    def _send_param_reply(self, reply: ParamReply) -> None:
+        if reply.messages:
+            self.send_many(reply.messages)
+        if reply.note is not None:
+            self.send_statustext(*reply.note)
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request; answer with our (sim) boot time in ns
@@ -550,8 +568,13 @@ class VehicleEndpoint:
         try:
             # The message has the decoder's field names: no PositionTarget copy per setpoint.
             setpoint = decode_position_target(msg, position_enu_now=here, yaw_enu_now=yaw)
-        except SetpointError:
+        except SetpointError as err:
             self.counters.bad_setpoints += 1
+            now = self._now()
+            if isinstance(err, ForceSetpointError) and now >= self._next_force_note_s:
+                # PX4's answer; at most once a second, as a GCS may stream them.
+                self._next_force_note_s = now + 1.0
+                self.send_statustext(2, "SET_POSITION_TARGET_LOCAL_NED force not supported")
             return
         self.counters.setpoints += 1
         self.vehicle.on_offboard_setpoint(self._now(), setpoint)

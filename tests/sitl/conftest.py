@@ -61,10 +61,13 @@ def vehicle_set(vehicles: list[dict[str, Any]], **top: Any) -> VehicleSetConfig:
 class MavClient(asyncio.DatagramProtocol):
     """A GCS-like MAVLink endpoint (sysid 255, compid 190 by default) for tests."""
 
-    def __init__(self, sysid: int = 255, compid: int = 190, key: bytes | None = None) -> None:
+    def __init__(self, sysid: int = 255, compid: int = 190, key: bytes | None = None,
+                 dialect: Any = common) -> None:
+        """`dialect`: the pymavlink dialect module that decodes what arrives (common; the
+        development dialect decodes AVAILABLE_MODES and CURRENT_MODE too)."""
         self.mav = common.MAVLink(None, sysid, compid)
         self.mav.robust_parsing = True
-        self.parser = common.MAVLink(None, sysid, compid)
+        self.parser = dialect.MAVLink(None, sysid, compid)
         self.parser.robust_parsing = True
         if key is not None:
             self.mav.signing.secret_key = key
@@ -120,6 +123,27 @@ class MavClient(asyncio.DatagramProtocol):
                 if match(m):
                     return m
 
+        entry = (match, fut)
+        self._waiters.append(entry)
+        try:
+            async with asyncio.timeout(within_s):
+                return await fut
+        finally:
+            self._waiters.remove(entry)
+
+    async def wait_for_any(self, msg_types: set[str], pred: Callable[[Any], bool] | None = None,
+                           within_s: float = 5.0, since: int | None = None) -> Any:
+        """`wait_for` for the first message of any of `msg_types`."""
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[Any] = loop.create_future()
+
+        def match(m: Any) -> bool:
+            return m.get_type() in msg_types and (pred is None or pred(m))
+
+        if since is not None:
+            for m in self.messages[since:]:
+                if match(m):
+                    return m
         entry = (match, fut)
         self._waiters.append(entry)
         try:
