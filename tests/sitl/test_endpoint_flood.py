@@ -211,16 +211,17 @@ async def test_parameter_list_requests_in_a_burst_get_one_list_not_one_each(sitl
         request = common.MAVLink_param_request_list_message(1, 1)
         client.send(request)
         first = await client.wait_for("PARAM_VALUE", within_s=2.0)
+        per_list = first.param_count + 1  # _HASH_CHECK first, then every parameter
         t0 = sim.sim_time()
         for _ in range(100):  # 100 requests a sim second for one second
             client.send(request)
             await asyncio.sleep(0.01)
         elapsed = sim.sim_time() - t0
         await sitl.sim_sleep(sim, PARAM_LIST_MIN_INTERVAL_S)
-        lists = client.count("PARAM_VALUE") / first.param_count
+        lists = client.count("PARAM_VALUE") / per_list
         assert lists <= 1 + elapsed / PARAM_LIST_MIN_INTERVAL_S + 1
         assert ep.counters.param_lists_ignored >= 100 - elapsed / PARAM_LIST_MIN_INTERVAL_S - 1
         before = client.count("PARAM_VALUE")
         client.send(request)  # after a quiet interval: answered in full
-        await sitl.wait_until(lambda: client.count("PARAM_VALUE") - before == first.param_count,
+        await sitl.wait_until(lambda: client.count("PARAM_VALUE") - before == per_list,
                               3.0, "a whole parameter list")
