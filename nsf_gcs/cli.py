@@ -327,6 +327,9 @@ def _provision(args: argparse.Namespace) -> int:
     try:
         asyncio.run(provision_key(args.url, args.sysid, keys, current=current,
                                   timeout_s=args.timeout))  # fmt: skip
+    except OSError as exc:  # the URL's port taken, no such address: not about results
+        print(f"nsf-gcs: provision-key: cannot open {args.url}: {exc}", file=sys.stderr)
+        return ExitCode.BAD_CONFIG
     except ProvisionError as exc:
         print(f"nsf-gcs: provision-key: {exc}", file=sys.stderr)
         return ExitCode.VEHICLE_FAILURE

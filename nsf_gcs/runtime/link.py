@@ -65,6 +65,7 @@ Address = Any  # (host, port) for UDP/TCP peers
 _MSG_ID_BAD_DATA = -1
 _MSG_ID_UNKNOWN = -2
 _HOUSEKEEPING_PERIOD_S = 0.25  # real seconds: tlog flushes well inside the 1 s budget
+_CLOSE_TIMEOUT_S = 1.0  # how long a closing link waits for its socket to be released
 #: A UDP datagram above this is refused unparsed: MAVLink frames are at most 280 bytes, and a
 #: sender packs a few per datagram (the emulator one step's worth), never 29 of them.
 MAX_DATAGRAM_B = 8192
@@ -150,6 +151,11 @@ class LinkStats:
 class _UdpProtocol(asyncio.DatagramProtocol):
     def __init__(self, link: MavlinkLink) -> None:
         self._link = link
+        self.closed = asyncio.get_running_loop().create_future()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if not self.closed.done():
+            self.closed.set_result(None)
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         self._link._on_datagram(data, addr)
@@ -223,6 +229,7 @@ class MavlinkLink:
         self._warned: set[object] = set()
         self._udp: asyncio.DatagramTransport | None = None
         self._server: asyncio.Server | None = None
+        self._udp_protocol: _UdpProtocol | None = None
         self._stack: contextlib.AsyncExitStack | None = None
         self._open = False
         self.local_address: Address = None
@@ -254,19 +261,26 @@ class MavlinkLink:
                 await self._stack.aclose()
         finally:
             self._stack = None
+            udp = self._udp_protocol
             self._close_transport()
+            if udp is not None:
+                # The socket is released a loop turn after close(): wait for it, so that the
+                # port can be bound again as soon as this returns (a re-opened link).
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(_CLOSE_TIMEOUT_S):
+                        await asyncio.shield(udp.closed)
 
     async def _open_transport(self) -> None:
         loop = asyncio.get_running_loop()
         url = self.url
         async with asyncio.timeout(self.connect_timeout_s):
             if url.transport is Transport.UDP_IN:
-                transport, _ = await loop.create_datagram_endpoint(
+                transport, self._udp_protocol = await loop.create_datagram_endpoint(
                     lambda: _UdpProtocol(self), local_addr=(url.host, url.port)
                 )
                 self._udp = transport
             elif url.transport is Transport.UDP_OUT:
-                transport, _ = await loop.create_datagram_endpoint(
+                transport, self._udp_protocol = await loop.create_datagram_endpoint(
                     lambda: _UdpProtocol(self), remote_addr=(url.host, url.port)
                 )
                 self._udp = transport
@@ -440,7 +454,7 @@ class MavlinkLink:
         for msg in msgs:
             header = msg.get_header()
             if header.msgId < 0:
-                self._on_bad_or_unknown(msg, header.msgId, tlog, stamp)
+                self._on_bad_or_unknown(msg, header.msgId, tlog, stamp, peer)
                 continue
             if tlog is not None:
                 tlog.write(msg.get_msgbuf(), stamp)
@@ -460,21 +474,7 @@ class MavlinkLink:
             sstats.received += 1
             if header.incompat_flags and not sstats.signs:
                 sstats.signs = bool(header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED)
-            last_seq = sstats.last_seq
-            last = last_seq.get(compid)
-            if last is None:
-                last_seq[compid] = seq
-            else:
-                ahead = (seq - last) & 0xFF
-                if ahead == 0:
-                    sstats.duplicates += 1
-                elif ahead < _SEQ_BEHIND:  # a gap of ahead - 1 frames (none in order)
-                    sstats.lost += ahead - 1
-                    last_seq[compid] = seq
-                else:  # behind the newest: counted missing when the gap opened, here now
-                    sstats.reordered += 1
-                    if sstats.lost:
-                        sstats.lost -= 1
+            _count_sequence(sstats, compid, seq)
             for handler in any_subscribers:
                 try:
                     handler(msg)
@@ -514,12 +514,21 @@ class MavlinkLink:
         return False
 
     def _on_bad_or_unknown(self, msg: Any, msg_id: int, tlog: TlogWriter | None,
-                           stamp: float) -> None:  # fmt: skip
+                           stamp: float, peer: Peer) -> None:  # fmt: skip
         if msg_id == _MSG_ID_UNKNOWN:
             # A valid frame of a dialect we do not decode: log it, count it, warn once per type.
             self.stats.unknown_messages += 1
+            buf = msg.get_msgbuf()
             if tlog is not None:
-                tlog.write(msg.get_msgbuf(), stamp)
+                tlog.write(buf, stamp)
+            # It still carries its sender's sequence number: skipping it would count it lost.
+            # pymavlink leaves an unknown message's header empty, so read the frame's; only a
+            # sysid's route counts (such a frame's CRC cannot be checked, so it never makes one).
+            ids = _frame_ids(buf)
+            if ids is not None and self._routes.get(ids[0]) is peer:
+                sstats = self.stats.per_sysid.get(ids[0])
+                if sstats is not None:
+                    _count_sequence(sstats, ids[1], ids[2])
             self._warn_once(("unknown", msg.get_type()), "link %s: ignoring unknown message %s",
                             self.url, msg.get_type())  # fmt: skip
         elif getattr(msg, "reason", "") == "Bad prefix":
@@ -541,6 +550,12 @@ class MavlinkLink:
         if key not in self._warned:
             self._warned.add(key)
             log.warning(fmt, *args)
+
+    def use_keys(self, signing: SigningKeys | None) -> None:
+        """Sign and check with `signing` from now on (after a SETUP_SIGNING has changed the
+        vehicle's key); the streams' timestamps start afresh."""
+        self.signing = signing
+        self._signature = None if signing is None else SignatureCheck(signing)
 
     # --- outbound ---------------------------------------------------------------------------
 
@@ -621,6 +636,34 @@ class MavlinkLink:
             if routed is peer:
                 return signing.key_for(sysid)
         return signing.default_key
+
+
+def _count_sequence(sstats: SysidStats, compid: int, seq: int) -> None:
+    """Account for frame `seq` of (sysid, compid): lost frames, duplicates, reordering."""
+    last_seq = sstats.last_seq
+    last = last_seq.get(compid)
+    if last is None:
+        last_seq[compid] = seq
+        return
+    ahead = (seq - last) & 0xFF
+    if ahead == 0:
+        sstats.duplicates += 1
+    elif ahead < _SEQ_BEHIND:  # a gap of ahead - 1 frames (none in order)
+        sstats.lost += ahead - 1
+        last_seq[compid] = seq
+    else:  # behind the newest: counted missing when the gap opened, here now
+        sstats.reordered += 1
+        if sstats.lost:
+            sstats.lost -= 1
+
+
+def _frame_ids(buf: bytes | bytearray) -> tuple[int, int, int] | None:
+    """(sysid, compid, seq) from a raw MAVLink 1 or 2 frame's header; None if too short."""
+    if len(buf) >= 10 and buf[0] == _MAGIC_V2:
+        return buf[5], buf[6], buf[4]
+    if len(buf) >= 6 and buf[0] == _MAGIC_V1:
+        return buf[3], buf[4], buf[2]
+    return None
 
 
 def _first_magic(data: bytes) -> int:

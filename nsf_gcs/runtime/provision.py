@@ -2,7 +2,8 @@
 the bench): `nsf-gcs provision-key URL --sysid N --key-file KEYFILE`.
 
 SETUP_SIGNING carries the key in clear, so it is sent only on request, to one vehicle, and the
-result is checked: the vehicle's next heartbeats must carry signatures made with that key. A
+result is checked: the vehicle's next heartbeats must carry signatures made with that key (the
+link then holds only the new key, so it passes on nothing else). A
 vehicle that already signs with another key must be provisioned by whoever holds that one
 (the frame is then signed with it; PX4 and the emulator refuse an unsigned SETUP_SIGNING
 once they hold a key).
@@ -16,7 +17,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from nsf_gcs.mavlink.signing import SignatureCheck, SigningKeys, Verdict, signing_timestamp
+from nsf_gcs.mavlink.signing import SigningKeys, signing_timestamp
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.errors import GcsRuntimeError
 from nsf_gcs.runtime.link import MavlinkLink
@@ -43,35 +44,42 @@ async def provision_key(url: str, sysid: int, keys: SigningKeys, *, compid: int 
     key = keys.key_for(sysid)
     if key is None:
         raise ProvisionError(f"{keys.source}: no key for sysid {sysid}")
-    check = SignatureCheck(SigningKeys(by_sysid={sysid: key}))
-    signed_with_key = asyncio.Event()
-    heard = asyncio.Event()
-
-    def on_message(msg: Any) -> None:
-        if msg.get_msgId() != mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return
-        heard.set()
-        if check.verdict(msg) is Verdict.GOOD:
-            signed_with_key.set()
-
-    async with MavlinkLink(url, clock=ScaledClock(1.0), signing=current) as link:
-        link.subscribe(sysid, on_message)
+    new_keys = SigningKeys(by_sysid={sysid: key})
+    # Without keys at first: any heartbeat shows the vehicle is there, whatever it signs with.
+    async with MavlinkLink(url, clock=ScaledClock(1.0)) as link:
+        heartbeat = _heartbeat_event(link, sysid)
         try:
             async with asyncio.timeout(timeout_s):
-                await heard.wait()
+                await heartbeat.wait()
         except TimeoutError:
             raise ProvisionError(f"{url}: no heartbeat from sysid {sysid} within "
                                  f"{timeout_s:g} s") from None  # fmt: skip
         setup = mavlink.MAVLink_setup_signing_message(sysid, compid, key, signing_timestamp())
         for attempt in range(1, _ATTEMPTS + 1):
+            link.use_keys(current)  # SETUP_SIGNING signed with the present key, if any ...
             link.send(setup, sysid)
             log.info("SETUP_SIGNING sent to sysid %d (attempt %d)", sysid, attempt)
+            # ... and checked with only the new key: the link then passes on nothing else.
+            link.use_keys(new_keys)
+            heartbeat.clear()  # no await since use_keys: the next one was checked with it
             try:
                 async with asyncio.timeout(timeout_s / _ATTEMPTS):
-                    await signed_with_key.wait()
+                    await heartbeat.wait()
                 return
             except TimeoutError:
                 continue
     raise ProvisionError(f"sysid {sysid} does not sign its heartbeats with the key after "
                          f"{_ATTEMPTS} SETUP_SIGNING: it refused it (it holds another key: "
                          "give that one as the current key) or does not support signing")
+
+
+def _heartbeat_event(link: MavlinkLink, sysid: int) -> asyncio.Event:
+    """Set by each heartbeat of `sysid` that passes the link's signature check."""
+    event = asyncio.Event()
+
+    def on_message(msg: Any) -> None:
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            event.set()
+
+    link.subscribe(sysid, on_message)
+    return event

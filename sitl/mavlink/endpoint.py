@@ -110,6 +110,7 @@ class EndpointCounters:
     unsigned_refused: int = 0
     bad_signature_refused: int = 0
     old_timestamp_refused: int = 0  # replayed, too old for a new stream, or no stream slot
+    signing_setups: int = 0  # SETUP_SIGNING accepted (a key set, changed or removed)
     handler_errors: int = 0
     bad_setpoints: int = 0
     bad_manual_control: int = 0
@@ -165,15 +166,11 @@ class VehicleEndpoint:
         self.dead = False
         self._out = new_codec(sysid, COMPID_AUTOPILOT)
         self._verifier: SignatureVerifier | None = None
-        if signing_key is not None:
-            configure_signing(self._out, signing_key)
-            self._verifier = SignatureVerifier(signing_key)
+        self._flat: FlatCodec | None = None
+        self._use_key(signing_key)
         self._refusals = RefusalLog(log, sysid)
         self._door = admission.Door()
         self._param_list_sent_s: float | None = None
-        # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
-        self._flat: FlatCodec | None = (
-            None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES))
         self._peers = PeerTable(self._new_parser)
         self._transport: DatagramEndpoint | None = None
         self._remote: Address | None = None
@@ -195,6 +192,7 @@ class VehicleEndpoint:
             common.MAVLINK_MSG_ID_PING: self._on_ping,
             common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_position_target,
             common.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
+            common.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
         }
         self.missions = MissionProtocol(
             vehicle, sysid=sysid, compid=COMPID_AUTOPILOT, ctx=ctx, now=sim_now,
@@ -546,6 +544,40 @@ class VehicleEndpoint:
             self.send_many(reply.messages)
         if reply.note is not None:
             self.send_statustext(*reply.note)
+
+    def _use_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """Sign with `key` and require it of every inbound frame from now on (None: neither)."""
+        if key is None:
+            self._out.signing.secret_key = None
+            self._out.signing.sign_outgoing = False
+            self._verifier = None
+        else:
+            configure_signing(self._out, key)
+            # Never stamp below what the setter asked for (its clock may be ahead of ours).
+            self._out.signing.timestamp = max(self._out.signing.timestamp, initial_timestamp)
+            self._verifier = SignatureVerifier(key)
+        # Lean framing of flat telemetry; a signing endpoint packs everything with pymavlink.
+        self._flat = None if signs_outgoing(self._out) else FlatCodec(FLAT_CLASSES)
+
+    def _on_setup_signing(self, msg: Any) -> None:
+        """PX4's SETUP_SIGNING: with no key held, any link may set one (the operator does it
+        over a link they trust); once a key is held the message has passed the signature check
+        (unsigned ones never reach a handler), so only the key's holder changes it, or removes
+        it with an all-zero key and timestamp. PX4 sends no reply: the setter sees the next
+        frames signed (or not). The key lives in memory for this run (PX4 keeps it on its SD
+        card); it is never logged."""
+        if msg.target_component not in (0, COMPID_AUTOPILOT):
+            return
+        key = bytes(msg.secret_key)
+        if not any(key) and msg.initial_timestamp == 0:
+            if self._verifier is None:
+                return  # nothing to remove
+            self._use_key(None)
+            log.warning("vehicle %d: signing removed by SETUP_SIGNING", self.sysid)
+        else:
+            self._use_key(key, int(msg.initial_timestamp))
+            log.warning("vehicle %d: signing key set by SETUP_SIGNING", self.sysid)
+        self.counters.signing_setups += 1
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:  # a request; answer with our (sim) boot time in ns

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil  # tests only: reads the tlog back
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import development
 from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group, vouch
 
 from nsf_gcs.mavlink.messages import velocity_setpoint
@@ -100,6 +101,26 @@ async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None
         stats = link.stats.per_sysid[3]
         assert (stats.lost, stats.reordered, stats.duplicates) == (1, 1, 1)
         assert stats.loss_fraction == pytest.approx(1 / 8)  # 6 + the heartbeat received
+
+
+async def test_frames_of_messages_we_do_not_decode_still_count_in_the_sequence() -> None:
+    """PX4 sends messages of the development dialect (CURRENT_MODE): the GCS does not decode
+    them, but their sequence numbers are the vehicle's, so they are not counted as lost."""
+    port = free_udp_port()
+    seen: list[Any] = []
+    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
+                                                  heartbeat_rate_hz=0) as link:
+        link.subscribe(3, seen.append)
+        v = await start_vehicle(3, gcs_port=port)
+        vs.append(v)
+        await vouch(v, link)
+        seen.clear()
+        for _ in range(5):
+            v.send_raw(v.pack(development.MAVLink_current_mode_message(0, 1, 2)))
+            v.send_raw(v.pack(v.position_msg()))
+        await eventually(lambda: len(seen) == 5)
+        stats = link.stats.per_sysid[3]
+        assert (stats.lost, link.stats.unknown_messages) == (0, 5)
 
 
 async def test_a_failing_handler_does_not_stop_dispatch() -> None:
