@@ -83,17 +83,28 @@ class LinkFaultsModel(_Strict):
 
 
 class FaultsModel(_Strict):
-    """Per-vehicle faults: `uplink` (GCS -> vehicle), `downlink` (vehicle -> GCS), death time."""
+    """Per-vehicle faults: `uplink` (GCS -> vehicle), `downlink` (vehicle -> GCS), death time,
+    windows of a failed estimator (NaN positions)."""
 
     uplink: LinkFaultsModel = Field(default_factory=LinkFaultsModel)
     downlink: LinkFaultsModel = Field(default_factory=LinkFaultsModel)
     death_time_s: Annotated[float, Field(ge=0.0)] | None = None
+    nan_position_s: list[tuple[float, float]] = Field(default_factory=list)
+
+    @field_validator("nan_position_s")
+    @classmethod
+    def _nan_windows_ordered(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for start, end in v:
+            if not 0.0 <= start < end:
+                raise ValueError(f"window ({start}, {end}) must have 0 <= start < end")
+        return v
 
     def to_spec(self) -> VehicleFaultSpec:
         return VehicleFaultSpec(
             uplink=self.uplink.to_spec(),
             downlink=self.downlink.to_spec(),
             death_time_s=self.death_time_s,
+            nan_position_s=tuple((float(a), float(b)) for a, b in self.nan_position_s),
         )
 
 

@@ -67,17 +67,28 @@ class LinkFaultSpec:
 
 @dataclass(frozen=True)
 class VehicleFaultSpec:
-    """All faults of one vehicle: both link directions and an optional death time (sim s)."""
+    """All faults of one vehicle: both link directions, an optional death time (sim s), and
+    windows [start, end) of sim time in which its estimator fails and reports a NaN position
+    (its x), as a real autopilot with a diverged estimate can (the GCS must drop such values)."""
 
     uplink: LinkFaultSpec = field(default_factory=LinkFaultSpec)
     downlink: LinkFaultSpec = field(default_factory=LinkFaultSpec)
     death_time_s: float | None = None
+    nan_position_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.death_time_s is not None and not (
             math.isfinite(self.death_time_s) and self.death_time_s >= 0.0
         ):
             raise FaultSpecError(f"death_time_s must be >= 0, got {self.death_time_s!r}")
+        for start, end in self.nan_position_s:
+            if not (math.isfinite(start) and math.isfinite(end) and 0.0 <= start < end):
+                raise FaultSpecError(f"nan_position_s window ({start}, {end}) must have "
+                                     "0 <= start < end")  # fmt: skip
+
+    def position_is_nan(self, now_s: float) -> bool:
+        """Whether the estimator has failed at sim time `now_s`."""
+        return any(start <= now_s < end for start, end in self.nan_position_s)
 
 
 @dataclass

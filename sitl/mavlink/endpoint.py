@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -163,6 +164,7 @@ class VehicleEndpoint:
         self.uplink = LinkFaults(spec.uplink, seed=fault_seed * 2 + 1)
         self.downlink = LinkFaults(spec.downlink, seed=fault_seed * 2 + 2)
         self._death_time_s = spec.death_time_s
+        self._estimator_faults = spec if spec.nan_position_s else None
         self.dead = False
         self._out = new_codec(sysid, COMPID_AUTOPILOT)
         self._verifier: SignatureVerifier | None = None
@@ -249,6 +251,9 @@ class VehicleEndpoint:
                 if not snap.alive:
                     self.dead = True
                     return
+                faults = self._estimator_faults
+                if faults is not None and faults.position_is_nan(now_s):
+                    snap = snap._replace(position=(math.nan, *snap.position[1:]))
                 if self._transport is not None:
                     self._send_frames(self._telemetry_frames(due, snap))
         if now_s >= self._next_service_s:  # a few times a second, not at every step

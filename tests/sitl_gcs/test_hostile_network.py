@@ -22,6 +22,7 @@ from nsf_gcs.mission.runner.flight_runner import FlightRunner
 
 PX4, QUADROTOR = mavlink.MAV_AUTOPILOT_PX4, mavlink.MAV_TYPE_QUADROTOR
 OFFBOARD_ARMED = (6 << 16, 1 | 128)  # PX4 custom_mode of OFFBOARD, base_mode armed + custom
+NAN_FROM_S = 30.0  # sim s: Table 1 is tracking then
 
 
 class Attacker(asyncio.DatagramProtocol):
@@ -158,3 +159,17 @@ async def test_a_rival_that_keeps_vouching_holds_the_formation_until_it_stops(
     assert any(e["message"].startswith("resumed after holding") for e in summary["events"])
     assert summary["outcome"].code in (ExitCode.OK, ExitCode.CRITERIA), summary["outcome"].reason
     assert summary["links"]["3"]["route_conflicts"] == 1
+
+
+async def test_a_nan_position_stream_does_not_stop_the_loop(tmp_path: Path) -> None:
+    """Vehicle 1's estimator fails for 1.5 s of the tracking: 50 Hz of positions with x = NaN
+    from its own route. Each is dropped and counted, never reaches the controller; the
+    formation holds while the position is stale and flies on once it is back."""
+    mission = write_mission(tmp_path, mission_text("table1_3uav"))
+    faults = {0: {"nan_position_s": [(NAN_FROM_S, NAN_FROM_S + 1.5)]}}
+    outcome = await fly_lockstep([mission], tmp_path / "out", faults=faults)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert outcome.code is ExitCode.OK, outcome.reason
+    first = summary["links"]["1"]
+    assert first["rejected_values"] >= 50, first
+    assert summary["holds"] >= 1 and summary["hold_time_s"] > 1.0, summary
