@@ -356,10 +356,11 @@ async def _run(args: argparse.Namespace) -> int:
                                                step_timeout_s=args.step_timeout))
     else:
         from sitl.config import parse_vehicles_spec, validate_vehicle_set
+        from sitl.ports import free_port_block
         from sitl.runner import run_vehicles
 
         vehicles = parse_vehicles_spec(args.vehicles)
-        base = _free_port_block(2 * len(vehicles))
+        base = free_port_block(2 * len(vehicles))
         config = validate_vehicle_set({"vehicles": vehicles, "base_bind_port": base,
                                        "base_remote_port": base + len(vehicles)},
                                       "--vehicles")
@@ -372,27 +373,6 @@ async def _run(args: argparse.Namespace) -> int:
         print_report(report)
     bad = [r for r in reports if r.timed_out or r.wall_s >= TARGET_WALL_S]
     return 1 if bad else 0
-
-
-def _free_port_block(n: int) -> int:
-    import random
-    import socket
-
-    for _ in range(50):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no block of {n} free UDP ports on {HOST}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,9 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
-import random
 import re
-import socket
 import sys
 import tempfile
 from collections.abc import AsyncIterator, Callable, Iterator, Mapping, Sequence
@@ -37,6 +35,7 @@ from typing import Any
 from nsf_gcs.mavlink.signing import SigningKeys
 from nsf_gcs.mission.errors import ConfigError, EmulatorError
 from nsf_gcs.mission.model import VehicleConfig
+from sitl import ports
 
 __all__ = ["EmulatedVehicle", "EmulatorError", "EmulatorRun", "run_emulator",
            "run_emulator_in_loop", "vehicle_set_toml"]
@@ -77,6 +76,14 @@ def _process_exit_reason(process: asyncio.subprocess.Process,
         return None if code is None else f"the emulator exited (code {code}; see {log_path})"
 
     return reason
+
+
+def free_port_block(n: int) -> int:
+    """A base port with base .. base + n - 1 free for UDP on HOST right now."""
+    try:
+        return ports.free_port_block(n, HOST)
+    except ports.NoFreePortsError as exc:
+        raise EmulatorError(str(exc)) from None
 
 
 def _vehicles_at(n: int, base_bind: int, base_remote: int) -> list[EmulatedVehicle]:
@@ -122,25 +129,6 @@ async def run_emulator_in_loop(
             for j, v in enumerate(config.vehicles)]})  # fmt: skip
     async with run_vehicles_on_loop(config, seed=seed) as sim:
         yield EmulatorRun(_vehicles_at(n, PX4_BIND_PORT, PX4_REMOTE_PORT), sim.exit_reason)
-
-
-def free_port_block(n: int, tries: int = 50) -> int:
-    """A base port with base .. base + n - 1 free for UDP on 127.0.0.1 right now."""
-    for _ in range(tries):
-        base = random.randrange(20000, 60000 - n)
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise EmulatorError(f"no block of {n} free UDP ports found on {HOST}")
 
 
 def _check_vehicles(vehicles: Sequence[VehicleConfig]) -> None:

@@ -529,8 +529,11 @@ class MavlinkLink:
                 sstats = self.stats.per_sysid.get(ids[0])
                 if sstats is not None:
                     _count_sequence(sstats, ids[1], ids[2])
-            self._warn_once(("unknown", msg.get_type()), "link %s: ignoring unknown message %s",
-                            self.url, msg.get_type())  # fmt: skip
+            if ("unknown", msg.get_type()) not in self._warned:
+                # Not a fault: PX4 sends messages of the development dialect (CURRENT_MODE).
+                self._warned.add(("unknown", msg.get_type()))
+                log.info("link %s: ignoring message %s (not in the common dialect)", self.url,
+                         msg.get_type())  # fmt: skip
         elif getattr(msg, "reason", "") == "Bad prefix":
             self.stats.parse_errors += 1
         else:

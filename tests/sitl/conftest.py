@@ -11,8 +11,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import random
-import socket
 import time
 from collections.abc import AsyncIterator, Callable
 from typing import Any
@@ -23,29 +21,11 @@ from pymavlink.dialects.v20 import common
 
 import lockstep
 from sitl.config import VehicleSetConfig, validate_vehicle_set
+from sitl.ports import free_port_block
 from sitl.runner import Simulation, run_vehicles, run_vehicles_on_loop
 
 HOST = "127.0.0.1"
 __all__ = ["pytest_asyncio_loop_factories"]  # a hook (tests/loop_choice.py): found by name here
-
-
-def free_port_block(n: int, tries: int = 50) -> int:
-    """A base port such that base..base+n-1 are free UDP ports on 127.0.0.1 right now."""
-    for _ in range(tries):
-        base = random.randrange(20000, 60000 - n)
-        socks = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((HOST, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no block of {n} free UDP ports found")
 
 
 def vehicle_set(vehicles: list[dict[str, Any]], **top: Any) -> VehicleSetConfig:

@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common
 
 from sitl.cli import main
 from sitl.config import VehicleSetError, load_vehicle_set, parse_vehicles_spec
+from sitl.ports import free_port_block
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -98,26 +99,6 @@ def test_vehicles_spec_parsing() -> None:
         parse_vehicles_spec("quad,,rover")
 
 
-def _free_block(n: int) -> int:
-    import random
-
-    for _ in range(50):
-        base = random.randrange(20000, 60000 - n)
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free ports")
-
-
 def _readline(proc: subprocess.Popen[str], within_s: float) -> str:
     assert proc.stdout is not None
     ready, _, _ = select.select([proc.stdout], [], [], within_s)
@@ -127,7 +108,7 @@ def _readline(proc: subprocess.Popen[str], within_s: float) -> str:
 
 
 def test_cli_runs_prints_ports_answers_and_stops_on_sigterm() -> None:
-    base = _free_block(4)
+    base = free_port_block(4)
     listen = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     listen.bind(("127.0.0.1", base + 2))  # vehicle 0's remote port
     listen.settimeout(5.0)
