@@ -1,7 +1,9 @@
 """MavlinkLink over real loopback UDP/TCP sockets with scripted pymavlink peers."""
 
 import asyncio
+import contextlib
 import socket
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -55,16 +57,24 @@ async def test_shared_udpin_port_dispatches_by_sysid_and_learns_routes() -> None
         link.send(velocity_setpoint(1, 1, (0, 0, 0), time_boot_ms=0), 1)
 
 
-async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
+@contextlib.asynccontextmanager
+async def vouched_vehicle(sysid: int) -> AsyncIterator[tuple[Any, MavlinkLink, list[Any]]]:
+    """A scripted vehicle whose route the link has settled, the link (no GCS heartbeats), and
+    the list of the vehicle's messages the link passes on from now."""
     port = free_udp_port()
     seen: list[Any] = []
     async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
                                                   heartbeat_rate_hz=0) as link:
-        link.subscribe(3, seen.append)
-        v = await start_vehicle(3, gcs_port=port)
+        link.subscribe(sysid, seen.append)
+        v = await start_vehicle(sysid, gcs_port=port)
         vs.append(v)
         await vouch(v, link)
         seen.clear()
+        yield v, link, seen
+
+
+async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
+    async with vouched_vehicle(3) as (v, link, seen):
         a, b, c = (v.pack(v.position_msg()) for _ in range(3))
         v.send_raw(b"\x01\x02garbage" + a + b)  # junk, then two frames in one datagram
         v.send_raw(c[:7])  # a frame split across two datagrams
@@ -85,15 +95,7 @@ async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:
 async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None:
     """Latency with jitter reorders datagrams: a frame that comes behind a newer one was
     counted missing when the gap opened and is taken back; a repeated one is a duplicate."""
-    port = free_udp_port()
-    seen: list[Any] = []
-    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
-                                                  heartbeat_rate_hz=0) as link:
-        link.subscribe(3, seen.append)
-        v = await start_vehicle(3, gcs_port=port)
-        vs.append(v)
-        await vouch(v, link)
-        seen.clear()
+    async with vouched_vehicle(3) as (v, link, seen):
         frames = [v.pack(v.position_msg()) for _ in range(6)]  # sequence numbers n .. n + 5
         for i in (0, 2, 1, 3, 3, 5):  # 1 late, 3 twice, 4 never
             v.send_raw(frames[i])
@@ -106,15 +108,7 @@ async def test_reordered_and_duplicated_frames_are_not_counted_as_lost() -> None
 async def test_frames_of_messages_we_do_not_decode_still_count_in_the_sequence() -> None:
     """PX4 sends messages of the development dialect (CURRENT_MODE): the GCS does not decode
     them, but their sequence numbers are the vehicle's, so they are not counted as lost."""
-    port = free_udp_port()
-    seen: list[Any] = []
-    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
-                                                  heartbeat_rate_hz=0) as link:
-        link.subscribe(3, seen.append)
-        v = await start_vehicle(3, gcs_port=port)
-        vs.append(v)
-        await vouch(v, link)
-        seen.clear()
+    async with vouched_vehicle(3) as (v, link, seen):
         for _ in range(5):
             v.send_raw(v.pack(development.MAVLink_current_mode_message(0, 1, 2)))
             v.send_raw(v.pack(v.position_msg()))
