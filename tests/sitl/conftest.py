@@ -92,24 +92,7 @@ class MavClient(asyncio.DatagramProtocol):
                        within_s: float = 5.0, since: int | None = None) -> Any:
         """The next message of `msg_type` that satisfies `pred`: from now on, or the first one
         at or after index `since` of `messages` (to catch replies that already arrived)."""
-        loop = asyncio.get_running_loop()
-        fut: asyncio.Future[Any] = loop.create_future()
-
-        def match(m: Any) -> bool:
-            return m.get_type() == msg_type and (pred is None or pred(m))
-
-        if since is not None:
-            for m in self.messages[since:]:
-                if match(m):
-                    return m
-
-        entry = (match, fut)
-        self._waiters.append(entry)
-        try:
-            async with asyncio.timeout(within_s):
-                return await fut
-        finally:
-            self._waiters.remove(entry)
+        return await self.wait_for_any({msg_type}, pred, within_s, since)
 
     async def wait_for_any(self, msg_types: set[str], pred: Callable[[Any], bool] | None = None,
                            within_s: float = 5.0, since: int | None = None) -> Any:
