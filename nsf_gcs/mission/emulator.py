@@ -35,7 +35,6 @@ from typing import Any
 from nsf_gcs.mavlink.signing import SigningKeys
 from nsf_gcs.mission.errors import ConfigError, EmulatorError
 from nsf_gcs.mission.model import VehicleConfig
-from sitl import ports
 
 __all__ = ["EmulatedVehicle", "EmulatorError", "EmulatorRun", "run_emulator",
            "run_emulator_in_loop", "vehicle_set_toml"]
@@ -80,6 +79,8 @@ def _process_exit_reason(process: asyncio.subprocess.Process,
 
 def free_port_block(n: int) -> int:
     """A base port with base .. base + n - 1 free for UDP on HOST right now."""
+    from sitl import ports  # only when an emulator is started: headless runs never load sitl
+
     try:
         return ports.free_port_block(n, HOST)
     except ports.NoFreePortsError as exc:
