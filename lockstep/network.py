@@ -89,13 +89,20 @@ class MemoryNetwork:
         if len(data) > MAX_DATAGRAM_BYTES:
             self.stats.oversized += 1
             return
-        host, port = _normal_host(destination[0]), destination[1]
-        receiver = self._bound.get((host, port)) or self._bound.get((_WILDCARD, port))
+        bound = self._bound
+        # The address as given first: it is nearly always already normal (a bound endpoint's
+        # own address); bind() stores only normal hosts, so a hit is the same endpoint.
+        receiver = bound.get(destination)
+        if receiver is None:
+            port = destination[1]
+            receiver = bound.get((_normal_host(destination[0]), port)) or \
+                bound.get((_WILDCARD, port))  # fmt: skip
         if receiver is None:
             self.stats.undeliverable += 1
             return
-        self.stats.delivered += 1
-        self.stats.bytes_delivered += len(data)
+        stats = self.stats
+        stats.delivered += 1
+        stats.bytes_delivered += len(data)
         self.loop.call_soon(receiver, data, source)
 
 
