@@ -21,6 +21,7 @@ from nsf_gcs.mission.errors import MissionError
 from nsf_gcs.mission.flight import Flight, VehiclePlan
 from nsf_gcs.mission.model import RuntimeConfig
 from nsf_gcs.mission.outcome import ExitCode
+from nsf_gcs.mission.runner.loop_setup import LatestErrors
 from nsf_gcs.mission.runner.operator import OperatorChannel
 from nsf_gcs.mission.summary import FlightEvent
 from nsf_gcs.runtime.backend import VehicleBackend
@@ -117,7 +118,7 @@ class FlightContext:
     assignments: dict[str, str] = field(default_factory=dict)
     # Commands the operator's vehicle actions started (kept so they are not collected).
     background: set[asyncio.Task[None]] = field(default_factory=set)
-    last_errors: dict[str, float] = field(default_factory=dict)
+    last_errors: LatestErrors = field(default_factory=LatestErrors)
 
     @property
     def runtime(self) -> RuntimeConfig:

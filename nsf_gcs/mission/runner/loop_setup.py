@@ -4,7 +4,7 @@ of ``setpoint = "manual"``, and the recorder of every controlled step."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from nsf_gcs.runtime.control_loop import (
 )
 from nsf_gcs.runtime.supervisor import SafetyLimits, SafetySupervisor
 
-__all__ = ["build_loop", "build_slots", "build_tables", "recording_sampler"]
+__all__ = ["LatestErrors", "build_loop", "build_slots", "build_tables", "recording_sampler"]
 
 #: Robots of other formations are the safety tasks' obstacles within their influence distance
 #: plus this much (what one control period can bring closer at several m/s).
@@ -82,19 +82,56 @@ def _compensators(flight: Flight) -> dict[int, Compensator] | None:
     return {v.sysid: ArDroneCompensator() for v in flight.vehicles if not v.config.ground}
 
 
+class LatestErrors(Mapping[str, float]):
+    """The latest sample's errors for the operator's display: ``centroid_m``, ``shape_m``,
+    ``angles_deg`` and ``t_mission`` (empty before the first sample).
+
+    Why a mapping computed on read: the loop stores a sample 30 times a second per formation,
+    the display reads a few times a second, and the four numpy reductions per sample cost
+    more than recording it. Reading gives the floats a dict filled per sample would hold.
+    """
+
+    __slots__ = ("_error", "_t_mission")
+
+    _KEYS = ("centroid_m", "shape_m", "angles_deg", "t_mission")
+
+    def __init__(self) -> None:
+        self._error: np.ndarray | None = None
+        self._t_mission = 0.0
+
+    def set(self, error: np.ndarray, t_mission: float) -> None:
+        """Keep the sample's error vector (9,) (not copied: a sample's arrays are its own)."""
+        self._error = error
+        self._t_mission = t_mission
+
+    def __getitem__(self, key: str) -> float:
+        e = self._error
+        if e is None:
+            raise KeyError(key)
+        if key == "centroid_m":
+            return float(np.linalg.norm(e[0:3]))
+        if key == "shape_m":
+            return float(np.max(np.abs(e[3:5])))
+        if key == "angles_deg":
+            return float(np.degrees(np.max(np.abs(e[5:9]))))
+        if key == "t_mission":
+            return self._t_mission
+        raise KeyError(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._KEYS if self._error is not None else ())
+
+    def __len__(self) -> int:
+        return len(self._KEYS) if self._error is not None else 0
+
+
 def recording_sampler(recorder: FlightRecorder,
-                      errors: dict[str, float]) -> Callable[[TickSample], None]:  # fmt: skip
+                      errors: LatestErrors) -> Callable[[TickSample], None]:  # fmt: skip
     """Record every sample and keep the latest errors (for the progress display) in
     `errors`."""
 
     def on_sample(sample: TickSample) -> None:
         recorder.record(sample)
-        e = sample.error
-        errors.update({
-            "centroid_m": float(np.linalg.norm(e[0:3])),
-            "shape_m": float(np.max(np.abs(e[3:5]))),
-            "angles_deg": float(np.degrees(np.max(np.abs(e[5:9])))),
-            "t_mission": sample.t_mission,
-        })
+        errors.set(sample.error, sample.t_mission)
 
     return on_sample
