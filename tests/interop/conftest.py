@@ -9,8 +9,7 @@ by the speed-up itself, while flights take a quarter of their sim duration.
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +18,7 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk_polling import eventually
 
 from nsf_gcs.mission.emulator import free_port_block
 from sitl.config import validate_vehicle_set
@@ -37,21 +37,6 @@ class Drone:
     action: ActionAsync
     offboard: OffboardAsync
     telemetry: TelemetryAsync
-
-
-async def eventually(cond: Callable[[], Any], within_s: float, what: str,
-                     every_s: float = 0.1) -> Any:
-    """Await `cond()` (a coroutine function) until it returns a truthy value (polling: MAVSDK's
-    getters are latest-value reads)."""
-    try:
-        async with asyncio.timeout(within_s):
-            while True:
-                value = await cond()
-                if value:
-                    return value
-                await asyncio.sleep(every_s)
-    except TimeoutError:
-        pytest.fail(f"timed out after {within_s} s (wall) waiting for {what}")
 
 
 @pytest.fixture

@@ -17,6 +17,7 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk_polling import eventually
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import common
 
@@ -45,21 +46,8 @@ async def one_vehicle(vehicle: dict[str, Any]) -> AsyncIterator[tuple[Simulation
                 systems = await mavsdk.get_systems()
                 return systems[0] if systems and await systems[0].is_connected() else None
 
-            system = await _eventually(connected, 15.0, "a connected system")
+            system = await eventually(connected, 15.0, "a connected system")
             yield sim, system
-
-
-async def _eventually(cond: Any, within_s: float, what: str, every_s: float = 0.1) -> Any:
-    """Poll `cond()` (MAVSDK's getters are latest-value reads) until it is truthy."""
-    try:
-        async with asyncio.timeout(within_s):
-            while True:
-                value = await cond()
-                if value:
-                    return value
-                await asyncio.sleep(every_s)
-    except TimeoutError:
-        pytest.fail(f"timed out after {within_s} s (wall) waiting for {what}")
 
 
 def waypoint(sim: Simulation, east: float, north: float, up: float, *,
@@ -79,7 +67,7 @@ async def fly(sim: Simulation, system: Any, plan: MissionPlan, within_s: float) 
         health = await telemetry.health()
         return bool(health.is_global_position_ok and health.is_armable)
 
-    await _eventually(armable, 15.0, "armable")
+    await eventually(armable, 15.0, "armable")
     await mission.upload_mission(plan)
     back = await mission.download_mission()
     assert len(back.mission_items) == len(plan.mission_items)
@@ -96,7 +84,7 @@ async def fly(sim: Simulation, system: Any, plan: MissionPlan, within_s: float) 
             seen.append(progress.current)
         return bool(await mission.is_mission_finished())
 
-    await _eventually(finished, within_s, "the mission finished", every_s=0.05)
+    await eventually(finished, within_s, "the mission finished", every_s=0.05)
     return seen
 
 
@@ -108,7 +96,7 @@ async def test_mavsdk_mission_on_a_quad_four_waypoints_then_lands() -> None:
         seen = await fly(sim, system, plan, 60.0)
         assert seen[-1] == 4 and sorted(set(seen)) == seen  # MAVSDK's progress went 0..4
         telemetry = TelemetryAsync(system)
-        await _eventually(lambda: _not(telemetry.armed), 30.0, "landed and disarmed")
+        await eventually(lambda: _not(telemetry.armed), 30.0, "landed and disarmed")
         east, north, up = sim.autopilots[0].snapshot().position
         assert up == 0.0 and math.hypot(east, north) < 0.6  # at the last waypoint
         await MissionAsync(system).clear_mission()

@@ -11,6 +11,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from nsf_gcs.runtime.link import MavlinkLink
+
 NO_ANSWER = -1  # script entry: swallow this attempt
 IN_PROGRESS_THEN_ACCEPT = -2  # script entry: IN_PROGRESS now, ACCEPTED after `slow_ack_s`
 
@@ -169,3 +171,20 @@ async def vehicle_group() -> AsyncIterator[list[ScriptedVehicle]]:
     finally:
         for v in started:
             v.close()
+
+
+@contextlib.asynccontextmanager
+async def vouched_vehicle(
+        sysid: int) -> AsyncIterator[tuple[ScriptedVehicle, MavlinkLink, list[Any]]]:  # fmt: skip
+    """A scripted vehicle whose route the link has settled, the link (no GCS heartbeats), and
+    the list of the vehicle's messages the link passes on from now."""
+    port = free_udp_port()
+    seen: list[Any] = []
+    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
+                                                  heartbeat_rate_hz=0) as link:
+        link.subscribe(sysid, seen.append)
+        v = await start_vehicle(sysid, gcs_port=port)
+        vs.append(v)
+        await vouch(v, link)
+        seen.clear()
+        yield v, link, seen

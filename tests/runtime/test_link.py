@@ -1,9 +1,7 @@
 """MavlinkLink over real loopback UDP/TCP sockets with scripted pymavlink peers."""
 
 import asyncio
-import contextlib
 import socket
-from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +9,13 @@ import pytest
 from pymavlink import mavutil  # tests only: reads the tlog back
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.dialects.v20 import development
-from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group, vouch
+from scripted_vehicle import (
+    eventually,
+    free_udp_port,
+    start_vehicle,
+    vehicle_group,
+    vouched_vehicle,
+)
 
 from nsf_gcs.mavlink.messages import velocity_setpoint
 from nsf_gcs.mavlink.tlog import TlogWriter
@@ -55,22 +59,6 @@ async def test_shared_udpin_port_dispatches_by_sysid_and_learns_routes() -> None
         assert link.stats.no_route == 1
     with pytest.raises(LinkClosedError):
         link.send(velocity_setpoint(1, 1, (0, 0, 0), time_boot_ms=0), 1)
-
-
-@contextlib.asynccontextmanager
-async def vouched_vehicle(sysid: int) -> AsyncIterator[tuple[Any, MavlinkLink, list[Any]]]:
-    """A scripted vehicle whose route the link has settled, the link (no GCS heartbeats), and
-    the list of the vehicle's messages the link passes on from now."""
-    port = free_udp_port()
-    seen: list[Any] = []
-    async with vehicle_group() as vs, MavlinkLink(f"udpin://127.0.0.1:{port}",
-                                                  heartbeat_rate_hz=0) as link:
-        link.subscribe(sysid, seen.append)
-        v = await start_vehicle(sysid, gcs_port=port)
-        vs.append(v)
-        await vouch(v, link)
-        seen.clear()
-        yield v, link, seen
 
 
 async def test_several_frames_per_datagram_garbage_and_split_frames() -> None:

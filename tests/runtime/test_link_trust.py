@@ -9,7 +9,14 @@ import socket
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
-from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group, vouch
+from scripted_vehicle import (
+    eventually,
+    free_udp_port,
+    start_vehicle,
+    vehicle_group,
+    vouch,
+    vouched_vehicle,
+)
 
 from nsf_gcs.runtime.clock import ScaledClock
 from nsf_gcs.runtime.link import MAX_DATAGRAM_B, MavlinkLink, RouteState
@@ -91,27 +98,18 @@ async def test_a_rival_that_keeps_vouching_is_a_route_conflict_while_it_lasts() 
 
 
 async def test_a_heartbeat_of_another_identity_from_the_route_is_dropped() -> None:
-    port = free_udp_port()
-    seen: list[Any] = []
-    async with vehicle_group() as vs, MavlinkLink(url(port), heartbeat_rate_hz=0) as link:
-        link.subscribe(1, seen.append)
-        vs.append(v := await start_vehicle(1, gcs_port=port))
-        await vouch(v, link)
+    async with vouched_vehicle(1) as (v, link, seen):
         v.send(mavlink.MAVLink_heartbeat_message(10, 3, 0, 0, 3, 3))  # ArduPilot rover
         # A camera's heartbeat (no autopilot) is not the autopilot's state: kept.
         v.send(mavlink.MAVLink_heartbeat_message(30, 8, 0, 0, 4, 3))
-        await eventually(lambda: len(seen) == 2)
+        await eventually(lambda: len(seen) == 1)
         assert link.stats.per_sysid[1].forged == 1
-        assert seen[1].type == 30
+        assert seen[0].type == 30
 
 
 async def test_a_flood_from_a_stranger_is_dropped_unparsed_and_the_vehicle_still_heard() -> None:
-    port = free_udp_port()
-    seen: list[Any] = []
-    async with vehicle_group() as vs, MavlinkLink(url(port), heartbeat_rate_hz=0) as link:
-        link.subscribe(1, seen.append)
-        vs.append(v := await start_vehicle(1, gcs_port=port))
-        await vouch(v, link)
+    async with vouched_vehicle(1) as (v, link, seen):
+        port = link.local_address[1]
         junk = bytes(range(256)) * 4  # 1 kB datagrams, magic bytes included
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flood:
             flood.sendto(b"\xfd" * (MAX_DATAGRAM_B + 1), ("127.0.0.1", port))

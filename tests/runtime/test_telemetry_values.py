@@ -1,11 +1,15 @@
 """Telemetry values are checked before anything reads them: positions, velocities and attitudes
 that are not finite or beyond any flight's range are refused and counted, and the previous value
 stays (it ages; the link-loss rules take it from there). Over loopback UDP from a scripted
-vehicle: the emulator never sends such values, a broken or hostile sender does."""
+vehicle: a broken or hostile sender does (the emulator sends NaN positions only as a fault,
+tests/sitl_gcs/test_hostile_network.py flies through that)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import AsyncIterator
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 from scripted_vehicle import eventually, free_udp_port, start_vehicle, vehicle_group
@@ -17,10 +21,14 @@ from nsf_gcs.runtime.vehicle import VehicleEndpoint, open_vehicles
 NAN, INF = math.nan, math.inf
 
 
-async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> None:
+
+@contextlib.asynccontextmanager
+async def positioned_vehicle(clock: ScaledClock | None = None) -> AsyncIterator[tuple[Any, Any]]:
+    """A scripted vehicle (sysid 1) and its proxy, once the proxy holds its first position."""
     port = free_udp_port()
     endpoints = [VehicleEndpoint(f"udpin://127.0.0.1:{port}", 1)]
-    async with vehicle_group() as vs, open_vehicles(endpoints, clock=ScaledClock(5.0)) as proxies:
+    options = {} if clock is None else {"clock": clock}
+    async with vehicle_group() as vs, open_vehicles(endpoints, **options) as proxies:
         v = await start_vehicle(1, gcs_port=port)
         vs.append(v)
         proxy = proxies[1]
@@ -28,6 +36,10 @@ async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> N
         await proxy.wait_heartbeat(timeout_s=5.0)
         v.send(v.position_msg())
         await proxy.wait_until(lambda t: t.position is not None, 5.0, "first position")
+        yield v, proxy
+
+async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> None:
+    async with positioned_vehicle(ScaledClock(5.0)) as (v, proxy):
         good = proxy.telemetry.position
         bad_positions = [(NAN, 0.0, -1.0), (0.0, INF, -1.0), (2 * MAX_ABS_POSITION_M, 0.0, -1.0)]
         for position in bad_positions:
@@ -56,16 +68,7 @@ async def test_non_finite_and_out_of_range_values_are_refused_and_counted() -> N
 
 
 async def test_a_position_jump_no_vehicle_can_make_is_refused_until_it_persists() -> None:
-    port = free_udp_port()
-    endpoints = [VehicleEndpoint(f"udpin://127.0.0.1:{port}", 1)]
-    async with vehicle_group() as vs, open_vehicles(endpoints) as proxies:
-        v = await start_vehicle(1, gcs_port=port)
-        vs.append(v)
-        proxy = proxies[1]
-        v.send(v.heartbeat_msg())
-        await proxy.wait_heartbeat(timeout_s=5.0)
-        v.send(v.position_msg())
-        await proxy.wait_until(lambda t: t.position is not None, 5.0, "first position")
+    async with positioned_vehicle() as (v, proxy):
         good = proxy.telemetry.position
         # Frames sent back to back (vehicle time 0 in all): 30 m away is out of reach (at
         # 50 m/s for the arrival times between them, under half a second even when busy).
