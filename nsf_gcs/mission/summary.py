@@ -133,6 +133,7 @@ class NetworkSummary:
     parse_errors: int = 0  # junk between frames
     unknown_messages: int = 0
     forged_frames: int = 0
+    unexpected_sysids: int = 0  # frames for a sysid no vehicle of the link has
     route_conflicts: int = 0
     flood_dropped: int = 0  # datagrams over their sender's budget, not parsed
     flood_dropped_bytes: int = 0

@@ -25,7 +25,7 @@ import asyncio
 import contextlib
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
@@ -103,6 +103,7 @@ class SysidStats:
     bad_signature: int = 0  # with a key for it: frames whose signature is not the key's
     replayed: int = 0  # with a key for it: signed frames with an old timestamp (a replay)
     route: RouteState = RouteState.UNCHECKED
+    route_address: Any = None  # the address the route is trusted at
     rival: Any = None  # the other address of the latest conflict
     rival_heard_at: float = -math.inf  # clock time of the rival's latest heartbeat
     last_seq: dict[int, int] = field(default_factory=dict)  # per compid
@@ -139,6 +140,7 @@ class LinkStats:
     oversized: int = 0  # UDP datagrams above MAX_DATAGRAM_B: not parsed
     peers_evicted: int = 0  # stale sources forgotten to keep the peer table bounded
     peers_refused: int = 0  # datagrams from new sources while the table was full of routes
+    unexpected_sysids: int = 0  # frames for a sysid no vehicle of the link has: dropped
     per_sysid: dict[int, SysidStats] = field(default_factory=dict)
 
     def sysid(self, sysid: int) -> SysidStats:
@@ -199,6 +201,7 @@ class MavlinkLink:
         connect_timeout_s: float = 5.0,
         signing: SigningKeys | None = None,
         signing_link_id: int = 0,
+        expected_sysids: Collection[int] | None = None,
     ) -> None:
         self.url = url if isinstance(url, LinkUrl) else parse_link_url(url)
         if not 1 <= gcs_sysid <= 255:
@@ -221,7 +224,11 @@ class MavlinkLink:
         self._signature = None if signing is None else SignatureCheck(signing)
         self._signing_link_id = signing_link_id
         self._peers = PeerTable(self._new_parser)
-        self._route_table = RouteTable(self.url, self.url.listens, self.stats, self._warn_once)
+        # Only the vehicles flown on this link earn routes on it (None: any sysid, for tools
+        # that discover what answers): a stranger vouching for made-up sysids gains nothing.
+        self._route_table = RouteTable(self.url, self.url.listens, self.stats, self._warn_once,
+                                       None if expected_sysids is None
+                                       else frozenset(expected_sysids))  # fmt: skip
         self._routes = self._route_table.routes  # sysid -> Peer (read on every frame)
         self._default_peer: Peer | None = None  # udpout / tcpout: the one remote
         self._subscribers: dict[int, list[Handler]] = {}

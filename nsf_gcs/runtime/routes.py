@@ -18,6 +18,8 @@ On a listening link (udpin, tcpin) anyone can send anything, so a sysid's route 
 * once settled, a route never moves: frames for the sysid from any other address are dropped
   and counted (`forged`); another address that keeps vouching (two heartbeats within
   `CONTEST_S`) is a **route conflict**, reported for the flight to hold on, while it lasts;
+* only the sysids of the vehicles flown on the link earn routes (frames for any other are
+  dropped and counted: `unexpected_sysids`), so vouching for made-up sysids buys no budget;
 * every heartbeat of the trusted route is re-checked: an autopilot heartbeat whose autopilot
   or type differs from the one that earned the route is dropped as forged.
 
@@ -96,9 +98,11 @@ class RouteTable:
     """
 
     def __init__(self, url: object, listens: bool, stats: LinkStats,
-                 warn_once: Callable[..., None]) -> None:  # fmt: skip
+                 warn_once: Callable[..., None],
+                 expected: frozenset[int] | None = None) -> None:  # fmt: skip
         self.url = url
         self.listens = listens
+        self.expected = expected
         self.stats = stats
         self._warn_once = warn_once
         self.routes: dict[int, Any] = {}  # sysid -> peer (the link's _Peer)
@@ -115,6 +119,7 @@ class RouteTable:
             del self.routes[sysid]
             PeerTable.unrouted(peer)
             self.stats.sysid(sysid).route = RouteState.NONE
+            self.stats.sysid(sysid).route_address = None
             self._identity.pop(sysid, None)
         for claims in self._claims.values():
             claims.pop(peer.address, None)
@@ -123,6 +128,12 @@ class RouteTable:
 
     def admit(self, sysid: int, peer: Any, msg: Any, now: float) -> bool:
         """A frame for `sysid` from `peer`, which is not its route: use it?"""
+        if self.listens and self.expected is not None and sysid not in self.expected:
+            self.stats.unexpected_sysids += 1
+            self._warn_once(("unexpected", sysid), "link %s: %s sends frames for sysid %d, "
+                            "which no vehicle of this link has: dropped (counted: "
+                            "unexpected_sysids)", self.url, peer.address, sysid)  # fmt: skip
+            return False
         sstats = self.stats.sysid(sysid)
         if not self.listens:
             self._trust(sysid, peer, sstats, RouteState.SETTLED, vouching_identity(msg), now)
@@ -178,6 +189,7 @@ class RouteTable:
         self.routes[sysid] = peer
         PeerTable.routed(peer, now)
         sstats.route = state
+        sstats.route_address = peer.address
         if identity is not None:
             self._identity[sysid] = identity
         log.info("link %s: sysid %d at %s (%s)", self.url, sysid, peer.address, state.value)
@@ -215,6 +227,7 @@ class RouteTable:
             holder = self.routes.pop(sysid)
             PeerTable.unrouted(holder)
             self._identity.pop(sysid, None)
+            sstats.route_address = None
             self._contest(sysid, sstats, [holder.address, peer.address])
             return
         if claim.heartbeats < 2:

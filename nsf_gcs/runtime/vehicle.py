@@ -215,13 +215,17 @@ async def open_vehicles(
     async with contextlib.AsyncExitStack() as stack:
         links: dict[str, MavlinkLink] = {}
         proxies: dict[int, VehicleProxy] = {}
+        on_url: dict[str, list[int]] = {}
+        for endpoint in endpoints:
+            on_url.setdefault(str(parse_link_url(endpoint.url)), []).append(endpoint.sysid)
         for endpoint in endpoints:
             key = str(parse_link_url(endpoint.url))
             link = links.get(key)
             if link is None:
                 link = await stack.enter_async_context(MavlinkLink(
                     endpoint.url, gcs_sysid=gcs_sysid, gcs_compid=gcs_compid, clock=clock,
-                    tlog=tlog, heartbeat_rate_hz=heartbeat_rate_hz, signing=signing))  # fmt: skip
+                    tlog=tlog, heartbeat_rate_hz=heartbeat_rate_hz, signing=signing,
+                    expected_sysids=on_url[key]))  # fmt: skip
                 links[key] = link
             proxy = VehicleProxy(link, endpoint.sysid, endpoint.compid,
                                  command_timeout_s=command_timeout_s,

@@ -144,3 +144,21 @@ async def test_the_peer_table_is_bounded_and_heartbeats_go_to_vehicles_only() ->
         received = len(v.received)
         assert link.beacon(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) == 1
         await eventually(lambda: len(v.received) == received + 1)
+
+
+async def test_only_the_links_own_vehicles_earn_routes() -> None:
+    """A stranger vouching for sysids no vehicle of the link has gets no route (so no budget
+    share and no GCS heartbeats); its frames are dropped and counted."""
+    port = free_udp_port()
+    async with vehicle_group() as vs, MavlinkLink(url(port), heartbeat_rate_hz=0,
+                                                  expected_sysids=[1]) as link:  # fmt: skip
+        vs.append(v := await start_vehicle(1, gcs_port=port))
+        vs.append(stranger := await start_vehicle(42, gcs_port=port))
+        await vouch(v, link)
+        for _ in range(3):
+            stranger.send(stranger.heartbeat_msg())
+            stranger.send(stranger.position_msg())
+        await eventually(lambda: link.stats.unexpected_sysids == 6)
+        assert link.known_sysids() == [1]
+        assert 42 not in link.stats.per_sysid
+        assert link.beacon(v.heartbeat_msg()) == 1  # the vehicle only

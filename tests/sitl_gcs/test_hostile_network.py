@@ -141,6 +141,25 @@ async def test_an_early_heartbeat_does_not_capture_the_route(tmp_path: Path) -> 
     assert hijacker.commands_received == 0
 
 
+async def test_an_attacker_that_speaks_first_and_twice_gets_nothing_armed(tmp_path: Path) -> None:
+    """Two heartbeats before the vehicle's first settle the attacker's route (a listening link
+    trusts the first address that proves itself); the vehicle's own heartbeats then make a
+    route conflict, and nothing is armed: the refusal names both addresses."""
+    hijacker = await attacker(1)
+
+    async def attack(_: FlightRunner) -> None:
+        hijacker.send(hijacker.heartbeat())
+        hijacker.send(hijacker.heartbeat())
+
+    summary = await fly_with(tmp_path, attack)
+    outcome = summary["outcome"]
+    assert outcome.code is ExitCode.VEHICLE_FAILURE, outcome.reason
+    assert "keeps vouching for sysid 1" in outcome.reason, outcome.reason
+    assert str(hijacker.transport.get_extra_info("sockname")[1]) in outcome.reason
+    assert "armed" not in [e["message"] for e in summary["events"]]
+    assert hijacker.commands_received == 0
+
+
 async def test_a_rival_that_keeps_vouching_holds_the_formation_until_it_stops(
         tmp_path: Path) -> None:  # fmt: skip
     rival = await attacker(3)

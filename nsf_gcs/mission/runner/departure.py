@@ -88,7 +88,7 @@ async def preflight(ctx: FlightContext) -> None:
         def check(t: VehicleTelemetry) -> bool:
             health = t.health
             battery = t.battery
-            return (t.link.route.allows_arming
+            return (t.link.route.allows_arming and not t.link.route_conflict_active(now())
                     and t.age_s("position", now()) < rt.telemetry_timeout_s
                     and health is not None and health.gyro_ok and health.accel_ok
                     and battery is not None
@@ -147,6 +147,11 @@ def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetr
                     "not arming a vehicle whose telemetry cannot be trusted; stop the other "
                     "sender, or connect to the vehicle's address (udpout://HOST:PORT)")
         return f"{who}: its address has not earned its route (route {route.value})"
+    if t.link.route_conflict_active(ctx.clock.now()):
+        return (f"{who}: another address ({t.link.rival}) keeps vouching for sysid "
+                f"{plan.sysid}, which the GCS hears from {t.link.route_address}: one of them "
+                "is not the vehicle; not arming (stop the other sender, sign the link, or "
+                "connect to the vehicle's address with udpout://HOST:PORT)")
     if t.age_s("position", ctx.clock.now()) >= rt.telemetry_timeout_s:
         return f"{who}: no position estimate"
     h = t.health
