@@ -13,7 +13,8 @@ Faults (`--only` takes these names, or the groups fuzz, forge, lockstep):
     forged_landed     "disarmed, on ground" heartbeats and EXTENDED_SYS_STATE through the landing
     route_hijack      a PX4-looking heartbeat for sysid 1 before the vehicle's first packet
     route_hijack3     three of them, 50 ms apart, before the vehicle's first packet
-    nan_position      a 50 Hz stream of positions with north = NaN for sysid 1
+    nan_position      a 50 Hz stream of positions with north = NaN for sysid 1 (another port)
+    nan_estimator     vehicle 1's own positions x = NaN for 1.5 s (emulator fault): lockstep
 
 Every fault is a row, whatever happens: a flight that fails is a result (FAIL, with why), a
 fault that could not be run is NOT RUN with a line saying why. docs/faults.md says how each

@@ -83,6 +83,9 @@ class Settings:
     realtime_seed: int = 1
 
 
+#: Sim s of Table 1's tracking when vehicle 1's estimator fails, and for how long.
+NAN_FROM_S, NAN_FOR_S = 30.0, 1.5
+
 # --- lockstep -------------------------------------------------------------------------------
 
 
@@ -160,6 +163,19 @@ async def latency100(settings: Settings) -> FaultRow:
     return await _lockstep_fault(settings, "latency100", "5 of 5 Table 1 flights exit 0",
                                  ["--latency-ms", "100", "--jitter-ms", "30"],
                                  "100 ms latency + 0-30 ms jitter both ways, every vehicle")
+
+
+async def nan_estimator(settings: Settings) -> FaultRow:
+    row = await _lockstep_fault(settings, "nan_estimator", "exit 0; the NaNs refused and counted",
+                                ["--nan-position", f"{NAN_FROM_S:g},{NAN_FROM_S + NAN_FOR_S:g}"],
+                                f"vehicle 1 reports x = NaN for {NAN_FOR_S:g} s of the tracking "
+                                "from its own address (a failed estimator)")  # fmt: skip
+    refused = [int(f.links.get("1", {}).get("rejected_values") or 0) for f in row.flights]
+    row.figures += f"; sysid 1 rejected_values {min(refused)}-{max(refused)}"
+    if min(refused) < NAN_FOR_S * 50 * 0.9:  # 50 Hz positions: most of them counted
+        row.verdict = FAIL
+        row.why += f"; only {min(refused)} NaN positions counted"
+    return row
 
 
 # --- real time: common ----------------------------------------------------------------------
@@ -602,7 +618,8 @@ def _route_hijack(count: int) -> Callable[[Settings], Awaitable[FaultRow]]:
     name = "route_hijack" if count == 1 else f"route_hijack{count}"
 
     async def fault(settings: Settings) -> FaultRow:
-        row = FaultRow(name, "the attacker gets no command or setpoint; exit 0")
+        row = FaultRow(name, "the attacker gets no command or setpoint; exit 0, or nothing "
+                             "armed and the conflict named (exit 3)")
         notes: dict[str, Any] = {}
 
         async def attack(run: FlightRun) -> dict[str, Any]:
@@ -662,12 +679,20 @@ def _route_hijack(count: int) -> Callable[[Settings], Awaitable[FaultRow]]:
             problems.append(f"the attacker received {commands} commands and {setpoints} "
                             "setpoints")  # fmt: skip
         links = record.links.get("1") or {}
-        if links.get("forged", 0) > 10 * max(links.get("received", 0), 1):
+        # An attacker that speaks first and twice settles the route (a listening link cannot
+        # tell it from the vehicle); what must not happen is a flight on its word: the GCS
+        # then refuses to arm, naming the conflict (docs/network-trust.md).
+        refused_by_name = (result.exit_code == 3
+                           and "keeps vouching" in (record.exit_reason or ""))  # fmt: skip
+        if links.get("forged", 0) > 10 * max(links.get("received", 0), 1) \
+                and not refused_by_name:  # fmt: skip
             problems.append(f"the attacker holds sysid 1's route: the vehicle's own frames "
                             f"were dropped as forged ({links.get('forged')})")  # fmt: skip
-        if result.exit_code != 0:
+        if result.exit_code != 0 and not refused_by_name:
             problems.append(f"exit {result.exit_code}: {record.exit_reason}")
         row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
+        if refused_by_name and not problems:
+            row.why = "the route conflict refused by name before arming (exit 3)"
         return row
 
     fault.__name__ = name
@@ -685,9 +710,10 @@ FAULTS: dict[str, FaultFn] = {
     "route_hijack": _route_hijack(1),
     "route_hijack3": _route_hijack(3),
     "nan_position": nan_position,
+    "nan_estimator": nan_estimator,
 }
 #: Names that stand for several faults in --only.
 GROUPS = {"fuzz": [name for name in FAULTS if name.startswith("fuzz_")],
           "forge": ["forged_position", "forged_landed", "route_hijack", "route_hijack3",
                     "nan_position"],
-          "lockstep": ["loss30", "latency100"]}
+          "lockstep": ["loss30", "latency100", "nan_estimator"]}

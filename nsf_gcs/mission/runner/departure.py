@@ -143,15 +143,16 @@ def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetr
     route = t.link.route
     if not route.allows_arming:
         if route is RouteState.CONTESTED:
-            return (f"{who}: two addresses claim sysid {plan.sysid} (one is {t.link.rival}): "
-                    "not arming a vehicle whose telemetry cannot be trusted; stop the other "
-                    "sender, or connect to the vehicle's address (udpout://HOST:PORT)")
+            return (f"{who}: two addresses claim sysid {plan.sysid} (one is "
+                    f"{_address(t.link.rival)}): not arming a vehicle whose telemetry cannot "
+                    "be trusted; stop the other sender, or connect to the vehicle's address "
+                    "(udpout://HOST:PORT)")
         return f"{who}: its address has not earned its route (route {route.value})"
     if t.link.route_conflict_active(ctx.clock.now()):
-        return (f"{who}: another address ({t.link.rival}) keeps vouching for sysid "
-                f"{plan.sysid}, which the GCS hears from {t.link.route_address}: one of them "
-                "is not the vehicle; not arming (stop the other sender, sign the link, or "
-                "connect to the vehicle's address with udpout://HOST:PORT)")
+        return (f"{who}: another address ({_address(t.link.rival)}) keeps vouching for sysid "
+                f"{plan.sysid}, which the GCS hears from {_address(t.link.route_address)}: one "
+                "of them is not the vehicle; not arming (stop the other sender, sign the link, "
+                "or connect to the vehicle's address with udpout://HOST:PORT)")
     if t.age_s("position", ctx.clock.now()) >= rt.telemetry_timeout_s:
         return f"{who}: no position estimate"
     h = t.health
@@ -163,6 +164,13 @@ def _preflight_problem(ctx: FlightContext, plan: VehiclePlan, t: VehicleTelemetr
     if b.remaining_frac < rt.min_battery_frac:
         return f"{who}: battery {b.remaining_frac:.0%} below {rt.min_battery_frac:.0%}"
     return f"{who}: no home position"
+
+
+def _address(address: object) -> str:
+    """host:port of a UDP or TCP peer address (as the operator types it)."""
+    if isinstance(address, tuple) and len(address) >= 2:
+        return f"{address[0]}:{address[1]}"
+    return str(address)
 
 
 async def arm(ctx: FlightContext) -> None:
