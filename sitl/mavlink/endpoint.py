@@ -112,6 +112,7 @@ class EndpointCounters:
     bad_signature_refused: int = 0
     old_timestamp_refused: int = 0  # replayed, too old for a new stream, or no stream slot
     signing_setups: int = 0  # SETUP_SIGNING accepted (a key set, changed or removed)
+    signing_setups_refused: int = 0  # SETUP_SIGNING while armed: ignored, as PX4
     handler_errors: int = 0
     bad_setpoints: int = 0
     bad_manual_control: int = 0
@@ -171,6 +172,7 @@ class VehicleEndpoint:
         self._flat: FlatCodec | None = None
         self._use_key(signing_key)
         self._refusals = RefusalLog(log, sysid)
+        self._sender: Address | None = None  # of the message being handled
         self._door = admission.Door()
         self._param_list_sent_s: float | None = None
         self._peers = PeerTable(self._new_parser)
@@ -427,6 +429,7 @@ class VehicleEndpoint:
             # reach it.
             if addr not in self._destinations and self._peers.mark_speaking(addr):
                 self._refresh_destinations()
+            self._sender = addr  # for the handlers' refusal notes
             self._dispatch(msg)
 
     def _count_refusal(self, refusal: Refusal, addr: Address) -> None:
@@ -568,10 +571,16 @@ class VehicleEndpoint:
         """PX4's SETUP_SIGNING: with no key held, any link may set one (the operator does it
         over a link they trust); once a key is held the message has passed the signature check
         (unsigned ones never reach a handler), so only the key's holder changes it, or removes
-        it with an all-zero key and timestamp. PX4 sends no reply: the setter sees the next
-        frames signed (or not). The key lives in memory for this run (PX4 keeps it on its SD
-        card); it is never logged."""
+        it with an all-zero key and timestamp; never while armed. PX4 sends no reply: the
+        setter sees the next frames signed (or not). The key lives in memory for this run (PX4
+        keeps it on its SD card); it is never logged."""
         if msg.target_component not in (0, COMPID_AUTOPILOT):
+            return
+        if self.vehicle.snapshot().armed:
+            # As PX4: no key change (set, rotate, remove) while armed, so that a frame from
+            # anyone cannot make a flying vehicle refuse its ground station's setpoints.
+            self.counters.signing_setups_refused += 1
+            self._refusals.note(self._now(), "SETUP_SIGNING while armed", self._sender)
             return
         key = bytes(msg.secret_key)
         if not any(key) and msg.initial_timestamp == 0:

@@ -194,3 +194,26 @@ async def test_unsigned_force_disarm_of_a_flying_signed_vehicle_is_refused(sitl:
             nan = math.nan
             assert await gcs.command(1, common.MAV_CMD_NAV_LAND, nan, nan, nan, nan, nan, nan,
                                      nan) == 0
+
+
+async def test_setup_signing_sets_a_key_only_while_disarmed(sitl: Any) -> None:
+    """As PX4: a vehicle without a key takes one from SETUP_SIGNING on any link, but not while
+    armed (a stranger's frame must not make a flying vehicle refuse its GCS's setpoints)."""
+    async with sitl.sim_with_client([{"kind": "quad"}]) as (sim, client):
+        ep = sim.endpoints[0]
+        await client.wait_for("HEARTBEAT", within_s=3.0)
+        setup = common.MAVLink_setup_signing_message(1, 1, list(KEY), _now_stamp())
+        assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE) == 0
+        client.send(setup)
+        await sitl.sim_sleep(sim, 0.5)
+        assert (ep.counters.signing_setups, ep.counters.signing_setups_refused) == (0, 1)
+        mark = len(client.messages)
+        heartbeat = await client.wait_for("HEARTBEAT", since=mark, within_s=3.0)
+        assert not heartbeat.get_msgbuf()[2] & common.MAVLINK_IFLAG_SIGNED
+        assert await client.command(1, common.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE) == 0
+        client.send(setup)
+        await sitl.sim_sleep(sim, 0.5)
+        assert ep.counters.signing_setups == 1
+        mark = len(client.messages)
+        heartbeat = await client.wait_for("HEARTBEAT", since=mark, within_s=3.0)
+        assert heartbeat.get_msgbuf()[2] & common.MAVLINK_IFLAG_SIGNED
