@@ -141,8 +141,10 @@ class VehicleProxy(TelemetryWaiting):
     async def request_message(self, message_id: int) -> CommandAck:
         return await self.commands.send(messages.request_message(message_id))
 
-    async def set_message_interval(self, message_id: int, rate_hz: float | None) -> CommandAck:
-        return await self.commands.send(messages.set_message_interval(message_id, rate_hz))
+    async def set_message_interval(self, message_id: int, rate_hz: float | None, *,
+                                   retries: int | None = None) -> CommandAck:  # fmt: skip
+        return await self.commands.send(messages.set_message_interval(message_id, rate_hz),
+                                        retries=retries)  # fmt: skip
 
     def _require_flavour(self, what: str) -> Flavour:
         flavour = self.telemetry.flavour

@@ -70,6 +70,11 @@ async def test_mission_flies_within_criteria(name: str, tmp_path: Path) -> None:
     for sysid in (1, 2, 3):
         assert counts.get((sysid, "LOCAL_POSITION_NED"), 0) > 500
         assert counts.get((sysid, "HEARTBEAT"), 0) >= 20
+        # The streams the GCS asked for at connect (runtime.streams): ATTITUDE at 10 Hz and
+        # GLOBAL_POSITION_INT at 5 Hz beside the 50 Hz positions (50 Hz only before the ACK).
+        local = counts[(sysid, "LOCAL_POSITION_NED")]
+        assert local / 6 < counts.get((sysid, "ATTITUDE"), 0) < local / 4
+        assert local / 12 < counts.get((sysid, "GLOBAL_POSITION_INT"), 0) < local / 8
     assert counts.get((255, "SET_POSITION_TARGET_LOCAL_NED"), 0) > 2000
     assert counts.get((255, "COMMAND_LONG"), 0) >= 9  # arm, takeoff, mode, land, ...
 

@@ -19,6 +19,12 @@ from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitud
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.link import SysidStats
 from nsf_gcs.runtime.routes import RouteState
+from nsf_gcs.runtime.streams import (
+    REQUEST_RETRIES,
+    StreamRequesting,
+    request_streams,
+    stream_rates,
+)
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 
 __all__ = ["MODE_CONFIRM_S", "arm", "assign_roles", "command_window_s", "connect",
@@ -63,6 +69,23 @@ async def connect(ctx: FlightContext) -> None:
                 f"{plan.config.kind} but reports MAV_TYPE {hb.mav_type}", ExitCode.BAD_CONFIG)
 
     await ctx.each_vehicle("connect", rt.connect_timeout_s + 1.0, one)
+
+
+async def _request_streams(ctx: FlightContext) -> None:
+    """Ask every vehicle that takes MAVLink commands from us for the streams the GCS reads, at
+    the rates it reads them (runtime.streams); a refusal is a warning, never an abort."""
+    rt = ctx.runtime
+    rates = stream_rates(manual_setpoints=rt.setpoint == "manual")
+    # Every request bounds itself (its attempts' timeouts): this deadline is never the limit.
+    window_s = len(rates) * (1 + REQUEST_RETRIES) * rt.command_timeout_s + 1.0
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        if not isinstance(v, StreamRequesting):
+            return  # MAVSDK chooses its own rates
+        for refusal in await request_streams(v, rates):
+            ctx.note(f"vehicle {sysid} keeps its own rate for {refusal}", severity="warning")
+
+    await ctx.each_vehicle("stream rates", window_s, one)
 
 
 def _signing_problem(link: SysidStats) -> str | None:
@@ -117,6 +140,9 @@ async def preflight(ctx: FlightContext) -> None:
     _refuse_crowded_start(ctx)
     ctx.note("preflight passed: health, battery, position estimate, separation, reference "
              "checked")
+    # After the checks: each vehicle's route is settled (a request never goes to an address
+    # that merely spoke first), and nothing the checks read needed the vehicle's own rates.
+    await _request_streams(ctx)
 
 
 def _refuse_crowded_start(ctx: FlightContext) -> None:
