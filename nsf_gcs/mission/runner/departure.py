@@ -6,6 +6,7 @@ Each is one coroutine over the `FlightContext`; each wait is bounded, and a fail
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 import math
 from collections.abc import Callable
@@ -17,6 +18,7 @@ from nsf_gcs.mission.outcome import ExitCode
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase, MissionAborted
 from nsf_gcs.mission.setup import assignment_note, choose_roles, takeoff_altitudes
 from nsf_gcs.runtime.backend import VehicleBackend
+from nsf_gcs.runtime.clock import answer_wait_s
 from nsf_gcs.runtime.link import SysidStats
 from nsf_gcs.runtime.routes import RouteState
 from nsf_gcs.runtime.streams import (
@@ -76,16 +78,22 @@ async def _request_streams(ctx: FlightContext) -> None:
     the rates it reads them (runtime.streams); a refusal is a warning, never an abort."""
     rt = ctx.runtime
     rates = stream_rates(manual_setpoints=rt.setpoint == "manual")
-    # Every request bounds itself (its attempts' timeouts): this deadline is never the limit.
+    # Each attempt is bounded by the command timeout; the window also bounds a vehicle that
+    # answers IN_PROGRESS for ever (a land request interrupts the phase as any other).
     window_s = len(rates) * (1 + REQUEST_RETRIES) * rt.command_timeout_s + 1.0
 
     async def one(sysid: int, v: VehicleBackend) -> None:
         if not isinstance(v, StreamRequesting):
             return  # MAVSDK chooses its own rates
-        for refusal in await request_streams(v, rates):
+        try:
+            async with asyncio.timeout(answer_wait_s(ctx.clock, window_s)):
+                refusals = await request_streams(v, rates)
+        except TimeoutError:
+            refusals = [f"the streams asked for (no final answer within {window_s:g} s)"]
+        for refusal in refusals:
             ctx.note(f"vehicle {sysid} keeps its own rate for {refusal}", severity="warning")
 
-    await ctx.each_vehicle("stream rates", window_s, one)
+    await ctx.each_vehicle("stream rates", window_s + 1.0, one)
 
 
 def _signing_problem(link: SysidStats) -> str | None:
