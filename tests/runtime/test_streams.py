@@ -35,7 +35,7 @@ async def _requests_to(script: list[int]) -> tuple[list[str], list[Any], Vehicle
         v.start_stream(rate_hz=20.0)
         proxy = proxies[5]
         await proxy.wait_heartbeat(timeout_s=10.0)
-        refused = await request_streams(proxy, stream_rates(manual_setpoints=False))
+        refused = (await request_streams(proxy, stream_rates(manual_setpoints=False))).refused
         return refused, interval_requests(v), proxy
 
 

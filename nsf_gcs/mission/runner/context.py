@@ -94,6 +94,8 @@ class FlightContext:
     inbox: BoundedQueue[LoopEvent | OperatorHold] = field(default_factory=BoundedQueue)
     loop: ControlLoop | None = None
     armed: set[int] = field(default_factory=set)
+    # The streams each vehicle lowered at our request (runtime.streams): restored after landing.
+    streams_lowered: dict[int, list[int]] = field(default_factory=dict)
     holds: int = 0
     hold_clock_s: float = 0.0
     holding: bool = False  # a hold (of any cause) is on

@@ -23,6 +23,7 @@ from nsf_gcs.runtime.link import SysidStats
 from nsf_gcs.runtime.routes import RouteState
 from nsf_gcs.runtime.streams import (
     REQUEST_RETRIES,
+    StreamAnswers,
     StreamRequesting,
     request_streams,
     stream_rates,
@@ -85,12 +86,15 @@ async def _request_streams(ctx: FlightContext) -> None:
     async def one(sysid: int, v: VehicleBackend) -> None:
         if not isinstance(v, StreamRequesting):
             return  # MAVSDK chooses its own rates
+        answers = StreamAnswers()
+        ctx.streams_lowered[sysid] = answers.accepted  # filled as the vehicle answers
         try:
             async with asyncio.timeout(answer_wait_s(ctx.clock, window_s)):
-                refusals = await request_streams(v, rates)
+                await request_streams(v, rates, answers)
         except TimeoutError:
-            refusals = [f"the streams asked for (no final answer within {window_s:g} s)"]
-        for refusal in refusals:
+            answers.refused.append(f"the streams asked for (no final answer within "
+                                   f"{window_s:g} s)")  # fmt: skip
+        for refusal in answers.refused:
             ctx.note(f"vehicle {sysid} keeps its own rate for {refusal}", severity="warning")
 
     await ctx.each_vehicle("stream rates", window_s + 1.0, one)

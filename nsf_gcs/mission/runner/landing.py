@@ -14,6 +14,7 @@ from nsf_gcs.mavlink.decoders import LandedState
 from nsf_gcs.mission.runner.context import FlightContext, FlightPhase
 from nsf_gcs.runtime.backend import VehicleBackend
 from nsf_gcs.runtime.commands import CommandError
+from nsf_gcs.runtime.streams import REQUEST_RETRIES, StreamRequesting, restore_streams
 from nsf_gcs.runtime.telemetry import VehicleTelemetry
 from nsf_gcs.runtime.vehicle import VehicleStateError
 
@@ -87,3 +88,23 @@ async def land_and_disarm(ctx: FlightContext) -> None:
     await ctx.each_vehicle_unstoppable(rt.land_timeout_s + 12.0, settle_and_disarm)
     still = [s for s, v in ctx.vehicles.items() if v.telemetry.armed]
     ctx.note("landed and disarmed" if not still else f"still armed: {still}")
+    await _restore_streams(ctx)
+
+
+async def _restore_streams(ctx: FlightContext) -> None:
+    """The vehicles' own stream rates back (the GCS lowered some after preflight), so that the
+    next client on the link finds them as we did; best effort and bounded."""
+    rt = ctx.runtime
+    window_s = 2 * (1 + REQUEST_RETRIES) * rt.command_timeout_s + 1.0
+
+    async def one(sysid: int, v: VehicleBackend) -> None:
+        lowered = ctx.streams_lowered.get(sysid)
+        if not lowered or not isinstance(v, StreamRequesting):
+            return
+        if v.telemetry.age_s("position", ctx.clock.now()) >= rt.telemetry_timeout_s:
+            log.warning("vehicle %d: not heard: its own stream rates not restored", sysid)
+            return
+        for failure in await restore_streams(v, lowered):
+            log.warning("vehicle %d: its own rate for %s not restored", sysid, failure)
+
+    await ctx.each_vehicle_unstoppable(window_s, one)
