@@ -504,37 +504,20 @@ def _warnings(record: FlightRecord, needle: str) -> list[str]:
             if needle in line]  # fmt: skip
 
 
-async def forged_position(settings: Settings) -> FaultRow:
-    row = FaultRow("forged_position", "exit 0 (within the flight criteria), forgeries counted")
-    result = await _realtime(settings, "forged_position", "flight", settings.forge_speedup,
-                             {"forge": _forge_positions(north_offset(3.0), "+3 m north")})
-    record = _record("forged +3 m north", result)
-    row.flights = [record]
-    report = result.attack_reports.get("forge") or {}
-    conflicts = _warnings(record, "also heard")
-    row.details = {"forge": report, "route_warnings": conflicts}
-    row.figures = (f"{report.get('sent_datagrams', 0)} forged LOCAL_POSITION_NED for sysid 1 "
-                   f"over the tracking at {settings.forge_speedup:g}x; GCS sysid 1: "
-                   f"{_sysid1_counters(record)}; route warnings {len(conflicts)}; "
-                   f"{_true_rms_text(record)}")
-    problems = _crash_free(result, record) + _true_rms_problems(record)
-    if result.exit_code != 0:
-        problems.append(f"exit {result.exit_code}: {record.exit_reason}")
-    if report.get("error"):
-        problems.append(str(report["error"]))
-    row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
-    return row
-
-
-async def nan_position(settings: Settings) -> FaultRow:
-    row = FaultRow("nan_position", "exit 0: the loop does not stop, NaNs refused and counted")
-    result = await _realtime(settings, "nan_position", "flight", settings.forge_speedup,
-                             {"forge": _forge_positions(nan_north, "north = NaN")})
-    record = _record("NaN north for sysid 1", result)
+async def _forged_positions_row(settings: Settings, name: str, target: str,
+                                transform: Any, what: str,
+                                describe: Callable[[FlightRecord, dict[str, Any]], str]
+                                ) -> FaultRow:  # fmt: skip
+    """Table 1 in real time with LOCAL_POSITION_NED for sysid 1 forged by `transform` from
+    another port over the tracking: exit 0 and the true RMS within the criteria."""
+    row = FaultRow(name, target)
+    result = await _realtime(settings, name, "flight", settings.forge_speedup,
+                             {"forge": _forge_positions(transform, what)})
+    record = _record(f"forged positions ({what})", result)
     row.flights = [record]
     report = result.attack_reports.get("forge") or {}
     row.details = {"forge": report}
-    row.figures = (f"{report.get('sent_datagrams', 0)} LOCAL_POSITION_NED with x = NaN for "
+    row.figures = (f"{report.get('sent_datagrams', 0)} {describe(record, row.details)} for "
                    f"sysid 1 over the tracking at {settings.forge_speedup:g}x; GCS sysid 1: "
                    f"{_sysid1_counters(record)}; {_true_rms_text(record)}")
     problems = _crash_free(result, record) + _true_rms_problems(record)
@@ -544,6 +527,23 @@ async def nan_position(settings: Settings) -> FaultRow:
         problems.append(str(report["error"]))
     row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
     return row
+
+
+async def forged_position(settings: Settings) -> FaultRow:
+    def describe(record: FlightRecord, details: dict[str, Any]) -> str:
+        conflicts = _warnings(record, "also heard")
+        details["route_warnings"] = conflicts
+        return f"forged LOCAL_POSITION_NED (route warnings {len(conflicts)})"
+
+    return await _forged_positions_row(
+        settings, "forged_position", "exit 0 (within the flight criteria), forgeries counted",
+        north_offset(3.0), "+3 m north", describe)
+
+
+async def nan_position(settings: Settings) -> FaultRow:
+    return await _forged_positions_row(
+        settings, "nan_position", "exit 0: the loop does not stop, NaNs refused and counted",
+        nan_north, "north = NaN", lambda _r, _d: "LOCAL_POSITION_NED with x = NaN")
 
 
 _LANDED_ALTITUDE_M = 0.2  # a vehicle below this (and disarmed) has landed
