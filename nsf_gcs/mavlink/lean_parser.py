@@ -96,7 +96,8 @@ class LeanParser:
     def parse_buffer(self, data: bytes) -> list[Any] | None:
         """The messages in `data`, exactly as `parser.parse_buffer(data)` returns them."""
         parser = self.parser
-        if parser.buf_len() or parser.signing.secret_key is not None or \
+        # len(buf) - buf_index is what parser.buf_len() returns, without its call per datagram.
+        if len(parser.buf) != parser.buf_index or parser.signing.secret_key is not None or \
                 parser.callback is not None:  # fmt: skip
             return parser.parse_buffer(data)  # pymavlink's own case: leave it all to it
         buf = bytearray(data)  # pymavlink's frames and payloads are bytearray slices
@@ -138,7 +139,8 @@ def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
         if layout is None:
             break  # not of the dialect: pymavlink makes it a MAVLink_unknown
         crc_end = _HEADER_LEN + mlen
-        crc = _crc_of(frame[1:crc_end] + layout.crc_extra)
+        # The CRC continued over crc_extra: the same value as over the bytes joined, one copy less.
+        crc = _crc_of(layout.crc_extra, _crc_of(frame[1:crc_end]))
         if crc != _unpack_crc(frame, crc_end)[0]:
             break  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
         try:

@@ -431,17 +431,19 @@ class MavlinkLink:
         if not data:
             return  # an empty datagram: nothing to parse, nothing to count against anyone
         stats = self.stats
-        stats.bytes_received += len(data)
+        nbytes = len(data)
+        stats.bytes_received += nbytes
         now = self.clock.now()
-        if not self._peers.admit(peer, len(data), now):
+        if not self._peers.admit(peer, nbytes, now):
             stats.flood_dropped += 1
-            stats.flood_dropped_bytes += len(data)
+            stats.flood_dropped_bytes += nbytes
             self._warn_once(("flood", peer.address), "link %s: %s sends more than its budget: "
                             "dropping the excess unparsed (counted: flood_dropped)", self.url,
                             peer.address)  # fmt: skip
             return
         parser = peer.parser
-        if data[0] != _MAGIC_V2 and data[0] != _MAGIC_V1 and not _pending_bytes(parser):
+        first = data[0]
+        if first != _MAGIC_V2 and first != _MAGIC_V1 and not _pending_bytes(parser):
             # Junk in front (or a whole datagram of it): find the first magic byte in C
             # instead of letting pymavlink reject the bytes one by one.
             start = _first_magic(data)
@@ -450,8 +452,16 @@ class MavlinkLink:
                 return
             data = data[start:]
         msgs = parser.parse_buffer(data)
-        if not msgs:
-            return
+        if msgs:
+            self._dispatch(peer, msgs, now)
+
+    def _dispatch(self, peer: Peer, msgs: list[Any], now: float) -> None:
+        """Log, check (signature, route), count and hand out the frames of one read.
+
+        Hand-inlined for speed, as it runs for every frame the GCS receives: the header and
+        frame bytes are read as attributes (what pymavlink's get_header() / get_msgbuf()
+        return), and an in-order sequence number is counted here, without a call."""
+        stats = self.stats
         tlog = self.tlog
         stamp = tlog.time() if tlog is not None else 0.0  # one per datagram
         # Hoisted out of the per-message loop: these containers are never replaced (only
@@ -459,14 +469,15 @@ class MavlinkLink:
         per_sysid, routes = stats.per_sysid, self._routes
         subscribers, any_subscribers = self._subscribers, self._any_subscribers
         for msg in msgs:
-            header = msg.get_header()
-            if header.msgId < 0:
-                self._on_bad_or_unknown(msg, header.msgId, tlog, stamp, peer)
+            header = msg._header
+            msg_id = header.msgId
+            if msg_id < 0:
+                self._on_bad_or_unknown(msg, msg_id, tlog, stamp, peer)
                 continue
             if tlog is not None:
-                tlog.write(msg.get_msgbuf(), stamp)
+                tlog.write(msg._msgbuf, stamp)
             stats.received += 1
-            sysid, compid, seq = header.srcSystem, header.srcComponent, header.seq
+            sysid = header.srcSystem
             if self._signature is not None and not self._signed_well(msg, sysid):
                 continue
             # The route first: a forged frame must not count as the vehicle's (its sequence
@@ -474,14 +485,19 @@ class MavlinkLink:
             if routes.get(sysid) is not peer:
                 if not self._route_table.admit(sysid, peer, msg, now):
                     continue
-            elif header.msgId == _HEARTBEAT_ID and not self._route_table.recheck(
+            elif msg_id == _HEARTBEAT_ID and not self._route_table.recheck(
                     sysid, peer, msg, now):  # fmt: skip
                 continue
             sstats = per_sysid.get(sysid) or stats.sysid(sysid)
             sstats.received += 1
             if header.incompat_flags and not sstats.signs:
                 sstats.signs = bool(header.incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED)
-            _count_sequence(sstats, compid, seq)
+            compid, seq = header.srcComponent, header.seq
+            last_seq = sstats.last_seq
+            if last_seq.get(compid) == (seq - 1) & 0xFF:
+                last_seq[compid] = seq  # the next in order: what _count_sequence would do
+            else:
+                _count_sequence(sstats, compid, seq)
             for handler in any_subscribers:
                 try:
                     handler(msg)

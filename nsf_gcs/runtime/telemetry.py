@@ -105,18 +105,31 @@ class VehicleTelemetry:
         name = _FIELD_OF_TYPE.get(type(record))
         if name is None:
             return False
-        if (name == "position" or name == "attitude") and not _plausible(record):
+        if name == "position":
+            return self._update_position(record, now)  # type: ignore[arg-type]
+        if name == "attitude" and not _plausible(record):
             self._reject(name, record)
-            return False
-        if name == "position" and not self._continues(record, now):  # type: ignore[arg-type]
             return False
         self._latest[name] = record
         self._stamp[name] = now
         self.updates += 1
-        if name == "position":
-            self.position_seq += 1
-            for listener in self._position_listeners:
-                listener()
+        return True
+
+    def _update_position(self, record: LocalPosition, now: float) -> bool:
+        """`update` of a position: checked (values, then reach), stored, announced. Its own
+        function, with _plausible's position test spelled out: it runs at 50 Hz a vehicle."""
+        if not (_within(record.position_enu, MAX_ABS_POSITION_M)
+                and _within(record.velocity_enu, MAX_ABS_SPEED_M_S)):  # fmt: skip
+            self._reject("position", record)
+            return False
+        if not self._continues(record, now):
+            return False
+        self._latest["position"] = record
+        self._stamp["position"] = now
+        self.updates += 1
+        self.position_seq += 1
+        for listener in self._position_listeners:
+            listener()
         return True
 
     def _reject(self, name: str, record: TelemetryRecord) -> None:

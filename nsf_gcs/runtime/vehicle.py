@@ -65,6 +65,7 @@ class VehicleProxy(TelemetryWaiting):
         )  # fmt: skip
         self._t_boot = self.clock.now()
         self.waiters = TelemetryWaiters(self.telemetry, self.clock, sysid)
+        self._waiting = self.waiters.pending  # the same list for the waiters' whole life
         self.last_setpoint_sent_at: float | None = None
         self._unsubscribe = link.subscribe(sysid, self._on_message)
 
@@ -79,18 +80,20 @@ class VehicleProxy(TelemetryWaiting):
     # --- inbound ----------------------------------------------------------------------------
 
     def _on_message(self, msg: Any) -> None:
-        header = msg.get_header()
+        # Runs for every frame of the vehicle: the header read as the attribute get_header()
+        # returns, and the waiters' list tested directly (no __bool__ call per frame).
+        header = msg._header
         if header.srcComponent != self.compid:
             return  # gimbals, cameras, companions: not the autopilot's state
         decoder = DECODERS.get(header.msgId)  # decoders.decode(msg), inlined: every message
         if decoder is None:
             return  # a type the GCS does not track
         record = decoder(msg)
-        if isinstance(record, CommandAck):
+        if type(record) is CommandAck:  # the decoders make exactly this class
             self.commands.handle_ack(header.srcSystem, header.srcComponent, record)
             return
         self.telemetry.update(record, self.clock.now())
-        if self.waiters:
+        if self._waiting:
             self.waiters.check()
 
     # --- commands ---------------------------------------------------------------------------

@@ -30,15 +30,17 @@ class TelemetryWaiters:
         self.telemetry = telemetry
         self.clock = clock
         self.sysid = sysid
-        self._waiting: list[tuple[Predicate, asyncio.Future[None]]] = []
+        # One list for the waiters' whole life (changed in place, never replaced): a backend
+        # may keep it to test for pending waits without a call per telemetry update.
+        self.pending: list[tuple[Predicate, asyncio.Future[None]]] = []
 
     def __bool__(self) -> bool:
-        return bool(self._waiting)
+        return bool(self.pending)
 
     def check(self) -> None:
         """Resolve the waits whose predicate now holds (call after each telemetry update)."""
         remaining = []
-        for predicate, fut in self._waiting:
+        for predicate, fut in self.pending:
             if fut.done():
                 continue
             try:
@@ -50,21 +52,21 @@ class TelemetryWaiters:
                 fut.set_result(None)
             else:
                 remaining.append((predicate, fut))
-        self._waiting = remaining
+        self.pending[:] = remaining
 
     def fail_all(self, error: Exception) -> None:
         """End every pending wait with `error` (the backend closes)."""
-        for _, fut in self._waiting:
+        for _, fut in self.pending:
             if not fut.done():
                 fut.set_exception(error)
-        self._waiting.clear()
+        self.pending.clear()
 
     async def until(self, predicate: Predicate, timeout_s: float, what: str = "") -> None:
         if predicate(self.telemetry):
             return
         fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
         entry = (predicate, fut)
-        self._waiting.append(entry)
+        self.pending.append(entry)
         try:
             async with asyncio.timeout(answer_wait_s(self.clock, timeout_s)):
                 await fut
@@ -73,7 +75,7 @@ class TelemetryWaiters:
                                f"within {timeout_s:g} s") from None  # fmt: skip
         finally:
             with contextlib.suppress(ValueError):
-                self._waiting.remove(entry)
+                self.pending.remove(entry)
 
 
 class TelemetryWaiting:
