@@ -1,9 +1,13 @@
 """In-memory UDP for the virtual-time loop: datagrams between endpoints of one process.
 
 A datagram sent to an address some endpoint of the network is bound to is handed to that
-endpoint's protocol with ``loop.call_soon``: in order, in a later callback of the same loop
-iteration or the next one, never re-entrantly, and always before the loop's time can move on
-(the loop advances its clock only when nothing is ready to run). So a reply is received at the
+endpoint's protocol by a callback of the loop (``loop.call_soon``): in order, in a later
+callback of the same loop iteration or the next one, never re-entrantly, and always before the
+loop's time can move on (the loop advances its clock only when nothing is ready to run).
+Datagrams sent one after the other, with no other callback scheduled between them, share one
+such callback (a delivery batch): the same order as a callback each, without a Handle and a
+turn of the loop per datagram (an emulator step sends one per vehicle). A batch runs in the
+context (contextvars) of its first datagram's sender. So a reply is received at the
 same virtual instant as the request it answers, and nothing is ever lost in flight: that is
 what makes a lockstep flight reproducible. Loss, latency and reordering are the emulator's
 fault layer's job, which works in (virtual) sim time on top of this.
@@ -16,6 +20,7 @@ A datagram to an address nobody is bound to is dropped and counted, as UDP drops
 from __future__ import annotations
 
 import asyncio
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -51,6 +56,13 @@ class MemoryNetwork:
         self._bound: dict[Address, Receiver] = {}
         self._next_port = _EPHEMERAL_PORTS[0]
         self.stats = NetworkStats()
+        # The loop's queue of ready callbacks (asyncio's own deque), read to tell whether the
+        # newest delivery batch is still the last thing scheduled; None on a loop without one
+        # (then every datagram gets a callback of its own, as call_soon gives it).
+        ready = getattr(loop, "_ready", None)
+        self._ready: deque[Any] | None = ready if isinstance(ready, deque) else None
+        self._batch: list[tuple[Receiver, bytes, Address]] = []
+        self._batch_handle: asyncio.Handle | None = None
 
     def bind(self, address: Address, receiver: Receiver) -> Address:
         """Bind `receiver` to `address` (port 0: a free ephemeral port); returns the address.
@@ -103,7 +115,38 @@ class MemoryNetwork:
         stats = self.stats
         stats.delivered += 1
         stats.bytes_delivered += len(data)
-        self.loop.call_soon(receiver, data, source)
+        ready = self._ready
+        if ready is None:
+            self.loop.call_soon(receiver, data, source)
+        elif ready and ready[-1] is self._batch_handle:
+            # Nothing was scheduled since the batch's callback (and it has not run: it would
+            # have left the queue): this datagram is delivered right after the batch's last.
+            self._batch.append((receiver, data, source))
+        else:
+            self._batch = [(receiver, data, source)]
+            self._batch_handle = self.loop.call_soon(self._deliver, self._batch)
+
+    def _deliver(self, batch: list[tuple[Receiver, bytes, Address]]) -> None:
+        """Hand a batch's datagrams to their receivers, in order; a receiver's exception is
+        reported to the loop's exception handler as a callback's would be, and the rest of the
+        batch is still delivered."""
+        for i, (receiver, data, source) in enumerate(batch):
+            try:
+                receiver(data, source)
+            except (SystemExit, KeyboardInterrupt):
+                self._requeue(batch[i + 1:])
+                raise
+            except BaseException as exc:  # noqa: BLE001 - what asyncio's Handle catches
+                self.loop.call_exception_handler({
+                    "message": f"Exception in callback {receiver!r}({source!r})",
+                    "exception": exc,
+                })  # fmt: skip
+
+    def _requeue(self, rest: list[tuple[Receiver, bytes, Address]]) -> None:
+        """The undelivered rest of a batch whose receiver stopped the loop: first of the next
+        iteration, where their callbacks would have been."""
+        if rest and self._ready is not None:
+            self._ready.appendleft(asyncio.Handle(self._deliver, (rest,), self.loop))
 
 
 class MemoryDatagramTransport(asyncio.DatagramTransport):

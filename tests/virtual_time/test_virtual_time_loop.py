@@ -130,6 +130,39 @@ def test_in_memory_udp_binding_rules_and_dropped_datagrams() -> None:
     assert [(who, data) for who, data, _ in log] == [("wildcard", b"to the wildcard")]
 
 
+def test_datagrams_and_callbacks_keep_the_order_they_were_scheduled_in() -> None:
+    """Datagrams sent back to back share a delivery callback: still in order with the other
+    callbacks, never inside the sender's call, and a failing receiver stops no one else."""
+    events: list[str] = []
+    errors: list[BaseException] = []
+
+    class Picky(_Recorder):
+        def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+            events.append(data.decode())
+            if data == b"bad":
+                raise RuntimeError("refused")
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        loop.set_exception_handler(lambda _, context: errors.append(context["exception"]))
+        await loop.create_datagram_endpoint(lambda: Picky("r", []),
+                                            local_addr=("127.0.0.1", 15100))
+        sender, _ = await loop.create_datagram_endpoint(
+            asyncio.DatagramProtocol, remote_addr=("127.0.0.1", 15100))
+        sender.sendto(b"d1")
+        sender.sendto(b"bad")
+        sender.sendto(b"d2")
+        events.append("sent")
+        loop.call_soon(events.append, "callback")
+        sender.sendto(b"d3")
+        await asyncio.sleep(0)
+        await asyncio.sleep(0)
+
+    lockstep.run(main())
+    assert events == ["sent", "d1", "bad", "d2", "callback", "d3"]
+    assert [str(e) for e in errors] == ["refused"]
+
+
 def test_tcp_and_real_sockets_are_refused_with_a_reason() -> None:
     async def main() -> None:
         loop = asyncio.get_running_loop()
