@@ -67,11 +67,26 @@ class _VirtualSelector(selectors.BaseSelector):
         self._real.close()
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        # Called once per loop iteration: the two common cases (work is ready; the clock jumps
+        # with nothing real to wait for) are spelled out, without a call per step.
         loop = self._loop
         if timeout is None:
             # Nothing is scheduled and nothing is ready: only the outside world (a signal, a
             # thread) can make anything happen. Wait for it as any loop would.
             return self._real_select(None)
+        if time.monotonic() - self._last_poll >= REAL_POLL_INTERVAL_S or loop.pending_threads:
+            return self._select_real_first(timeout)
+        if timeout > 0.0 and loop.max_speedup is None:
+            loop._virtual_now += timeout  # loop.advance(timeout), as below
+            loop.jumps += 1
+        elif timeout > 0.0:
+            return self._select_real_first(timeout)
+        return []
+
+    def _select_real_first(self, timeout: float) -> list[tuple[selectors.SelectorKey, int]]:
+        """`select` when real file descriptors are due a look (or threads or pacing give real
+        time): the outside world first, then the virtual clock's jump."""
+        loop = self._loop
         if timeout <= 0.0:
             return self._poll()
         if loop.pending_threads:
