@@ -68,6 +68,21 @@ def test_every_flat_message_packs_as_pymavlink_does(msg_id: int) -> None:
         assert lean_msg.get_type() == expected_msg.get_type()
 
 
+@pytest.mark.parametrize("msg_id", FLAT)
+def test_every_flat_message_is_constructed_as_pymavlink_constructs_it(msg_id: int) -> None:
+    cls = mavlink.mavlink_map[msg_id]
+    lean_cls = lean_packing(cls)
+    values = random_values(cls, random.Random(-msg_id), zeros=False)
+    expected, got = cls(*values), lean_cls(*values)
+    assert list(vars(got)) == list(vars(expected))  # the same attributes, in the same order
+    assert message_state(got) == message_state(expected)
+    assert got.get_msgbuf() is not lean_cls(*values).get_msgbuf()  # a buffer of its own
+    # Keyword arguments and the defaults of extension fields, as the constructor has them.
+    names = list(cls.fieldnames)
+    assert message_state(lean_cls(**dict(zip(names, values, strict=True)))) == \
+        message_state(expected)  # fmt: skip
+
+
 def test_a_signing_encoder_and_mavlink_1_take_pymavlinks_pack() -> None:
     cls = mavlink.MAVLink_set_position_target_local_ned_message
     values = [1020, 1, 1, 1, 0b110111000111, 0.0, 0.0, 0.0, 1.5, -0.25, 0.1, 0.0, 0.0, 0.0,
@@ -98,6 +113,8 @@ def test_the_setpoint_builders_give_lean_messages_of_pymavlinks_type() -> None:
     assert type(msg).pack is not mavlink.MAVLink_set_position_target_local_ned_message.pack
     sticks = messages.manual_control(1, forward=0.5, right=0.0, climb=0.0, yaw_cw=0.0)
     assert isinstance(sticks, mavlink.MAVLink_manual_control_message)
+    assert message_state(sticks) == message_state(mavlink.MAVLink_manual_control_message(
+        1, sticks.x, sticks.y, sticks.z, sticks.r, sticks.buttons))  # extensions defaulted
     parser = mavlink.MAVLink(None, 1, 1)
     parsed = parser.parse_buffer(msg.pack(encoder(9, 255, 190)))
     assert parsed is not None and (parsed[0].vx, parsed[0].vy, parsed[0].vz) == (2.0, 1.0, -0.5)
