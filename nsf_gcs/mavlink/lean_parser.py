@@ -104,21 +104,18 @@ class LeanParser:
         msgs: list[Any] = []
         end = _decode_plain_frames(buf, msgs)
         if end:
-            _account(parser, end, len(msgs))
+            # Leave the pymavlink parser's counters and state as if it had parsed the frames
+            # (spelled out here, not a call: this runs for every datagram).
+            parser.total_bytes_received += end
+            parser.total_packets_received += len(msgs)
+            parser.expected_length = _MIN_FRAME  # what it resets to after a MAVLink 2 frame
+            parser.have_prefix_error = False
         if end == len(buf):
             return msgs or None
         rest = parser.parse_buffer(buf[end:])
         if rest:
             msgs += rest
         return msgs or None
-
-
-def _account(parser: Any, nbytes: int, nframes: int) -> None:
-    """Leave the pymavlink parser's counters and state as if it had parsed the frames."""
-    parser.total_bytes_received += nbytes
-    parser.total_packets_received += nframes
-    parser.expected_length = _MIN_FRAME  # what it resets to after a MAVLink 2 frame
-    parser.have_prefix_error = False
 
 
 def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:

@@ -154,6 +154,8 @@ class _UdpProtocol(asyncio.DatagramProtocol):
     def __init__(self, link: MavlinkLink) -> None:
         self._link = link
         self.closed = asyncio.get_running_loop().create_future()
+        # The link's own handler in place of the method below: one call less per datagram.
+        self.datagram_received = link._on_datagram  # type: ignore[method-assign]
 
     def connection_lost(self, exc: Exception | None) -> None:
         if not self.closed.done():
