@@ -40,6 +40,7 @@ _MAGIC_V2 = mavlink.PROTOCOL_MARKER_V2
 _CRC_INIT = 0xFFFF
 _crc_of = crc16.mcrf4xx  # CRC-16/MCRF4XX: MAVLink's x25, continued from a given value
 _Header = mavlink.MAVLink_header
+_new = object.__new__
 
 
 def lean_packing(cls: type[M]) -> type[M]:
@@ -64,13 +65,17 @@ def lean_packing(cls: type[M]) -> type[M]:
         payload = pack_payload(*wire_values(self))
         body = payload.rstrip(b"\x00") or payload[:1]
         mlen, seq, sysid, compid = len(body), mav.seq, mav.srcSystem, mav.srcComponent
-        header = _HEADER.pack(_MAGIC_V2, mlen, 0, 0, seq, sysid, compid, id_low, id_high)
-        crc = _crc_of(crc_extra, _crc_of(body, _crc_of(header[1:], _CRC_INIT)))
-        frame = header + body + _CRC.pack(crc)
-        # What pymavlink's pack leaves in the message.
+        unsigned = _HEADER.pack(_MAGIC_V2, mlen, 0, 0, seq, sysid, compid, id_low,
+                                id_high) + body  # fmt: skip
+        crc = _crc_of(crc_extra, _crc_of(unsigned[1:], _CRC_INIT))
+        frame = unsigned + _CRC.pack(crc)
+        # What pymavlink's pack leaves in the message: its header as MAVLink_header's
+        # constructor stores it (spelled out: a call less per setpoint).
         self._payload = body
-        # (msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
-        self._header = _Header(self._header.msgId, 0, 0, mlen, seq, sysid, compid)
+        header = _new(_Header)
+        header.mlen, header.seq, header.srcSystem, header.srcComponent = mlen, seq, sysid, compid
+        header.msgId, header.incompat_flags, header.compat_flags = self._header.msgId, 0, 0
+        self._header = header
         self._msgbuf = bytearray(frame)
         self._crc = crc
         return frame
