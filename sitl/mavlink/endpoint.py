@@ -20,7 +20,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -44,6 +44,7 @@ from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
     ForceSetpointError,
     SetpointError,
+    WirePositionTarget,
     decode_position_target,
 )
 from sitl.mavlink.signing import Refusal, SignatureVerifier, configure_signing
@@ -75,6 +76,8 @@ MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 #: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
 PARAM_LIST_MIN_INTERVAL_S = 0.5
+_MSG_ID_POSITION_TARGET = common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+_POSITION_TARGET_TYPE = "SET_POSITION_TARGET_LOCAL_NED"
 #: How often mission retries, MISSION_CURRENT and CURRENT_MODE are looked at (sim s).
 SERVICE_INTERVAL_S = POLL_INTERVAL_S
 
@@ -399,6 +402,13 @@ class VehicleEndpoint:
             self._refresh_destinations()  # a peer may have been evicted
         if parser.buf_len() and starts_with_complete_frame(data) and drop_partial_frame(parser):
             self.counters.bad_data += 1  # a truncated frame from an earlier datagram
+        if self._verifier is None:
+            # Most datagrams are one setpoint: decoded to its fields, without the message
+            # object, when it is one plain frame (else None and the general path below).
+            lone = parser.lone_flat_frame(data, _MSG_ID_POSITION_TARGET)
+            if lone is not None:
+                self._on_lone_position_target(addr, lone[0], lone[1])
+                return
         try:
             msgs = parser.parse_buffer(data)
         except Exception:  # noqa: BLE001 - logged by _log_once; input must never kill us
@@ -431,6 +441,28 @@ class VehicleEndpoint:
                 self._refresh_destinations()
             self._sender = addr  # for the handlers' refusal notes
             self._dispatch(msg)
+
+    def _on_lone_position_target(self, addr: Address, src_system: int,
+                                 values: Sequence[Any]) -> None:  # fmt: skip
+        """`_process` then `_dispatch` of one decoded SET_POSITION_TARGET_LOCAL_NED (a known,
+        CRC-checked message; no signing key), step for step, from its fields."""
+        c = self.counters
+        c.rx_messages += 1
+        if addr not in self._destinations and self._peers.mark_speaking(addr):
+            self._refresh_destinations()
+        self._sender = addr
+        if src_system == self.sysid:
+            return  # our own frames reflected back, or a sysid clash: never act on them
+        target = values[1]  # target_system
+        if target not in (0, self.sysid):
+            c.other_target += 1
+            return
+        try:
+            self._on_position_target(WirePositionTarget._make(values))
+        except Exception:  # noqa: BLE001 - logged by _log_once
+            c.handler_errors += 1
+            self._log_once(_POSITION_TARGET_TYPE, "vehicle %d: handling %s failed", self.sysid,
+                           _POSITION_TARGET_TYPE)  # fmt: skip
 
     def _count_refusal(self, refusal: Refusal, addr: Address) -> None:
         c = self.counters

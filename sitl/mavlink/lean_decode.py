@@ -113,6 +113,46 @@ class LeanCodec(common.MAVLink):
         return msgs or None
 
 
+    def lone_flat_frame(self, data: bytes, msg_id: int) -> tuple[int, Sequence[Any]] | None:
+        """If `data` is exactly one plain frame (see the module docstring) of flat message
+        `msg_id`: (the sender's sysid, the field values in the constructor's order), with the
+        codec left as ``parse_buffer(data)`` leaves it. Otherwise None, nothing changed: let
+        ``parse_buffer`` decide what the datagram is.
+
+        Why: a vehicle's setpoints arrive one per datagram at 30 Hz and more, and what the
+        endpoint does with one needs its fields only; the message object ``parse_buffer``
+        builds (its constructor, header, buffers) is most of the cost of receiving it."""
+        n = len(data)
+        if (n < _MIN_FRAME or data[0] != _MAGIC_V2 or data[2] != 0
+                or n != _MIN_FRAME + data[1]
+                or (data[7] | (data[8] << 8) | (data[9] << 16)) != msg_id
+                or self.buf_len() or self.signing.secret_key is not None
+                or self.callback is not None):
+            return None
+        layout = _layouts.get(msg_id) or _layout_of(msg_id)
+        if layout is None:
+            return None
+        crc_end = n - 2
+        if crc16(layout.crc_extra, crc16(data[1:crc_end], _CRC_INIT)) != (
+                data[crc_end] | (data[crc_end + 1] << 8)):
+            return None  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
+        mlen, size = data[1], layout.size
+        payload = data[_HEADER_LEN:crc_end]
+        if mlen < size:
+            payload += bytes(size - mlen)
+        elif mlen > size:
+            payload = payload[:size]
+        values: Sequence[Any] = layout.unpack(payload)
+        if layout.to_constructor_order is not None:
+            values = layout.to_constructor_order(values)
+        # As parse_buffer leaves the codec after one plain frame (see there).
+        self.total_bytes_received += n
+        self.total_packets_received += 1
+        self.expected_length = _MIN_FRAME
+        self.have_prefix_error = False
+        return data[5], values
+
+
 def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
     """Append the messages of the leading plain frames of `buf` to `out`; return the offset of
     the first byte not consumed."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from sitl.control.setpoint import Setpoint, trusted_setpoint
 from sitl.errors import SitlError
@@ -74,9 +74,34 @@ class PositionTarget:
     yaw_rate: float
 
 
+class WirePositionTarget(NamedTuple):
+    """A SET_POSITION_TARGET_LOCAL_NED's fields in pymavlink's constructor order, as
+    sitl.mavlink.lean_decode's ``lone_flat_frame`` gives them: what the endpoint decodes a
+    setpoint from without building the pymavlink message (a tuple costs ~0.3 us to make, the
+    message ~4 us)."""
+
+    time_boot_ms: int
+    target_system: int
+    target_component: int
+    coordinate_frame: int
+    type_mask: int
+    x: float
+    y: float
+    z: float
+    vx: float
+    vy: float
+    vz: float
+    afx: float
+    afy: float
+    afz: float
+    yaw: float
+    yaw_rate: float
+
+
 class PositionTargetFields(Protocol):
-    """What the decoder reads: a PositionTarget, or the pymavlink message itself (same names),
-    which spares building a PositionTarget per received setpoint."""
+    """What the decoder reads: a PositionTarget, the pymavlink message itself or a
+    WirePositionTarget (same names), which spares building a PositionTarget per received
+    setpoint."""
 
     @property
     def coordinate_frame(self) -> int: ...
@@ -114,6 +139,12 @@ def _checked(value: float, name: str, axis: str, limit: float) -> float:
     return float(value)
 
 
+# Each group's ignore bits, as `_axes` takes them.
+_POSITION_BITS = (IGNORE_X, IGNORE_Y, IGNORE_Z)
+_VELOCITY_BITS = (IGNORE_VX, IGNORE_VY, IGNORE_VZ)
+_ACCELERATION_BITS = (IGNORE_AX, IGNORE_AY, IGNORE_AZ)
+
+
 def _axes(
     values: tuple[float, float, float], bits: tuple[int, int, int], mask: int, name: str,
     limit: float,
@@ -121,9 +152,15 @@ def _axes(
     """The axes of one group that the mask does not ignore, checked in x, y, z order (None if
     it ignores all three). Unrolled: this runs three times per received setpoint."""
     bx, by, bz = bits
-    if mask & bx and mask & by and mask & bz:
+    group = bx | by | bz
+    ignored = mask & group
+    if ignored == group:
         return None  # the common case for two of the three groups: nothing to check
     x, y, z = values
+    # The other common case, all three used and sane, in chained comparisons (which NaN and
+    # the infinities fail, as the limits): what _checked returns for each, without its calls.
+    if not ignored and -limit <= x <= limit and -limit <= y <= limit and -limit <= z <= limit:
+        return (float(x), float(y), float(z))
     return (
         None if mask & bx else _checked(x, name, "x", limit),
         None if mask & by else _checked(y, name, "y", limit),
@@ -175,15 +212,13 @@ def decode_position_target(
         )
     if not 0 <= mask <= 0xFFFF:
         raise SetpointError(f"type_mask {mask} is not a uint16")
-    pos = _axes((t.x, t.y, t.z), (IGNORE_X, IGNORE_Y, IGNORE_Z), mask, "position",
-                MAX_POSITION_M)
-    vel = _axes((t.vx, t.vy, t.vz), (IGNORE_VX, IGNORE_VY, IGNORE_VZ), mask, "velocity",
-                MAX_VELOCITY_M_S)
+    pos = _axes((t.x, t.y, t.z), _POSITION_BITS, mask, "position", MAX_POSITION_M)
+    vel = _axes((t.vx, t.vy, t.vz), _VELOCITY_BITS, mask, "velocity", MAX_VELOCITY_M_S)
     if mask & FORCE_SETPOINT and (mask & ALL_ACCELERATIONS) != ALL_ACCELERATIONS:
         raise ForceSetpointError(
             "type_mask force bit (512) with accelerations: force setpoints are unsupported")
-    acc = _axes((t.afx, t.afy, t.afz), (IGNORE_AX, IGNORE_AY, IGNORE_AZ), mask,
-                "acceleration", MAX_ACCELERATION_M_S2)
+    acc = _axes((t.afx, t.afy, t.afz), _ACCELERATION_BITS, mask, "acceleration",
+                MAX_ACCELERATION_M_S2)
     yaw: float | None = None
     if not mask & IGNORE_YAW:
         if not math.isfinite(t.yaw):
@@ -236,6 +271,7 @@ __all__ = [
     "PositionTarget",
     "PositionTargetFields",
     "SetpointError",
+    "WirePositionTarget",
     "decode_position_target",
     "ned_to_enu",
 ]

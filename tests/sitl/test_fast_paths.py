@@ -7,14 +7,18 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 import random
+from typing import Any
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
+from sitl.autopilot import Autopilot
 from sitl.autopilot.types import LandedState, VehicleSnapshot
+from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.kinds.quad.control import QuadOnboardController
 from sitl.kinds.quad.guidance import SpeedLimiter
@@ -25,7 +29,9 @@ from sitl.kinds.rover.plant import RoverEstimate, RoverPlant
 from sitl.kinds.rover.profile import RoverParams
 from sitl.mavlink import framing
 from sitl.mavlink import telemetry as tm
+from sitl.mavlink.endpoint import VehicleEndpoint
 from sitl.mavlink.framing import FlatCodec, FramingError
+from sitl.mavlink.lean_decode import LeanCodec
 from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
 from sitl.profiles import load_profile
 
@@ -275,3 +281,74 @@ def test_decoded_setpoints_are_valid_and_the_same_from_message_or_position_targe
                         yaw_rate=from_msg.yaw_rate) == from_msg
         decoded += 1
     assert decoded > 1000
+
+
+def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, list[bytes]]:
+    """A quad's endpoint on a recording transport; `lean` False turns off the lone-setpoint
+    path (every datagram then goes through pymavlink's message and the dispatch table)."""
+    if not lean:
+        monkeypatch.setattr(LeanCodec, "lone_flat_frame", lambda *_: None)
+    sent: list[bytes] = []
+
+    class Recorder:
+        socket_errors = 0
+        local_address = None
+
+        def sendto(self, data: bytes, _addr: Any) -> None:
+            sent.append(data)
+
+        def close(self) -> None:
+            pass
+
+    async def opener(*_: Any) -> Recorder:
+        return Recorder()
+
+    autopilot = Autopilot("quad", load_profile("ardrone2", {}))
+    endpoint = VehicleEndpoint(autopilot, sysid=1, clock=SimClock(1.0), sim_now=lambda: 2.5,
+                               ctx=CTX, rates_hz={})  # fmt: skip
+    asyncio.run(endpoint.open("127.0.0.1", 14600, 14601, opener))
+    return endpoint, sent
+
+
+def test_lone_setpoints_are_handled_as_the_general_path_handles_them(
+        monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    gcs = ("127.0.0.1", 14601)
+    mav = common.MAVLink(None, 255, 190)
+    own = common.MAVLink(None, 1, 1)
+
+    def target(*fields: Any, sender: Any = mav) -> bytes:
+        frame: bytes = common.MAVLink_set_position_target_local_ned_message(*fields).pack(sender)
+        return frame
+
+    velocity = (1000, 1, 1, 1, 0b110111000111, 0.0, 0.0, 0.0, 1.5, -0.25, 0.1, 0.0, 0.0, 0.0,
+                0.0, 0.0)
+    datagrams = [
+        target(*velocity),
+        target(1, 0, 0, 8, 0b100111111000, 1.0, 2.0, -1.0, *[0.0] * 6, 0.5, 0.0),  # body
+        target(*velocity[:1], 2, *velocity[2:]),  # another sysid
+        target(*velocity[:2], 5, *velocity[3:]),  # another component
+        target(*velocity, sender=own),  # our own sysid
+        target(*velocity[:8], math.nan, *velocity[9:]),  # refused: NaN
+        target(*velocity[:4], 0b110000000111 | 512, *velocity[5:11], 1.0, 0.0, 0.0, 0.0,
+               0.0),  # refused: force
+        target(*velocity[:1], 0, *velocity[2:]),  # broadcast
+    ]
+    results = []
+    for lean in (False, True):
+        with monkeypatch.context() as patch:
+            endpoint, sent = _endpoint_and_sent(lean, patch)
+            kept = []
+            for data in datagrams:
+                endpoint._on_datagram(data, gcs)
+                kept.append(endpoint.vehicle._offboard_sp)
+            # A handler that fails is counted, not raised, on either path.
+            patch.setattr(endpoint.vehicle, "on_offboard_setpoint", lambda *_: 1 / 0)
+            endpoint._on_datagram(datagrams[0], gcs)
+            parser = endpoint._peers.parser_for(gcs)
+            results.append((endpoint.counters, kept, sent, endpoint._destinations,
+                            parser.total_bytes_received, parser.total_packets_received))
+    assert results[0] == results[1]
+    counters = results[1][0]
+    assert (counters.setpoints, counters.other_target, counters.bad_setpoints,
+            counters.handler_errors) == (4, 2, 2, 1)  # the failing one counted first
+    assert results[1][2]  # the force refusal's STATUSTEXT

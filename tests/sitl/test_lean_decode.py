@@ -8,7 +8,15 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from lean_parser_contract import UNKNOWN_ID, LeanParserContract, Subject, payload_size
+from hypothesis import given
+from hypothesis import strategies as st
+from lean_parser_contract import (
+    UNKNOWN_ID,
+    LeanParserContract,
+    Subject,
+    codec_state,
+    payload_size,
+)
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.mavlink import lean_decode
@@ -94,3 +102,58 @@ def test_a_gcs_stream_with_zero_truncated_payloads() -> None:
         codec.seq = (codec.seq + 1) & 0xFF
     assert any(f[1] < payload_size(f[7] | f[8] << 8) for f in frames)  # some truncated
     SUBJECT.assert_parsed_alike([*frames, b"".join(frames), b"".join(frames[:3]), frames[-1]])
+
+
+def assert_lone_frames_alike(datagrams: list[bytes]) -> None:
+    """`lone_flat_frame` of each datagram against pymavlink's parse_buffer: the sender and the
+    fields of the one message it decodes, with the same codec state afterwards; or None with
+    nothing changed (and then parse_buffer, on both, as the endpoint does)."""
+    reference, lean = new_codec(1, 1), new_lean_codec(1, 1)
+    plain_id = mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+    for data in datagrams:
+        before = codec_state(lean)
+        lone = lean.lone_flat_frame(data, plain_id)
+        expected = reference.parse_buffer(data)
+        if lone is None:
+            assert codec_state(lean) == before
+            lean.parse_buffer(data)
+        else:
+            assert expected is not None and len(expected) == 1
+            msg = expected[0]
+            assert msg.get_msgId() == plain_id
+            assert lone[0] == msg.get_srcSystem()
+            assert repr(tuple(lone[1])) == repr(tuple(getattr(msg, n) for n in msg.fieldnames))
+        assert codec_state(lean) == codec_state(reference)
+
+
+def test_a_lone_plain_frame_gives_the_fields_pymavlink_decodes() -> None:
+    plain_id = mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+    size = payload_size(plain_id)
+    plain = SUBJECT.raw_frame(plain_id, bytes(range(1, size + 1)))
+    bad_crc = bytearray(plain)
+    bad_crc[-1] ^= 0xFF
+    heartbeat = SUBJECT.raw_frame(mavlink.MAVLINK_MSG_ID_HEARTBEAT, bytes(9))
+    assert_lone_frames_alike([
+        plain,
+        SUBJECT.raw_frame(plain_id, bytes(range(1, 20))),  # zero-truncated by the sender
+        SUBJECT.raw_frame(plain_id, bytes(range(1, size + 6))),  # longer: the rest ignored
+        SUBJECT.raw_frame(plain_id, plain[10:-2], compat=1, sysid=1),  # our own sysid
+        plain * 2,  # two frames: parse_buffer's
+        plain + b"\x00",  # trailing junk
+        bytes(bad_crc),
+        heartbeat,  # another message
+        SUBJECT.raw_frame(plain_id, plain[10:-2], incompat=0x02),
+        SUBJECT.signed_frame(),
+        SUBJECT.v1_frame(),
+        plain[:30], plain[30:],  # split: the second half is not a frame of its own
+        plain,  # after the split frame
+        plain[:5], plain,  # a partial frame pending: parse_buffer's
+        b"",
+    ])
+
+
+@given(st.binary(max_size=60), st.sampled_from([0, 1, 0x80]), st.integers(0, 255))
+def test_any_lone_position_target_gives_the_fields_pymavlink_decodes(
+        payload: bytes, compat: int, seq: int) -> None:  # fmt: skip
+    plain_id = mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+    assert_lone_frames_alike([SUBJECT.raw_frame(plain_id, payload, compat=compat, seq=seq)])
