@@ -71,7 +71,7 @@ from sitl.autopilot.px4_params import (
     NavLiveParams,
 )
 from sitl.autopilot.sticks import CENTRED, Sticks
-from sitl.autopilot.types import CommandResult, Severity, VehicleSnapshot
+from sitl.autopilot.types import CommandResult, Severity, Vector3, VehicleSnapshot
 from sitl.control.setpoint import Setpoint
 from sitl.kinds.plugin import Pilot
 from sitl.kinds.registry import KindError, kind_plugin, vehicle_param_specs
@@ -541,6 +541,13 @@ class Autopilot:
     def gcs_link_lost(self) -> bool:
         """True while the GCS heartbeat has been silent longer than COM_DL_LOSS_T."""
         return self._link.lost
+
+    def kinematics(self) -> tuple[bool, float, Vector3, Vector3]:
+        """(alive, time, position, velocity) as `snapshot` has them: all that the most
+        frequent telemetry (LOCAL_POSITION_NED, 50 Hz) needs, without the rest of the
+        snapshot (battery voltage, landed state, arming checks), which costs ~5 times more."""
+        motion = self._pilot.motion()
+        return self._alive, self._now, motion[0], motion[1]
 
     def snapshot(self) -> VehicleSnapshot:
         """The state telemetry reports (the measurement of the last step; no new noise drawn)."""

@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common
 
 from sitl.autopilot.modes import FlightMode
 from sitl.autopilot.params import ParamTable
-from sitl.autopilot.types import VehicleSnapshot
+from sitl.autopilot.types import Vector3, VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
@@ -55,6 +55,7 @@ from sitl.mavlink.telemetry import (
     FLAT_FIELDS,
     IntervalScheduler,
     TelemetryContext,
+    local_position_ned_values,
 )
 from sitl.mavlink.transport import (
     Address,
@@ -77,6 +78,8 @@ MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 #: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
 PARAM_LIST_MIN_INTERVAL_S = 0.5
 _MSG_ID_POSITION_TARGET = common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+_MSG_ID_LOCAL_POSITION = common.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_POSITION_ONLY = [_MSG_ID_LOCAL_POSITION]  # what IntervalScheduler.due returns most often
 _POSITION_TARGET_TYPE = "SET_POSITION_TARGET_LOCAL_NED"
 #: How often mission retries, MISSION_CURRENT and CURRENT_MODE are looked at (sim s).
 SERVICE_INTERVAL_S = POLL_INTERVAL_S
@@ -90,6 +93,7 @@ class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
     @property
     def mode(self) -> FlightMode: ...
     def snapshot(self) -> VehicleSnapshot: ...
+    def kinematics(self) -> tuple[bool, float, Vector3, Vector3]: ...
     def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
     def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None: ...
     def on_gcs_heartbeat(self, now_s: float) -> None: ...
@@ -251,7 +255,10 @@ class VehicleEndpoint:
         # Most steps have nothing due: skip the call (due() returns [] below this time).
         if now_s >= scheduler.earliest_due_s:
             due = scheduler.due(now_s)
-            if due:
+            if due == _POSITION_ONLY and self._flat is not None:
+                if not self._send_position_only(now_s):
+                    return  # dead
+            elif due:
                 snap = self.vehicle.snapshot()
                 if not snap.alive:
                     self.dead = True
@@ -273,6 +280,25 @@ class VehicleEndpoint:
                 self.on_events(self.sysid, now_s, events)
             self.send_many([m for sev, text in events
                             for m in self._statustexts.messages(int(sev), text)])
+
+    def _send_position_only(self, now_s: float) -> bool:
+        """The telemetry of a step where LOCAL_POSITION_NED alone is due (most of them: it
+        streams at 50 Hz, the rest at 10 Hz and less), as the general path sends it, from the
+        vehicle's kinematics instead of a whole snapshot. False if the vehicle is dead."""
+        alive, time_s, position, velocity = self.vehicle.kinematics()
+        if not alive:
+            self.dead = True
+            return False
+        faults = self._estimator_faults
+        if faults is not None and faults.position_is_nan(now_s):
+            position = (math.nan, *position[1:])
+        flat, out = self._flat, self._out
+        if self._transport is not None and flat is not None:
+            frame = flat.frame(_MSG_ID_LOCAL_POSITION, local_position_ned_values(
+                time_s, position, velocity), out.seq, self.sysid, COMPID_AUTOPILOT)
+            out.seq = (out.seq + 1) & 0xFF
+            self._send_frames([frame])
+        return True
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
         """Pack the due streams in order (one sequence number each). Flat messages skip the

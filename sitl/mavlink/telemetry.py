@@ -144,9 +144,16 @@ def attitude(s: VehicleSnapshot, ctx: TelemetryContext) -> object:
 
 
 def local_position_ned_fields(s: VehicleSnapshot, _ctx: TelemetryContext) -> tuple[float, ...]:
-    e, n, u = s.position
-    ve, vn, vu = s.velocity
-    return (_ms(s.time_boot_s), n, e, -u, vn, ve, -vu)  # ENU -> NED
+    return local_position_ned_values(s.time_boot_s, s.position, s.velocity)
+
+
+def local_position_ned_values(time_boot_s: float, position: tuple[float, float, float],
+                              velocity: tuple[float, float, float]) -> tuple[float, ...]:
+    """`local_position_ned_fields` from the three values it reads (the endpoint's lean tick
+    has them without a snapshot)."""
+    e, n, u = position
+    ve, vn, vu = velocity
+    return (_ms(time_boot_s), n, e, -u, vn, ve, -vu)  # ENU -> NED
 
 
 def local_position_ned(s: VehicleSnapshot, ctx: TelemetryContext) -> object:

@@ -17,9 +17,10 @@ import pytest
 from pymavlink.dialects.v20 import common
 
 from sitl.autopilot import Autopilot
-from sitl.autopilot.types import LandedState, VehicleSnapshot
+from sitl.autopilot.types import CommandResult, LandedState, VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
+from sitl.faults import VehicleFaultSpec
 from sitl.kinds.quad.control import QuadOnboardController
 from sitl.kinds.quad.guidance import SpeedLimiter
 from sitl.kinds.quad.plant import QuadCommand, QuadEstimate, QuadrotorPlant
@@ -27,6 +28,7 @@ from sitl.kinds.quad.profile import QuadParams
 from sitl.kinds.rover.control import RoverOnboardController
 from sitl.kinds.rover.plant import RoverEstimate, RoverPlant
 from sitl.kinds.rover.profile import RoverParams
+from sitl.mavlink import endpoint as endpoint_module
 from sitl.mavlink import framing
 from sitl.mavlink import telemetry as tm
 from sitl.mavlink.endpoint import VehicleEndpoint
@@ -283,12 +285,8 @@ def test_decoded_setpoints_are_valid_and_the_same_from_message_or_position_targe
     assert decoded > 1000
 
 
-def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, list[bytes]]:
-    """A quad's endpoint on a recording transport; `lean` False turns off the lone-setpoint
-    path (every datagram then goes through pymavlink's message and the dispatch table)."""
-    if not lean:
-        monkeypatch.setattr(LeanCodec, "lone_flat_frame", lambda *_: None)
-    sent: list[bytes] = []
+def _recording_endpoint(sent: list[bytes], **options: Any) -> Any:
+    """A quad's endpoint (sysid 1) whose transport appends what it sends to `sent`."""
 
     class Recorder:
         socket_errors = 0
@@ -304,10 +302,20 @@ def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any
         return Recorder()
 
     autopilot = Autopilot("quad", load_profile("ardrone2", {}))
-    endpoint = VehicleEndpoint(autopilot, sysid=1, clock=SimClock(1.0), sim_now=lambda: 2.5,
-                               ctx=CTX, rates_hz={})  # fmt: skip
+    endpoint = VehicleEndpoint(autopilot, sysid=1, clock=SimClock(1.0),
+                               sim_now=lambda: autopilot._now, ctx=CTX,
+                               **{"rates_hz": {}, **options})  # fmt: skip
     asyncio.run(endpoint.open("127.0.0.1", 14600, 14601, opener))
-    return endpoint, sent
+    return endpoint
+
+
+def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, list[bytes]]:
+    """A quad's endpoint on a recording transport; `lean` False turns off the lone-setpoint
+    path (every datagram then goes through pymavlink's message and the dispatch table)."""
+    if not lean:
+        monkeypatch.setattr(LeanCodec, "lone_flat_frame", lambda *_: None)
+    sent: list[bytes] = []
+    return _recording_endpoint(sent), sent
 
 
 def test_lone_setpoints_are_handled_as_the_general_path_handles_them(
@@ -352,3 +360,33 @@ def test_lone_setpoints_are_handled_as_the_general_path_handles_them(
     assert (counters.setpoints, counters.other_target, counters.bad_setpoints,
             counters.handler_errors) == (4, 2, 2, 1)  # the failing one counted first
     assert results[1][2]  # the force refusal's STATUSTEXT
+
+
+def test_position_only_ticks_send_what_the_snapshot_path_sends(
+        monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    """LOCAL_POSITION_NED alone at 50 Hz with ATTITUDE at 10 Hz: the lean ticks (from the
+    vehicle's kinematics) against the same flight with every tick built from a snapshot,
+    through a NaN-position window of the estimator and the vehicle's death."""
+    rates = {common.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0, common.MAVLINK_MSG_ID_ATTITUDE: 10.0}
+    faults = VehicleFaultSpec(nan_position_s=((0.3, 0.5),))
+    results = []
+    for lean in (False, True):
+        with monkeypatch.context() as patch:
+            if not lean:
+                patch.setattr(endpoint_module, "_POSITION_ONLY", [])  # never equal to `due`
+            sent: list[bytes] = []
+            endpoint = _recording_endpoint(sent, rates_hz=rates, faults=faults)
+            autopilot = endpoint.vehicle
+            assert autopilot.arm(0.0) == CommandResult.ACCEPTED
+            assert autopilot.takeoff(0.0, 3.0) == CommandResult.ACCEPTED
+            t = 0.0
+            for step in range(200):
+                t = (step + 1) * 0.005
+                autopilot.step(t, 0.005)
+                if step == 150:
+                    autopilot.kill(t)
+                endpoint.on_step(t)
+            results.append((sent, endpoint.dead, endpoint._out.seq, endpoint.counters))
+    assert results[0] == results[1]
+    assert results[1][1]  # dead
+    assert len(results[1][0]) > 30
