@@ -183,6 +183,9 @@ def _rotate_body(
     return (n, e, d)
 
 
+_NO_AXES: tuple[None, None, None] = (None, None, None)  # a group the mask ignores, in ENU
+
+
 def _ned_to_enu_partial(
     v: tuple[float | None, float | None, float | None] | None,
 ) -> tuple[float | None, float | None, float | None]:
@@ -205,11 +208,10 @@ def decode_position_target(
         SetpointError: unsupported frame, force flag, bad or absent values.
     """
     mask = int(t.type_mask)
-    if t.coordinate_frame not in (FRAME_LOCAL_NED, FRAME_BODY_NED):
+    frame = t.coordinate_frame
+    if frame != FRAME_LOCAL_NED and frame != FRAME_BODY_NED:
         raise SetpointError(
-            f"coordinate_frame {t.coordinate_frame} unsupported; "
-            "allowed LOCAL_NED (1), BODY_NED (8)"
-        )
+            f"coordinate_frame {frame} unsupported; allowed LOCAL_NED (1), BODY_NED (8)")
     if not 0 <= mask <= 0xFFFF:
         raise SetpointError(f"type_mask {mask} is not a uint16")
     pos = _axes((t.x, t.y, t.z), _POSITION_BITS, mask, "position", MAX_POSITION_M)
@@ -234,7 +236,7 @@ def decode_position_target(
     if pos is None and vel is None and acc is None and yaw is None and yaw_rate is None:
         raise SetpointError(f"type_mask {mask} ignores every field")
 
-    if t.coordinate_frame == FRAME_BODY_NED:
+    if frame == FRAME_BODY_NED:
         yaw_ned = wrap_pi(math.pi / 2.0 - yaw_enu_now)
         vel = _rotate_body(vel, yaw_ned)
         acc = _rotate_body(acc, yaw_ned)
@@ -258,9 +260,9 @@ def decode_position_target(
     # Every value was checked finite above and rotations of finite values bounded by the
     # limits stay finite, so the validating constructor (a few us) is not needed.
     return trusted_setpoint(
-        _ned_to_enu_partial(pos),
-        _ned_to_enu_partial(vel),
-        _ned_to_enu_partial(acc),
+        _NO_AXES if pos is None else _ned_to_enu_partial(pos),
+        _NO_AXES if vel is None else _ned_to_enu_partial(vel),
+        _NO_AXES if acc is None else _ned_to_enu_partial(acc),
         yaw,
         yaw_rate,
     )
