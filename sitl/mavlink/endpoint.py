@@ -5,11 +5,14 @@ sitl.mavlink.admission) -> uplink faults (drop / delay / duplicate) -> the peer'
 per-message checks (parse errors, the signature when a key is set, target sysid) -> a handler
 from a table. Every failure is counted in `EndpointCounters` and ignored (refusals at the
 door and of unsigned or wrongly signed frames are also logged, rate-limited); a handler that
-raises is caught and counted, so no input can stop the endpoint.
+raises is caught and counted, so no input can stop the endpoint. A datagram that is one plain
+SET_POSITION_TARGET_LOCAL_NED frame (most of them: the GCS streams setpoints) takes the same
+steps from the frame's fields, without pymavlink's message object (`_on_lone_position_target`).
 
 Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
-from one snapshot and sent. Each packed frame goes to the configured remote address and to
-every peer that has sent to us, each copy through the downlink faults.
+from one snapshot and sent (LOCAL_POSITION_NED alone, the most frequent case, from the
+vehicle's kinematics: `_send_position_only`). Each packed frame goes to the configured remote
+address and to every peer that has sent to us, each copy through the downlink faults.
 
 Death (`VehicleFaultSpec.death_time_s`): the autopilot is killed (it falls) and the endpoint
 falls silent and deaf for the rest of the run.
