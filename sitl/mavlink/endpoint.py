@@ -5,11 +5,14 @@ sitl.mavlink.admission) -> uplink faults (drop / delay / duplicate) -> the peer'
 per-message checks (parse errors, the signature when a key is set, target sysid) -> a handler
 from a table. Every failure is counted in `EndpointCounters` and ignored (refusals at the
 door and of unsigned or wrongly signed frames are also logged, rate-limited); a handler that
-raises is caught and counted, so no input can stop the endpoint.
+raises is caught and counted, so no input can stop the endpoint. A datagram that is one plain
+SET_POSITION_TARGET_LOCAL_NED frame (most of them: the GCS streams setpoints) takes the same
+steps from the frame's fields, without pymavlink's message object (`_on_lone_position_target`).
 
 Outbound: the runner calls `on_step(now_s)` after every physics step; due streams are built
-from one snapshot and sent. Each packed frame goes to the configured remote address and to
-every peer that has sent to us, each copy through the downlink faults.
+from one snapshot and sent (LOCAL_POSITION_NED alone, the most frequent case, from the
+vehicle's kinematics: `_send_position_only`). Each packed frame goes to the configured remote
+address and to every peer that has sent to us, each copy through the downlink faults.
 
 Death (`VehicleFaultSpec.death_time_s`): the autopilot is killed (it falls) and the endpoint
 falls silent and deaf for the rest of the run.
@@ -20,7 +23,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -28,7 +31,7 @@ from pymavlink.dialects.v20 import common
 
 from sitl.autopilot.modes import FlightMode
 from sitl.autopilot.params import ParamTable
-from sitl.autopilot.types import VehicleSnapshot
+from sitl.autopilot.types import Vector3, VehicleSnapshot
 from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
 from sitl.faults import LinkFaults, VehicleFaultSpec
@@ -44,6 +47,7 @@ from sitl.mavlink.setpoints import (
     FRAME_BODY_NED,
     ForceSetpointError,
     SetpointError,
+    WirePositionTarget,
     decode_position_target,
 )
 from sitl.mavlink.signing import Refusal, SignatureVerifier, configure_signing
@@ -54,6 +58,7 @@ from sitl.mavlink.telemetry import (
     FLAT_FIELDS,
     IntervalScheduler,
     TelemetryContext,
+    local_position_ned_values,
 )
 from sitl.mavlink.transport import (
     Address,
@@ -75,6 +80,10 @@ MANUAL_CONTROL_LIMIT = 1000
 MAX_DATAGRAM_BYTES = 1200  # below common MTUs
 #: Sim seconds after a full parameter list during which another PARAM_REQUEST_LIST is ignored.
 PARAM_LIST_MIN_INTERVAL_S = 0.5
+_MSG_ID_POSITION_TARGET = common.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED
+_MSG_ID_LOCAL_POSITION = common.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_POSITION_ONLY = [_MSG_ID_LOCAL_POSITION]  # what IntervalScheduler.due returns most often
+_POSITION_TARGET_TYPE = "SET_POSITION_TARGET_LOCAL_NED"
 #: How often mission retries, MISSION_CURRENT and CURRENT_MODE are looked at (sim s).
 SERVICE_INTERVAL_S = POLL_INTERVAL_S
 
@@ -87,6 +96,7 @@ class EmulatedVehicle(commands.VehicleCommands, MissionVehicle, Protocol):
     @property
     def mode(self) -> FlightMode: ...
     def snapshot(self) -> VehicleSnapshot: ...
+    def kinematics(self) -> tuple[bool, float, Vector3, Vector3]: ...
     def on_offboard_setpoint(self, now_s: float, setpoint: Setpoint) -> None: ...
     def on_manual_control(self, now_s: float, x: int, y: int, z: int, r: int) -> None: ...
     def on_gcs_heartbeat(self, now_s: float) -> None: ...
@@ -248,7 +258,10 @@ class VehicleEndpoint:
         # Most steps have nothing due: skip the call (due() returns [] below this time).
         if now_s >= scheduler.earliest_due_s:
             due = scheduler.due(now_s)
-            if due:
+            if due == _POSITION_ONLY and self._flat is not None:
+                if not self._send_position_only(now_s):
+                    return  # dead
+            elif due:
                 snap = self.vehicle.snapshot()
                 if not snap.alive:
                     self.dead = True
@@ -270,6 +283,25 @@ class VehicleEndpoint:
                 self.on_events(self.sysid, now_s, events)
             self.send_many([m for sev, text in events
                             for m in self._statustexts.messages(int(sev), text)])
+
+    def _send_position_only(self, now_s: float) -> bool:
+        """The telemetry of a step where LOCAL_POSITION_NED alone is due (most of them: it
+        streams at 50 Hz, the rest at 10 Hz and less), as the general path sends it, from the
+        vehicle's kinematics instead of a whole snapshot. False if the vehicle is dead."""
+        alive, time_s, position, velocity = self.vehicle.kinematics()
+        if not alive:
+            self.dead = True
+            return False
+        faults = self._estimator_faults
+        if faults is not None and faults.position_is_nan(now_s):
+            position = (math.nan, *position[1:])
+        flat, out = self._flat, self._out
+        if self._transport is not None and flat is not None:
+            frame = flat.frame(_MSG_ID_LOCAL_POSITION, local_position_ned_values(
+                time_s, position, velocity), out.seq, self.sysid, COMPID_AUTOPILOT)
+            out.seq = (out.seq + 1) & 0xFF
+            self._send_frames([frame])
+        return True
 
     def _telemetry_frames(self, due: list[int], snap: VehicleSnapshot) -> list[bytes]:
         """Pack the due streams in order (one sequence number each). Flat messages skip the
@@ -399,6 +431,13 @@ class VehicleEndpoint:
             self._refresh_destinations()  # a peer may have been evicted
         if parser.buf_len() and starts_with_complete_frame(data) and drop_partial_frame(parser):
             self.counters.bad_data += 1  # a truncated frame from an earlier datagram
+        if self._verifier is None:
+            # Most datagrams are one setpoint: decoded to its fields, without the message
+            # object, when it is one plain frame (else None and the general path below).
+            lone = parser.lone_flat_frame(data, _MSG_ID_POSITION_TARGET)
+            if lone is not None:
+                self._on_lone_position_target(addr, lone[0], lone[1])
+                return
         try:
             msgs = parser.parse_buffer(data)
         except Exception:  # noqa: BLE001 - logged by _log_once; input must never kill us
@@ -431,6 +470,28 @@ class VehicleEndpoint:
                 self._refresh_destinations()
             self._sender = addr  # for the handlers' refusal notes
             self._dispatch(msg)
+
+    def _on_lone_position_target(self, addr: Address, src_system: int,
+                                 values: Sequence[Any]) -> None:  # fmt: skip
+        """`_process` then `_dispatch` of one decoded SET_POSITION_TARGET_LOCAL_NED (a known,
+        CRC-checked message; no signing key), step for step, from its fields."""
+        c = self.counters
+        c.rx_messages += 1
+        if addr not in self._destinations and self._peers.mark_speaking(addr):
+            self._refresh_destinations()
+        self._sender = addr
+        if src_system == self.sysid:
+            return  # our own frames reflected back, or a sysid clash: never act on them
+        target = values[1]  # target_system
+        if target not in (0, self.sysid):
+            c.other_target += 1
+            return
+        try:
+            self._on_position_target(WirePositionTarget._make(values))
+        except Exception:  # noqa: BLE001 - logged by _log_once
+            c.handler_errors += 1
+            self._log_once(_POSITION_TARGET_TYPE, "vehicle %d: handling %s failed", self.sysid,
+                           _POSITION_TARGET_TYPE)  # fmt: skip
 
     def _count_refusal(self, refusal: Refusal, addr: Address) -> None:
         c = self.counters

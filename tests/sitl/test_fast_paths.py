@@ -7,15 +7,20 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 import random
+from typing import Any
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
-from sitl.autopilot.types import LandedState, VehicleSnapshot
+from sitl.autopilot import Autopilot
+from sitl.autopilot.types import CommandResult, LandedState, VehicleSnapshot
+from sitl.clock import SimClock
 from sitl.control.setpoint import Setpoint
+from sitl.faults import VehicleFaultSpec
 from sitl.kinds.quad.control import QuadOnboardController
 from sitl.kinds.quad.guidance import SpeedLimiter
 from sitl.kinds.quad.plant import QuadCommand, QuadEstimate, QuadrotorPlant
@@ -23,9 +28,12 @@ from sitl.kinds.quad.profile import QuadParams
 from sitl.kinds.rover.control import RoverOnboardController
 from sitl.kinds.rover.plant import RoverEstimate, RoverPlant
 from sitl.kinds.rover.profile import RoverParams
+from sitl.mavlink import endpoint as endpoint_module
 from sitl.mavlink import framing
 from sitl.mavlink import telemetry as tm
+from sitl.mavlink.endpoint import VehicleEndpoint
 from sitl.mavlink.framing import FlatCodec, FramingError
+from sitl.mavlink.lean_decode import LeanCodec
 from sitl.mavlink.setpoints import PositionTarget, SetpointError, decode_position_target
 from sitl.profiles import load_profile
 
@@ -275,3 +283,110 @@ def test_decoded_setpoints_are_valid_and_the_same_from_message_or_position_targe
                         yaw_rate=from_msg.yaw_rate) == from_msg
         decoded += 1
     assert decoded > 1000
+
+
+def _recording_endpoint(sent: list[bytes], **options: Any) -> Any:
+    """A quad's endpoint (sysid 1) whose transport appends what it sends to `sent`."""
+
+    class Recorder:
+        socket_errors = 0
+        local_address = None
+
+        def sendto(self, data: bytes, _addr: Any) -> None:
+            sent.append(data)
+
+        def close(self) -> None:
+            pass
+
+    async def opener(*_: Any) -> Recorder:
+        return Recorder()
+
+    autopilot = Autopilot("quad", load_profile("ardrone2", {}))
+    endpoint = VehicleEndpoint(autopilot, sysid=1, clock=SimClock(1.0),
+                               sim_now=lambda: autopilot._now, ctx=CTX,
+                               **{"rates_hz": {}, **options})  # fmt: skip
+    asyncio.run(endpoint.open("127.0.0.1", 14600, 14601, opener))
+    return endpoint
+
+
+def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, list[bytes]]:
+    """A quad's endpoint on a recording transport; `lean` False turns off the lone-setpoint
+    path (every datagram then goes through pymavlink's message and the dispatch table)."""
+    if not lean:
+        monkeypatch.setattr(LeanCodec, "lone_flat_frame", lambda *_: None)
+    sent: list[bytes] = []
+    return _recording_endpoint(sent), sent
+
+
+def test_lone_setpoints_are_handled_as_the_general_path_handles_them(
+        monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    gcs = ("127.0.0.1", 14601)
+    mav = common.MAVLink(None, 255, 190)
+    own = common.MAVLink(None, 1, 1)
+
+    def target(*fields: Any, sender: Any = mav) -> bytes:
+        frame: bytes = common.MAVLink_set_position_target_local_ned_message(*fields).pack(sender)
+        return frame
+
+    velocity = (1000, 1, 1, 1, 0b110111000111, 0.0, 0.0, 0.0, 1.5, -0.25, 0.1, 0.0, 0.0, 0.0,
+                0.0, 0.0)
+    datagrams = [
+        target(*velocity),
+        target(1, 0, 0, 8, 0b100111111000, 1.0, 2.0, -1.0, *[0.0] * 6, 0.5, 0.0),  # body
+        target(*velocity[:1], 2, *velocity[2:]),  # another sysid
+        target(*velocity[:2], 5, *velocity[3:]),  # another component
+        target(*velocity, sender=own),  # our own sysid
+        target(*velocity[:8], math.nan, *velocity[9:]),  # refused: NaN
+        target(*velocity[:4], 0b110000000111 | 512, *velocity[5:11], 1.0, 0.0, 0.0, 0.0,
+               0.0),  # refused: force
+        target(*velocity[:1], 0, *velocity[2:]),  # broadcast
+    ]
+    results = []
+    for lean in (False, True):
+        with monkeypatch.context() as patch:
+            endpoint, sent = _endpoint_and_sent(lean, patch)
+            kept = []
+            for data in datagrams:
+                endpoint._on_datagram(data, gcs)
+                kept.append(endpoint.vehicle._offboard_sp)
+            # A handler that fails is counted, not raised, on either path.
+            patch.setattr(endpoint.vehicle, "on_offboard_setpoint", lambda *_: 1 / 0)
+            endpoint._on_datagram(datagrams[0], gcs)
+            parser = endpoint._peers.parser_for(gcs)
+            results.append((endpoint.counters, kept, sent, endpoint._destinations,
+                            parser.total_bytes_received, parser.total_packets_received))
+    assert results[0] == results[1]
+    counters = results[1][0]
+    assert (counters.setpoints, counters.other_target, counters.bad_setpoints,
+            counters.handler_errors) == (4, 2, 2, 1)  # the failing one counted first
+    assert results[1][2]  # the force refusal's STATUSTEXT
+
+
+def test_position_only_ticks_send_what_the_snapshot_path_sends(
+        monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    """LOCAL_POSITION_NED alone at 50 Hz with ATTITUDE at 10 Hz: the lean ticks (from the
+    vehicle's kinematics) against the same flight with every tick built from a snapshot,
+    through a NaN-position window of the estimator and the vehicle's death."""
+    rates = {common.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0, common.MAVLINK_MSG_ID_ATTITUDE: 10.0}
+    faults = VehicleFaultSpec(nan_position_s=((0.3, 0.5),))
+    results = []
+    for lean in (False, True):
+        with monkeypatch.context() as patch:
+            if not lean:
+                patch.setattr(endpoint_module, "_POSITION_ONLY", [])  # never equal to `due`
+            sent: list[bytes] = []
+            endpoint = _recording_endpoint(sent, rates_hz=rates, faults=faults)
+            autopilot = endpoint.vehicle
+            assert autopilot.arm(0.0) == CommandResult.ACCEPTED
+            assert autopilot.takeoff(0.0, 3.0) == CommandResult.ACCEPTED
+            t = 0.0
+            for step in range(200):
+                t = (step + 1) * 0.005
+                autopilot.step(t, 0.005)
+                if step == 150:
+                    autopilot.kill(t)
+                endpoint.on_step(t)
+            results.append((sent, endpoint.dead, endpoint._out.seq, endpoint.counters))
+    assert results[0] == results[1]
+    assert results[1][1]  # dead
+    assert len(results[1][0]) > 30
