@@ -108,6 +108,8 @@ class SlotPhase(enum.Enum):
 # EnumType's attribute hook on Python 3.11).
 _IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
 _ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
+_NO_FEEDFORWARD = np.zeros(9)  # form-up's q_ref_dot (read only: shared by every tick)
+_NO_FEEDFORWARD.flags.writeable = False
 
 
 def _norm3(v: Sequence[float]) -> float:
@@ -150,6 +152,16 @@ class ReferenceTable:
     dt_s: float
     q_ref: FloatArray
     q_ref_dot: FloatArray
+    # The same rows as lists of floats, for `at`: interpolating two 9-vectors with numpy costs
+    # its per-call overhead six times, ~4x the plain float arithmetic (which does the same
+    # operations, so the values are the same to the bit).
+    _q_ref_rows: list[list[float]] = field(init=False, repr=False, compare=False)
+    _q_ref_dot_rows: list[list[float]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_q_ref_rows", np.asarray(self.q_ref, dtype=float).tolist())
+        object.__setattr__(self, "_q_ref_dot_rows",
+                           np.asarray(self.q_ref_dot, dtype=float).tolist())  # fmt: skip
 
     @classmethod
     def build(cls, reference: FormationReference, duration_s: float,
@@ -171,13 +183,20 @@ class ReferenceTable:
         table's span [0, steps dt]."""
         if not math.isfinite(t_s):
             raise ValueError(f"reference time must be finite, got {t_s}")
-        f = min(max(t_s / self.dt_s, 0.0), float(self.steps))
-        i = min(int(f), self.steps - 1) if self.steps > 0 else 0
+        steps = len(self._q_ref_rows) - 1
+        f = min(max(t_s / self.dt_s, 0.0), float(steps))
+        i = min(int(f), steps - 1) if steps > 0 else 0
         w = f - i
-        if w <= 0.0 or self.steps == 0:
+        if w <= 0.0 or steps == 0:
             return self.q_ref[i], self.q_ref_dot[i]
-        return ((1.0 - w) * self.q_ref[i] + w * self.q_ref[i + 1],
-                (1.0 - w) * self.q_ref_dot[i] + w * self.q_ref_dot[i + 1])  # fmt: skip
+        return (np.array(_lerp(self._q_ref_rows[i], self._q_ref_rows[i + 1], w)),
+                np.array(_lerp(self._q_ref_dot_rows[i], self._q_ref_dot_rows[i + 1], w)))
+
+
+def _lerp(a: list[float], b: list[float], w: float) -> list[float]:
+    """(1 - w) a + w b element by element, as numpy evaluates it on arrays."""
+    v = 1.0 - w
+    return [v * p + w * q for p, q in zip(a, b, strict=True)]
 
 
 class Progress(enum.Enum):
@@ -584,15 +603,15 @@ class ControlLoop:
         lost = self.supervisor.lost_sysids
         before = [vh.last_setpoint_sent_at for vh in self._vehicles]
         lost_balls = self._lost_obstacles(x, newest, now, lost)
-        several = len(self.formations) > 1
+        extents = self._extents(positions) if len(self.formations) > 1 else None
         for index, slot in enumerate(self.formations):
             if slot.phase is SlotPhase.IDLE:
                 continue
             rows = slice(3 * index, 3 * index + 3)
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
-            obstacles = lost_balls if not several else \
-                (*lost_balls, *self._neighbours(index, positions, lost))  # fmt: skip
+            obstacles = lost_balls if extents is None else \
+                (*lost_balls, *self._neighbours(index, positions, lost, extents))  # fmt: skip
             if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
             if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
@@ -648,13 +667,18 @@ class ControlLoop:
               obstacles: Sequence[Obstacle]) -> TickSample | None:  # fmt: skip
         """One FORMUP / TRACK step; dt [s] since the previous tick, offset [s] of this tick
         from its grid time (0 on the grid: the table row itself). Every quad is airborne here
-        (the loop drives formations only after take-off)."""
+        (the loop drives formations only after take-off).
+
+        The controller's `command`, not `step`: `step` also integrates the controller's own
+        position reference x_d, which the loop never reads (it integrates its own, clipped to
+        the positions: `_position_ref`); the commanded velocities are the same. dt > 0 by the
+        tick's construction (`step` would check it)."""
         table = slot.table
         airborne = slot.airborne
         if slot.phase is SlotPhase.FORMUP:
             q_ref = table.q_ref[0]
-            out = slot.controller.step(x, q_ref, np.zeros(9), dt, velocities=velocities,
-                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
+            out = slot.controller.command(x, q_ref, _NO_FEEDFORWARD, velocities=velocities,
+                                          airborne=airborne, obstacles=obstacles)  # fmt: skip
             t_mission = 0.0
             within = bool(np.all(np.abs(out.error) <= slot.tolerance))
             if not within:
@@ -695,8 +719,8 @@ class ControlLoop:
             else:
                 t_mission = max(0.0, kk * table.dt_s + shift)
                 q_ref, q_ref_dot = table.at(t_mission)
-            out = slot.controller.step(x, q_ref, q_ref_dot, dt, velocities=velocities,
-                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
+            out = slot.controller.command(x, q_ref, q_ref_dot, velocities=velocities,
+                                          airborne=airborne, obstacles=obstacles)  # fmt: skip
             slot.k = kk + 1 + missed
         self._send(slot, out.velocity, x, dt)
         slot.controller_steps += 1
@@ -795,20 +819,44 @@ class ControlLoop:
             for i, sysid in enumerate(self._sysids)
             if sysid in lost and math.isfinite(newest[i]))  # fmt: skip
 
-    def _neighbours(self, index: int, rows: Sequence[Sequence[float]],
-                    lost: frozenset[int]) -> tuple[Obstacle, ...]:  # fmt: skip
+    @staticmethod
+    def _extents(rows: Sequence[Sequence[float]]) -> list[tuple[tuple[float, float, float],
+                                                                float]]:  # fmt: skip
+        """Each formation's centre (its robots' mean) and spread (the largest distance of one
+        of them from it; NaN when a position is NaN), from every vehicle's position `rows`.
+        Once per tick: every formation's `_neighbours` reads all of them."""
+        extents = []
+        for k in range(0, len(rows), 3):
+            a, b, c = rows[k:k + 3]
+            centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3,
+                      (a[2] + b[2] + c[2]) / 3)  # fmt: skip
+            spread = [_distance(r, centre) for r in (a, b, c)]
+            extents.append((centre, math.nan if any(d != d for d in spread) else max(spread)))
+        return extents
+
+    def _neighbours(self, index: int, rows: Sequence[Sequence[float]], lost: frozenset[int],
+                    extents: Sequence[tuple[tuple[float, float, float], float]],
+                    ) -> tuple[Obstacle, ...]:  # fmt: skip
         """The heard robots of the other formations within reach of formation `index` (rows:
-        every vehicle's position; plain floats, the operations numpy's mean and norm do)."""
-        a, b, c = rows[3 * index:3 * index + 3]
-        centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3, (a[2] + b[2] + c[2]) / 3)
-        spread = [_distance(r, centre) for r in (a, b, c)]
-        if any(d != d for d in spread):
+        every vehicle's position; extents: `_extents(rows)`; plain floats, the operations
+        numpy's mean and norm do)."""
+        centre, spread = extents[index]
+        if spread != spread:
             return ()  # a NaN position: numpy's max was NaN and nothing compared near
-        reach = max(spread) + self.obstacle_reach_m
+        reach = spread + self.obstacle_reach_m
         sysids, slot_of = self._sysids, self._slot_of_vehicle
-        near = [i for i, r in enumerate(rows)
-                if i // 3 != index and _distance(r, centre) <= reach and sysids[i] not in lost
-                and slot_of[i].phase is not _IDLE]  # fmt: skip
+        near: list[int] = []
+        for other, (other_centre, other_spread) in enumerate(extents):
+            # Every robot of `other` is within other_spread of its centre: with the centres
+            # farther apart than reach + other_spread none is within reach (a micrometre more
+            # covers the distances' rounding), and its three distances need not be computed;
+            # this keeps the work per tick ~ formations^2, not formations x vehicles. A NaN
+            # never prunes: those robots take the exact test below.
+            if other == index or _distance(other_centre, centre) > reach + other_spread + 1e-6:
+                continue
+            near += [i for i in range(3 * other, 3 * other + 3)
+                     if _distance(rows[i], centre) <= reach and sysids[i] not in lost
+                     and slot_of[i].phase is not _IDLE]  # fmt: skip
         if not near:
             return ()
         return robots_as_obstacles([rows[i] for i in near],
