@@ -79,6 +79,10 @@ class FlightRecorder:
         self._last_flush = time.monotonic()
         self._series: dict[str, _Series] = {}
         self.columns = [*timeseries_columns(), *LOOP_COLUMNS]
+        # A row as csv.writer writes it (excel dialect: "," and CRLF; a number never needs
+        # quoting) with every value as f"{v:.9g}", in one format operation: formatting value
+        # by value and the writer's per-field work cost twice as much, per sample.
+        self._row_format = ",".join(["%.9g"] * len(self.columns)) + "\r\n"
         for info in formations:
             name = "timeseries.csv" if len(formations) == 1 else f"timeseries_{info.name}.csv"
             handle = (out_dir / name).open("w", newline="", encoding="utf-8")
@@ -114,7 +118,7 @@ class FlightRecorder:
                sample.compute_ms, sample.age_ms, float(sample.missed),
                1.0 if sample.fallback else 0.0]  # fmt: skip
         series.rows.append(row)
-        series.writer.writerow([f"{v:.9g}" for v in row])
+        series.handle.write(self._row_format % tuple(row))
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 
