@@ -48,7 +48,6 @@ from nsf_gcs.formation.kinematics import (
     FrameGeometry,
     inverse,
     measure,
-    wrap_scalar,
 )
 from nsf_gcs.formation.pseudoinverse import Damping, damped_pinv
 from nsf_gcs.formation.safety_filter import min_change, solve_prioritised
@@ -70,6 +69,7 @@ Mode = Literal["nullspace", "joint_fallback"]
 #: the long path has exact zeros); at a saturated limit they must not block a whole task.
 _NOISE_M_S: Final = 1e-12
 _ZEROS9: Final = (0.0,) * 9
+_W0, _W1, _W2 = WRAPPED_ROWS
 
 
 @dataclass(frozen=True)
@@ -348,8 +348,11 @@ class FormationController:
         geometry = measure(xa)
         q_list = geometry.q
         error_list = [r - m for r, m in zip(qr_list, q_list, strict=True)]
-        for k in WRAPPED_ROWS:
-            error_list[k] = wrap_scalar(error_list[k])
+        # kinematics.wrap_scalar on the wrapped rows, written out (three calls fewer)
+        pi, tau = math.pi, 2.0 * math.pi
+        error_list[_W0] = pi - (pi - error_list[_W0]) % tau
+        error_list[_W1] = pi - (pi - error_list[_W1]) % tau
+        error_list[_W2] = pi - (pi - error_list[_W2]) % tau
         q, error = np.array(q_list), np.array(error_list)
 
         self._update_mode(geometry.corner_sine(), geometry.cos_theta())
@@ -360,7 +363,8 @@ class FormationController:
         if self._decoupled:
             fast = self._decoupled_command(geometry, error_list, qrd_list)
             if fast is not None:
-                return ControllerOutput(fast[0], xa, q, error, "nullspace", fast[1], fast[2])
+                return _new_tuple(ControllerOutput, (fast[0], xa, q, error, "nullspace", fast[1],
+                                                     fast[2], ()))  # fmt: skip
 
         jac = np.array(geometry.jacobian_rows()).reshape(9, 9)
         cols = self._active

@@ -88,6 +88,11 @@ def _scale(a: Vec3, s: float) -> Vec3:
     return (a[0] * s, a[1] * s, a[2] * s)
 
 
+def _sum_squares(d: list[float]) -> float:
+    """sum(c * c for c in d) for 6 values, written out (left to right from 0, as sum adds)."""
+    return 0.0 + d[0] * d[0] + d[1] * d[1] + d[2] * d[2] + d[3] * d[3] + d[4] * d[4] + d[5] * d[5]
+
+
 def _any_perpendicular(e: Vec3) -> Vec3:
     """A unit vector perpendicular to the unit vector ``e`` (for degenerate triangles only)."""
     helper: Vec3 = (0.0, 0.0, 1.0) if abs(e[2]) < 0.9 else (1.0, 0.0, 0.0)
@@ -105,30 +110,41 @@ class FrameGeometry:
     __slots__ = ("_basis", "a_norm", "b_norm", "d1", "d2", "ex", "ey", "ez", "q", "u", "v")
 
     def __init__(self, p: list[list[float]]) -> None:
-        r1, r2, r3 = p
-        u: Vec3 = (r2[0] - r1[0], r2[1] - r1[1], r2[2] - r1[2])  # R2 - R1
-        v: Vec3 = (r3[0] - r1[0], r3[1] - r1[1], r3[2] - r1[2])  # R3 - R1
-        centroid = (
-            (r1[0] + r2[0] + r3[0]) * _THIRD,
-            (r1[1] + r2[1] + r3[1]) * _THIRD,
-            (r1[2] + r2[2] + r3[2]) * _THIRD,
-        )
-        a: Vec3 = (r1[0] - centroid[0], r1[1] - centroid[1], r1[2] - centroid[2])
-        b = _cross(u, v)  # = (R1 - R2) x (R1 - R3)
-        d1, d2 = _norm(u), _norm(v)
-        a_norm, b_norm = _norm(a), _norm(b)
-        ex: Vec3 = _scale(a, 1.0 / a_norm) if a_norm > _TINY else (1.0, 0.0, 0.0)
+        # The helpers (_cross, _norm, _scale, _dot) written out: the same expressions, in the
+        # same order, without a dozen calls (this runs at every control step).
+        (x1, y1, z1), (x2, y2, z2), (x3, y3, z3) = p
+        u0, u1, u2 = x2 - x1, y2 - y1, z2 - z1  # R2 - R1
+        v0, v1, v2 = x3 - x1, y3 - y1, z3 - z1  # R3 - R1
+        c0 = (x1 + x2 + x3) * _THIRD
+        c1 = (y1 + y2 + y3) * _THIRD
+        c2 = (z1 + z2 + z3) * _THIRD
+        a0, a1, a2 = x1 - c0, y1 - c1, z1 - c2
+        # b = u x v = (R1 - R2) x (R1 - R3)
+        b0, b1, b2 = u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0
+        sqrt = math.sqrt
+        d1 = sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        d2 = sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        a_norm = sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        b_norm = sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+        if a_norm > _TINY:
+            s = 1.0 / a_norm
+            ex: Vec3 = (a0 * s, a1 * s, a2 * s)
+        else:
+            ex = (1.0, 0.0, 0.0)
         if b_norm > _TINY * max(d1 * d2, _TINY):
-            ez = _scale(b, 1.0 / b_norm)
+            s = 1.0 / b_norm
+            ez: Vec3 = (b0 * s, b1 * s, b2 * s)
         else:  # collinear: any normal of e_x keeps the frame orthonormal and the output finite
             ez = _any_perpendicular(ex)
-        ey = _cross(ez, ex)
-        beta = math.atan2(b_norm, _dot(u, v))
-        psi = math.atan2(ex[1], ex[0])
-        theta = -math.asin(max(-1.0, min(1.0, ex[2])))
-        phi = math.atan2(ey[2], ez[2])
-        self.q = (centroid[0], centroid[1], centroid[2], d1, d2, beta, phi, theta, psi)
-        self.u, self.v, self.d1, self.d2 = u, v, d1, d2
+        ex0, ex1, ex2 = ex
+        ez0, ez1, ez2 = ez
+        ey: Vec3 = (ez1 * ex2 - ez2 * ex1, ez2 * ex0 - ez0 * ex2, ez0 * ex1 - ez1 * ex0)
+        beta = math.atan2(b_norm, u0 * v0 + u1 * v1 + u2 * v2)
+        psi = math.atan2(ex1, ex0)
+        theta = -math.asin(max(-1.0, min(1.0, ex2)))
+        phi = math.atan2(ey[2], ez2)
+        self.q = (c0, c1, c2, d1, d2, beta, phi, theta, psi)
+        self.u, self.v, self.d1, self.d2 = (u0, u1, u2), (v0, v1, v2), d1, d2
         self.ex, self.ey, self.ez = ex, ey, ez
         self.a_norm, self.b_norm = a_norm, b_norm
         self._basis: _InverseBasis | None = None
@@ -137,8 +153,9 @@ class FrameGeometry:
         """Sine of the sharpest corner: |b| = 2 * area, over the product of its two sides."""
         u, v = self.u, self.v
         d3 = math.sqrt((v[0] - u[0]) ** 2 + (v[1] - u[1]) ** 2 + (v[2] - u[2]) ** 2)
-        longest = sorted((self.d1, self.d2, d3))
-        denom = longest[1] * longest[2]
+        d1, d2 = self.d1, self.d2
+        # the two longest sides' product (the middle and the longest of the sorted three)
+        denom = max(d1, d2) * max(min(d1, d2), d3)
         return min(1.0, self.b_norm / denom) if denom > _TINY else 0.0
 
     def jacobian_rows(self) -> list[float]:
@@ -245,7 +262,7 @@ class FrameGeometry:
         Frobenius norm; sigma_min(J1) >= 1 / sqrt(this).
         """
         offsets, by_p, by_q, by_beta = self._inverse_basis()
-        total = sum(d * d for d in by_p) + sum(d * d for d in by_q) + sum(d * d for d in by_beta)
+        total = _sum_squares(by_p) + _sum_squares(by_q) + _sum_squares(by_beta)
         ex = self.ex
         c = math.hypot(ex[0], ex[1])
         a0, a1 = -ex[1] / c, ex[0] / c  # the pitch axis Rz(psi) e_y (horizontal)
