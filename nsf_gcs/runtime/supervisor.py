@@ -220,29 +220,49 @@ class SafetySupervisor:
         lim, ep = self.limits, self._episodes
         findings: list[Finding] = []
         (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = lim.geofence_min_m, lim.geofence_max_m
-        fresh_rows = [i for i in range(n) if ok[i]]
-        outside = [i for i in fresh_rows
-                   if (p[i][0] < x_lo or p[i][0] > x_hi or p[i][1] < y_lo or p[i][1] > y_hi
-                       or p[i][2] < z_lo or p[i][2] > z_hi)]  # fmt: skip
-        self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
-                          lambda i: f"outside the geofence at {_fmt(p[i])}")
-        guarded = [i for i in fresh_rows if is_airborne[i] and is_aerial[i]]
+        min_alt, abort_alt, margin = lim.min_altitude_m, lim.abort_altitude_m, lim.speed_margin
+        # One pass over the fresh rows for the per-vehicle checks (each list in row order, as
+        # a pass per check made them); the messages' functions take their values as defaults,
+        # not from closure cells, which would slow every use of p and v here.
+        fresh_rows: list[int] = []
+        outside: list[int] = []
+        low_warn: list[int] = []
+        low: list[int] = []
+        fast: list[int] = []
+        for i in range(n):
+            if not ok[i]:
+                continue
+            fresh_rows.append(i)
+            x, y, z = p[i]
+            if x < x_lo or x > x_hi or y < y_lo or y > y_hi or z < z_lo or z > z_hi:
+                outside.append(i)
+            if is_airborne[i] and is_aerial[i]:
+                if z < min_alt:
+                    low_warn.append(i)
+                if z < abort_alt:
+                    low.append(i)
+            vx, vy, _ = v[i]
+            if _faster(vx, vy, margin * limits[i]):
+                fast.append(i)
+        if outside or ep.fence:
+            self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
+                              lambda i, p=p: f"outside the geofence at {_fmt(p[i])}")
         # One warning episode for the whole time below the minimum (the abort included), so
         # a vehicle coming back up through the band is not warned again.
-        self._per_vehicle(findings, sysids, [i for i in guarded if p[i][2] < lim.min_altitude_m],
-                          ep.low_warn, FindingKind.ALTITUDE_WARNING,
-                          lambda i: f"altitude {p[i][2]:.2f} m below the minimum "
-                                    f"{lim.min_altitude_m:g} m")  # fmt: skip
-        self._per_vehicle(findings, sysids,
-                          [i for i in guarded if p[i][2] < lim.abort_altitude_m], ep.low,
-                          FindingKind.MIN_ALTITUDE,
-                          lambda i: f"altitude {p[i][2]:.2f} m below the abort altitude "
-                                    f"{lim.abort_altitude_m:g} m")  # fmt: skip
-        margin = lim.speed_margin
-        fast = [i for i in fresh_rows if _faster(v[i][0], v[i][1], margin * limits[i])]
-        self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
-                          lambda i: f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s "
-                                    f"above {margin:g} x its limit {limits[i]:g} m/s")  # fmt: skip
+        if low_warn or ep.low_warn:
+            self._per_vehicle(findings, sysids, low_warn, ep.low_warn,
+                              FindingKind.ALTITUDE_WARNING,
+                              lambda i, p=p, m=min_alt: f"altitude {p[i][2]:.2f} m below the "
+                                                        f"minimum {m:g} m")  # fmt: skip
+        if low or ep.low:
+            self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
+                              lambda i, p=p, m=abort_alt: f"altitude {p[i][2]:.2f} m below the "
+                                                          f"abort altitude {m:g} m")  # fmt: skip
+        if fast or ep.fast:
+            self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
+                              lambda i, v=v, limits=limits, m=margin: (
+                                  f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s "
+                                  f"above {m:g} x its limit {limits[i]:g} m/s"))  # fmt: skip
         self._separation(findings, sysids, p, fresh_rows)
         return findings
 

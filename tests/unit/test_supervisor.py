@@ -133,3 +133,57 @@ def test_shapes_and_limits_are_validated() -> None:
         SafetyLimits(geofence_min_m=(0, 0, 0), geofence_max_m=(1, 1, 0))
     with pytest.raises(ValueError, match="telemetry_timeout_s"):
         SafetyLimits(telemetry_timeout_s=0.0)
+
+
+def _pairs_one_by_one(p: list[list[float]], rows: list[int], limit: float
+                     ) -> tuple[float, list[tuple[int, int, float]]]:  # fmt: skip
+    """The closest pair and the close pairs, pair by pair (the supervisor's definition)."""
+    closest, has_nan, close = math.inf, False, []
+    for k, a in enumerate(rows):
+        for b in rows[k + 1:]:
+            dx, dy, dz = (p[a][c] - p[b][c] for c in range(3))
+            d = math.sqrt((dx * dx + dz * dz) + dy * dy)
+            if d < closest:
+                closest = d
+            elif d != d:
+                has_nan = True
+            if d < limit:
+                close.append((a, b, d))
+    return (math.nan if has_nan else closest), close
+
+
+def test_closest_pairs_are_the_pairs_one_by_one() -> None:
+    """The same closest distance (to the bit, NaN included) and the same close pairs in the
+    same order as a pair-by-pair loop, for few and many vehicles, some of them not fresh."""
+    from nsf_gcs.runtime.supervisor import _closest_pairs
+
+    rng = np.random.default_rng(5)
+    for trial in range(400):
+        n = int(rng.integers(2, 40))
+        x = rng.uniform(-6.0, 6.0, (n, 3))
+        if trial % 10 == 0:
+            x[rng.integers(n), rng.integers(3)] = math.nan
+        if trial % 7 == 0:
+            x[1] = x[0]  # coincident
+        rows = list(range(n)) if trial % 2 else sorted(
+            int(r) for r in rng.choice(n, size=int(rng.integers(2, n + 1)), replace=False))
+        p = x.tolist()
+        closest, close = _closest_pairs(p, rows, 1.5)
+        expected_closest, expected_close = _pairs_one_by_one(p, rows, 1.5)
+        assert repr(closest) == repr(expected_closest)
+        assert close == expected_close
+
+
+def test_separation_of_many_vehicles_is_reported_once_per_pair() -> None:
+    sup = SafetySupervisor()
+    n = 12
+    x = np.array([[3.0 * k, 0.0, 2.0] for k in range(n)])
+    x[7] = x[3] + [0.4, 0.0, 0.0]  # vehicles 4 and 8: below the abort separation
+    x[10] = x[5] + [0.0, 0.8, 0.0]  # vehicles 6 and 11: below the minimum
+    sysids = tuple(range(1, n + 1))
+    args = (np.zeros((n, 3)), [True] * n, [True] * n, [True] * n, [3.0] * n)
+    first = sup.check_state(sysids, x, *args)
+    assert [(f.kind, f.sysids) for f in first] == [
+        (FindingKind.SEPARATION_ABORT, (4, 8)), (FindingKind.SEPARATION_WARNING, (6, 11))]
+    assert sup.check_state(sysids, x, *args) == []
+    assert sup.min_separation_seen_m == pytest.approx(0.4)
