@@ -22,6 +22,7 @@ were already reported, so a condition that persists is reported once, not 30 tim
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -222,8 +223,9 @@ class SafetySupervisor:
         (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = lim.geofence_min_m, lim.geofence_max_m
         min_alt, abort_alt, margin = lim.min_altitude_m, lim.abort_altitude_m, lim.speed_margin
         # One pass over the fresh rows for the per-vehicle checks (each list in row order, as
-        # a pass per check made them); the messages' functions take their values as defaults,
-        # not from closure cells, which would slow every use of p and v here.
+        # a pass per check made them); a message's function is made only when it may be
+        # needed, and takes its values as arguments (closures over p and v would turn every
+        # use of them here into a cell lookup).
         fresh_rows: list[int] = []
         outside: list[int] = []
         low_warn: list[int] = []
@@ -246,23 +248,19 @@ class SafetySupervisor:
                 fast.append(i)
         if outside or ep.fence:
             self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
-                              lambda i, p=p: f"outside the geofence at {_fmt(p[i])}")
+                              functools.partial(_outside_text, p))
         # One warning episode for the whole time below the minimum (the abort included), so
         # a vehicle coming back up through the band is not warned again.
         if low_warn or ep.low_warn:
             self._per_vehicle(findings, sysids, low_warn, ep.low_warn,
                               FindingKind.ALTITUDE_WARNING,
-                              lambda i, p=p, m=min_alt: f"altitude {p[i][2]:.2f} m below the "
-                                                        f"minimum {m:g} m")  # fmt: skip
+                              functools.partial(_low_text, p, "the minimum", min_alt))
         if low or ep.low:
             self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
-                              lambda i, p=p, m=abort_alt: f"altitude {p[i][2]:.2f} m below the "
-                                                          f"abort altitude {m:g} m")  # fmt: skip
+                              functools.partial(_low_text, p, "the abort altitude", abort_alt))
         if fast or ep.fast:
             self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
-                              lambda i, v=v, limits=limits, m=margin: (
-                                  f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s "
-                                  f"above {m:g} x its limit {limits[i]:g} m/s"))  # fmt: skip
+                              functools.partial(_fast_text, v, limits, margin))
         self._separation(findings, sysids, p, fresh_rows)
         return findings
 
@@ -312,6 +310,19 @@ class SafetySupervisor:
                         f"separation {lim.min_separation_m:g} m"))  # fmt: skip
         ep.close_warn = warn_now | (ep.close_warn & abort_now)
         ep.close_abort = abort_now
+
+
+def _outside_text(p: list[list[float]], i: int) -> str:
+    return f"outside the geofence at {_fmt(p[i])}"
+
+
+def _low_text(p: list[list[float]], floor_name: str, floor_m: float, i: int) -> str:
+    return f"altitude {p[i][2]:.2f} m below {floor_name} {floor_m:g} m"
+
+
+def _fast_text(v: list[list[float]], limits: list[float], margin: float, i: int) -> str:
+    return (f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s above {margin:g} x its "
+            f"limit {limits[i]:g} m/s")
 
 
 def _fmt(v: list[float]) -> str:
