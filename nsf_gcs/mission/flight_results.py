@@ -37,6 +37,7 @@ __all__ = ["LOOP_COLUMNS", "FlightRecorder", "FormationInfo", "percentiles_ms"]
 #: setpoint sent [real ms], age of the newest position used at that moment [real ms], ticks
 #: skipped just before this one, 1 when the controller was in its joint-space fallback.
 LOOP_COLUMNS = ("t_clock", "compute_ms", "position_age_ms", "missed_cycles", "fallback")
+_FORMUP = SlotPhase.FORMUP  # a module constant: an enum member lookup costs more (per sample)
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,7 @@ class FlightRecorder:
         series.steps_x.append(sample.x)
         series.steps_airborne.append(sample.airborne)
         series.steps_safety.append(sample.safety)
-        if sample.phase is SlotPhase.FORMUP:
+        if sample.phase is _FORMUP:
             series.formup_samples += 1
             if series.formup_started_clock is None:
                 series.formup_started_clock = sample.t_clock

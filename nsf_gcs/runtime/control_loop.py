@@ -107,18 +107,15 @@ class SlotPhase(enum.Enum):
 # Members as module constants for the per-tick code (an enum member lookup goes through
 # EnumType's attribute hook on Python 3.11).
 _IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
+_HOLD, _DONE = SlotPhase.HOLD, SlotPhase.DONE
 _ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
 _NO_FEEDFORWARD = np.zeros(9)  # form-up's q_ref_dot (read only: shared by every tick)
 _NO_FEEDFORWARD.flags.writeable = False
 
 
-def _norm3(v: Sequence[float]) -> float:
-    """numpy's norm of a row of a (n, 3) array (axis=1): the squares summed left to right."""
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
 def _distance(p: Sequence[float], q: Sequence[float]) -> float:
-    """`_norm3` of p - q."""
+    """numpy's norm of p - q as a row of a (n, 3) array (axis=1): the squares summed left to
+    right."""
     dx, dy, dz = p[0] - q[0], p[1] - q[1], p[2] - q[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
@@ -127,6 +124,10 @@ class SetpointKind(enum.Enum):
     VELOCITY = "velocity"
     POSITION_VELOCITY = "position_velocity"
     MANUAL = "manual"  # quads: GCS-side compensator -> MANUAL_CONTROL; rovers: velocity
+
+
+_VELOCITY, _POSITION_VELOCITY = SetpointKind.VELOCITY, SetpointKind.POSITION_VELOCITY
+_MANUAL = SetpointKind.MANUAL
 
 
 class TickAlignment(enum.Enum):
@@ -400,7 +401,7 @@ class ControlLoop:
         self._slot_of_vehicle = [f for f in formations for _ in range(3)]
         # Vehicles the previous tick sent a setpoint to: only their setpoint age is checked (a
         # vehicle deliberately left alone, e.g. while its link was lost, is not a stall).
-        self._driven = np.zeros(len(self._vehicles), dtype=bool)
+        self._driven = [False] * len(self._vehicles)
         self.aborted = False
         # Data alignment: the position_seq each vehicle had at the previous tick, the vehicles
         # the current window still waits for, and the event their last arrival sets.
@@ -515,7 +516,7 @@ class ControlLoop:
         pending: set[int] = set()
         driven = False
         for i, vehicle in enumerate(self._vehicles):
-            if self._slot_of_vehicle[i].phase is SlotPhase.IDLE or vehicle.sysid in lost:
+            if self._slot_of_vehicle[i].phase is _IDLE or vehicle.sysid in lost:
                 continue  # not waited for: it gets no setpoint from this data anyway
             driven = True
             tel = vehicle.telemetry
@@ -605,16 +606,16 @@ class ControlLoop:
         lost_balls = self._lost_obstacles(x, newest, now, lost)
         extents = self._extents(positions) if len(self.formations) > 1 else None
         for index, slot in enumerate(self.formations):
-            if slot.phase is SlotPhase.IDLE:
+            if slot.phase is _IDLE:
                 continue
             rows = slice(3 * index, 3 * index + 3)
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
             obstacles = lost_balls if extents is None else \
                 (*lost_balls, *self._neighbours(index, positions, lost, extents))  # fmt: skip
-            if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
+            if slot.phase in (_FORMUP, _TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
-            if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
+            if slot.phase in (_HOLD, _DONE):
                 for i in range(3):
                     if not fresh[i]:
                         slot.hold_stale[i] = True
@@ -637,13 +638,13 @@ class ControlLoop:
         findings = self.supervisor.check_state(self._sysids, x, v, fresh_mask, self._aerial,
                                                airborne, self._max_speed)  # fmt: skip
         if findings:
-            was_holding = [slot.phase is SlotPhase.HOLD for slot in self.formations]
+            was_holding = [slot.phase is _HOLD for slot in self.formations]
             self._react(findings, now)
             for slot, held in zip(self.formations, was_holding, strict=True):
-                if slot.phase is SlotPhase.HOLD and not held:
+                if slot.phase is _HOLD and not held:
                     self._send_hold(slot, [vh.sysid not in lost for vh in slot.vehicles])
-        for i, vehicle in enumerate(self._vehicles):
-            self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
+        self._driven = [vh.last_setpoint_sent_at != sent for vh, sent in zip(self._vehicles, before,
+                                                                          strict=True)]  # fmt: skip
         elapsed_ms = (clock.now() - t0) / k * 1e3
         self.stats.ticks += 1
         self.stats.compute_ms.append(elapsed_ms)
@@ -675,7 +676,7 @@ class ControlLoop:
         tick's construction (`step` would check it)."""
         table = slot.table
         airborne = slot.airborne
-        if slot.phase is SlotPhase.FORMUP:
+        if slot.phase is _FORMUP:
             q_ref = table.q_ref[0]
             out = slot.controller.command(x, q_ref, _NO_FEEDFORWARD, velocities=velocities,
                                           airborne=airborne, obstacles=obstacles)  # fmt: skip
@@ -733,7 +734,7 @@ class ControlLoop:
         """Low-passed derivative of the commanded velocities (3 rows) [m/s^2], norm-limited.
 
         Plain floats (the same operations, in the same order, as numpy would do them on the
-        3 x 3 arrays, whose per-call cost was most of this step)."""
+        3 x 3 arrays, whose per-call cost was most of this step), each row written out."""
         prev = slot.prev_velocity
         slot.prev_velocity = velocity
         if prev is None:
@@ -742,14 +743,17 @@ class ControlLoop:
         alpha = dt / (self.accel_filter_s + dt)
         limit = self.max_accel_m_s2
         accel: list[list[float]] = []
-        for v_row, p_row, a_row in zip(velocity, prev, slot.accel, strict=True):
-            row = [a + alpha * ((v - p) / dt - a) for v, p, a in zip(v_row, p_row, a_row,
-                                                                     strict=True)]  # fmt: skip
-            norm = _norm3(row)
+        for (v0, v1, v2), (p0, p1, p2), (a0, a1, a2) in zip(velocity, prev, slot.accel,
+                                                            strict=True):  # fmt: skip
+            c0 = a0 + alpha * ((v0 - p0) / dt - a0)
+            c1 = a1 + alpha * ((v1 - p1) / dt - a1)
+            c2 = a2 + alpha * ((v2 - p2) / dt - a2)
+            norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)  # numpy's row norm, as `_distance`
             if norm > limit:
                 scale = limit / norm
-                row = [c * scale for c in row]
-            accel.append(row)
+                accel.append([c0 * scale, c1 * scale, c2 * scale])
+            else:
+                accel.append([c0, c1, c2])
         slot.accel = accel
         return accel
 
@@ -760,14 +764,15 @@ class ControlLoop:
         base = x if slot.position_ref is None else slot.position_ref
         limit = self.max_position_lead_m
         xd: list[list[float]] = []
-        for b_row, v_row, x_row in zip(base, velocity, x, strict=True):
-            row = [b + v * dt for b, v in zip(b_row, v_row, strict=True)]
-            lead = [r - c for r, c in zip(row, x_row, strict=True)]
-            norm = _norm3(lead)
+        for (b0, b1, b2), (v0, v1, v2), (x0, x1, x2) in zip(base, velocity, x, strict=True):
+            r0, r1, r2 = b0 + v0 * dt, b1 + v1 * dt, b2 + v2 * dt
+            d0, d1, d2 = r0 - x0, r1 - x1, r2 - x2  # the lead over the measured position
+            norm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # numpy's row norm, as `_distance`
             if norm > limit:
                 scale = limit / norm
-                row = [c + d * scale for c, d in zip(x_row, lead, strict=True)]
-            xd.append(row)
+                xd.append([x0 + d0 * scale, x1 + d1 * scale, x2 + d2 * scale])
+            else:
+                xd.append([r0, r1, r2])
         slot.position_ref = xd
         return xd
 
@@ -777,7 +782,7 @@ class ControlLoop:
         velocities: list[list[float]] = velocity.tolist()
         rows: list[list[float]] = x.tolist()
         position_ref = self._position_ref(slot, velocities, rows, dt) if kind is not \
-            SetpointKind.VELOCITY else rows  # fmt: skip
+            _VELOCITY else rows  # fmt: skip
         accel = self._feedforward(slot, velocities, dt) if self.acceleration_feedforward \
             else None  # fmt: skip
         for i, vehicle in enumerate(slot.vehicles):
@@ -787,9 +792,9 @@ class ControlLoop:
                 vel[2] = 0.0
             # Rovers ignore an acceleration feed-forward: send them none.
             acc = None if accel is None or ground else list(accel[i])
-            if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and ground):
+            if kind is _VELOCITY or (kind is _MANUAL and ground):
                 vehicle.send(VelocitySetpoint(vel, acc))
-            elif kind is SetpointKind.POSITION_VELOCITY:
+            elif kind is _POSITION_VELOCITY:
                 p = list(position_ref[i])
                 if ground:
                     p[2] = 0.0
@@ -888,7 +893,7 @@ class ControlLoop:
             if not fresh[i] or vehicle.sysid in slot.excluded:
                 continue  # no fresh data (its failsafe holds it), or taken out: send nothing
             p = slot.hold_points[i]
-            if self.setpoint is SetpointKind.MANUAL and not slot.ground[i]:
+            if self.setpoint is _MANUAL and not slot.ground[i]:
                 pos = vehicle.telemetry.position
                 if pos is not None:
                     self._send_manual(vehicle, np.asarray(pos.position_enu), p, np.zeros(3),
