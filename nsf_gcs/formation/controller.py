@@ -453,12 +453,10 @@ class FormationController:
                 rows += near
                 lower += limits.lower
                 owner += [k] * len(near)
-        if not rows:  # every limit far: the formation's command as it is
-            return ControllerOutput(
-                out.velocity, out.position_ref, out.q, out.error, out.mode, out.task_scales,
-                out.min_singular_value, tuple([
-                    _new_tuple(TaskActivity, (name, False, 0, limits.closest_m, False))
-                    for name, limits in zip(self._safety_names, found, strict=True)]))
+        if not rows:  # every limit far: the formation's command as it is (its 7 fields)
+            return _new_tuple(ControllerOutput, (*out[:7], tuple([
+                _new_tuple(TaskActivity, (name, False, 0, limits.closest_m, False))
+                for name, limits in zip(self._safety_names, found, strict=True)])))
         if self._removed_columns:  # a ground robot's z cannot help: drop it from every row
             ground = self.ground
             rows = [tuple((r, gx, gy, 0.0 if ground[r] else gz) for r, gx, gy, gz in row)

@@ -236,21 +236,21 @@ class FrameGeometry:
         Valid where the Jacobian is regular (a healthy triangle, |theta_F| < pi/2).
         """
         offsets, by_p, by_q, by_beta = self._inverse_basis()
-        rp, rq, rb = q_rate[3], q_rate[4], q_rate[5]
-        ex, ey = self.ex, self.ey
-        c = math.hypot(ex[0], ex[1])
-        w0 = q_rate[6] * ex[0] - q_rate[7] * ex[1] / c
-        w1 = q_rate[6] * ex[1] + q_rate[7] * ex[0] / c
-        w2 = q_rate[6] * ex[2] + q_rate[8]
+        q0, q1, q2, rp, rq, rb, r_phi, r_theta, r_psi = q_rate
+        (e0, e1, e2), (f0, f1, f2) = self.ex, self.ey
+        c = math.hypot(e0, e1)
+        w0 = r_phi * e0 - r_theta * e1 / c
+        w1 = r_phi * e1 + r_theta * e0 / c
+        w2 = r_phi * e2 + r_psi
         out: list[float] = []
-        for i in range(3):
-            o0, o1, o2 = offsets[i]
-            dx = rp * by_p[2 * i] + rq * by_q[2 * i] + rb * by_beta[2 * i]
-            dy = rp * by_p[2 * i + 1] + rq * by_q[2 * i + 1] + rb * by_beta[2 * i + 1]
+        for i, (o0, o1, o2) in enumerate(offsets):
+            j = 2 * i
+            dx = rp * by_p[j] + rq * by_q[j] + rb * by_beta[j]
+            dy = rp * by_p[j + 1] + rq * by_q[j + 1] + rb * by_beta[j + 1]
             out += (
-                q_rate[0] + dx * ex[0] + dy * ey[0] + w1 * o2 - w2 * o1,
-                q_rate[1] + dx * ex[1] + dy * ey[1] + w2 * o0 - w0 * o2,
-                q_rate[2] + dx * ex[2] + dy * ey[2] + w0 * o1 - w1 * o0,
+                q0 + dx * e0 + dy * f0 + w1 * o2 - w2 * o1,
+                q1 + dx * e1 + dy * f1 + w2 * o0 - w0 * o2,
+                q2 + dx * e2 + dy * f2 + w0 * o1 - w1 * o0,
             )
         return out
 
@@ -292,15 +292,20 @@ class FrameGeometry:
         cx, cy = (p + q * cb) * _THIRD, q * sb * _THIRD
         n = math.hypot(cx, cy)
         ex0, ex1 = -cx / n, -cy / n  # e_x, and e_y = (-ex1, ex0), in the construction plane
-        points = ((0.0, 0.0), (p, 0.0), (q * cb, q * sb))
-        frame_xy = [((px - cx) * ex0 + (py - cy) * ex1, (py - cy) * ex0 - (px - cx) * ex1)
-                    for px, py in points]
-        ex, ey = self.ex, self.ey
+        # The points (0, 0), (p, 0), (q cb, q sb) in the frame: (P - c) . e_x, (P - c) . e_y,
+        # written out point by point (the comprehensions cost more than their arithmetic).
+        ax, ay = 0.0 - cx, 0.0 - cy  # R1 - c
+        bx = p - cx  # R2 - c (its y is ay)
+        gx, gy = q * cb - cx, q * sb - cy  # R3 - c
+        l1x, l1y = ax * ex0 + ay * ex1, ay * ex0 - ax * ex1
+        l2x, l2y = bx * ex0 + ay * ex1, ay * ex0 - bx * ex1
+        l3x, l3y = gx * ex0 + gy * ex1, gy * ex0 - gx * ex1
+        (e0, e1, e2), (f0, f1, f2) = self.ex, self.ey
         offsets: list[Vec3] = [
-            (lx * ex[0] + ly * ey[0], lx * ex[1] + ly * ey[1], lx * ex[2] + ly * ey[2])
-            for lx, ly in frame_xy
+            (l1x * e0 + l1y * f0, l1x * e1 + l1y * f1, l1x * e2 + l1y * f2),
+            (l2x * e0 + l2y * f0, l2x * e1 + l2y * f1, l2x * e2 + l2y * f2),
+            (l3x * e0 + l3y * f0, l3x * e1 + l3y * f1, l3x * e2 + l3y * f2),
         ]
-        (l1x, l1y), (l2x, l2y), (l3x, l3y) = frame_xy
         # unit rates of p (R2 along +x), q (R3 radially) and beta (R3 around R1); R1 never moves
         bases = []
         for d2x, d3x, d3y in ((1.0, 0.0, 0.0), (0.0, cb, sb), (0.0, -q * sb, q * cb)):
