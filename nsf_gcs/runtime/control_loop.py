@@ -56,6 +56,7 @@ import asyncio
 import contextlib
 import enum
 import functools
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -108,6 +109,7 @@ class SlotPhase(enum.Enum):
 # EnumType's attribute hook on Python 3.11).
 _IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
 _HOLD, _DONE = SlotPhase.HOLD, SlotPhase.DONE
+_flatten = itertools.chain.from_iterable
 _ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
 _NO_FEEDFORWARD = np.zeros(9)  # form-up's q_ref_dot (read only: shared by every tick)
 _NO_FEEDFORWARD.flags.writeable = False
@@ -596,8 +598,11 @@ class ControlLoop:
             else:
                 sp_age.append(math.nan)
             airborne.append(phase is _FORMUP or phase is _TRACK)
-        x = np.array(positions, dtype=float).reshape(len(positions), 3)
-        v = np.array(velocities, dtype=float).reshape(len(velocities), 3)
+        # np.fromiter over the flattened rows: a third of np.array's cost on a list of tuples
+        # (every row is a 3-tuple: a decoded LocalPosition's or _ORIGIN).
+        n = len(positions)
+        x = np.fromiter(_flatten(positions), dtype=float, count=3 * n).reshape(n, 3)
+        v = np.fromiter(_flatten(velocities), dtype=float, count=3 * n).reshape(n, 3)
         findings, fresh_mask = self.supervisor.check_links(self._sysids, age, sp_age)
         if findings:
             self._react(findings, now)
@@ -835,8 +840,9 @@ class ControlLoop:
             a, b, c = rows[k:k + 3]
             centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3,
                       (a[2] + b[2] + c[2]) / 3)  # fmt: skip
-            spread = [_distance(r, centre) for r in (a, b, c)]
-            extents.append((centre, math.nan if any(d != d for d in spread) else max(spread)))
+            da, db, dc = _distance(a, centre), _distance(b, centre), _distance(c, centre)
+            nan = da != da or db != db or dc != dc
+            extents.append((centre, math.nan if nan else max(da, db, dc)))
         return extents
 
     def _neighbours(self, index: int, rows: Sequence[Sequence[float]], lost: frozenset[int],

@@ -178,7 +178,8 @@ class SafetySupervisor:
         timeout, max_sp_age = lim.telemetry_timeout_s, lim.setpoint_max_age_s
         fresh = [age <= timeout for age in ages]
         lost = ep.lost
-        for i, s in enumerate(sysids):
+        # (every vehicle fresh and none lost, the usual tick, has no episode to open or close)
+        for i, s in enumerate(sysids) if lost or not all(fresh) else ():
             if not fresh[i] and s not in lost:
                 lost.add(s)
                 age = ages[i]
@@ -191,8 +192,9 @@ class SafetySupervisor:
                                         f"vehicle {s}: link regained"))
         # NaN (a vehicle not driven) compares False.
         stale_sp = [i for i, a in enumerate(sp_ages) if fresh[i] and a > max_sp_age]
-        self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
-                          lambda i: f"last setpoint {sp_ages[i]:.2f} s old (loop stall)")
+        if stale_sp or ep.stale:
+            self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
+                              functools.partial(_stale_text, sp_ages))
         return findings, fresh
 
     def check_state(
@@ -310,6 +312,10 @@ class SafetySupervisor:
                         f"separation {lim.min_separation_m:g} m"))  # fmt: skip
         ep.close_warn = warn_now | (ep.close_warn & abort_now)
         ep.close_abort = abort_now
+
+
+def _stale_text(setpoint_ages: list[float], i: int) -> str:
+    return f"last setpoint {setpoint_ages[i]:.2f} s old (loop stall)"
 
 
 def _outside_text(p: list[list[float]], i: int) -> str:
