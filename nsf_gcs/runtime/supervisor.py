@@ -370,7 +370,11 @@ def _closest_pairs(p: list[list[float]], rows: list[int], limit: float
 
     The sum of squares is (dx^2 + dz^2) + dy^2: the order numpy's einsum summed the three terms
     in on this code's reference machine (its SIMD lanes), written out so that it is the same
-    on every machine."""
+    on every machine. Many vehicles go through `_closest_pairs_swept` (the same result)."""
+    if len(rows) >= _SWEEP_FROM:
+        points = [p[a] for a in rows]
+        if math.isfinite(sum([x + y + z for x, y, z in points])):
+            return _closest_pairs_swept(points, rows, limit)
     sqrt = math.sqrt
     closest = math.inf
     has_nan = False
@@ -388,3 +392,37 @@ def _closest_pairs(p: list[list[float]], rows: list[int], limit: float
             if d < limit:
                 close.append((a, b, d))
     return (math.nan if has_nan else closest), close
+
+
+#: From this many vehicles on, the pairs are swept along x (the work of every pair grows with
+#: the square of the vehicles: 66 pairs for 12, 435 for 30); below it the sort costs more.
+_SWEEP_FROM = 8
+#: A pair farther apart in x than (1 + this) x the bound is skipped: its computed distance is
+#: at least its |dx| less a few ulp, so it exceeds the bound (rounding covered many times).
+_SWEEP_SLACK = 1e-9
+
+
+def _closest_pairs_swept(points: list[list[float]], rows: list[int], limit: float
+                         ) -> tuple[float, list[tuple[int, int, float]]]:  # fmt: skip
+    """`_closest_pairs` of finite `points` (the rows' positions): the same distances, each
+    computed as there, of the pairs whose x are within the larger of the closest distance so
+    far and `limit`. The pairs skipped are farther than both, so neither the minimum nor the
+    close pairs (sorted back into the loop's order) can change."""
+    sqrt = math.sqrt
+    order = sorted(range(len(points)), key=lambda k: points[k][0])
+    closest = math.inf
+    found: list[tuple[int, int, float]] = []  # (index in rows, index in rows, distance)
+    for i, ka in enumerate(order):
+        ax, ay, az = points[ka]
+        for kb in order[i + 1:]:
+            bx, by, bz = points[kb]
+            if bx - ax > (closest if closest > limit else limit) * (1.0 + _SWEEP_SLACK):
+                break  # this b and every later one (larger x, the bound only shrinks)
+            dx, dy, dz = ax - bx, ay - by, az - bz
+            d = sqrt((dx * dx + dz * dz) + dy * dy)
+            if d < closest:
+                closest = d
+            if d < limit:
+                found.append((ka, kb, d) if ka < kb else (kb, ka, d))
+    found.sort()
+    return closest, [(rows[ka], rows[kb], d) for ka, kb, d in found]

@@ -158,9 +158,11 @@ def test_closest_pairs_are_the_pairs_one_by_one() -> None:
     from nsf_gcs.runtime.supervisor import _closest_pairs
 
     rng = np.random.default_rng(5)
-    for trial in range(400):
+    for trial in range(600):
         n = int(rng.integers(2, 40))
-        x = rng.uniform(-6.0, 6.0, (n, 3))
+        x = rng.uniform(-6.0, 6.0, (n, 3)) * (1.0 if trial % 3 else 8.0)  # dense or spread
+        if trial % 5 == 0:
+            x[:, 0] = np.round(x[:, 0])  # many equal x
         if trial % 10 == 0:
             x[rng.integers(n), rng.integers(3)] = math.nan
         if trial % 7 == 0:
@@ -168,8 +170,9 @@ def test_closest_pairs_are_the_pairs_one_by_one() -> None:
         rows = list(range(n)) if trial % 2 else sorted(
             int(r) for r in rng.choice(n, size=int(rng.integers(2, n + 1)), replace=False))
         p = x.tolist()
-        closest, close = _closest_pairs(p, rows, 1.5)
-        expected_closest, expected_close = _pairs_one_by_one(p, rows, 1.5)
+        limit = (1.5, 0.0, 4.0)[trial % 3]
+        closest, close = _closest_pairs(p, rows, limit)
+        expected_closest, expected_close = _pairs_one_by_one(p, rows, limit)
         assert repr(closest) == repr(expected_closest)
         assert close == expected_close
 
