@@ -53,7 +53,6 @@ evaluation, a table lookup nothing), which keeps a tick of 30 formations within 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import enum
 import functools
 import itertools
@@ -538,17 +537,23 @@ class ControlLoop:
 
     async def _wait_fresh(self, close_t: float) -> None:
         """Until every pending vehicle delivered, or clock time `close_t` (the deadline)."""
-        clock = self.clock
+        clock, fresh = self.clock, self._all_fresh
+        loop = asyncio.get_running_loop()
         while self._pending:
             remaining = close_t - clock.now()
             if remaining <= 0.0:
                 self.stats.deadline_ticks += 1
                 break
-            self._all_fresh.clear()
+            fresh.clear()
             # A followed clock may stand still: wake at least every 0.5 ms real to re-check.
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(max(clock.real_duration(remaining), 5e-4)):
-                    await self._all_fresh.wait()
+            # The wake-up is a timer that sets the event (then the loop re-checks), not an
+            # asyncio.timeout: that one is a context manager, a cancellation and a caught
+            # exception per tick, several times the cost for the same wake-up.
+            wake = loop.call_later(max(clock.real_duration(remaining), 5e-4), fresh.set)
+            try:
+                await fresh.wait()
+            finally:
+                wake.cancel()
         self._pending = set()
 
     def tick(self, now: float, missed: int = 0, *, grid_t: float | None = None) -> None:
