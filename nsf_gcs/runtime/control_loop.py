@@ -790,26 +790,30 @@ class ControlLoop:
               dt: float) -> None:  # fmt: skip
         kind = self.setpoint
         velocities: list[list[float]] = velocity.tolist()
-        rows: list[list[float]] = x.tolist()
-        position_ref = self._position_ref(slot, velocities, rows, dt) if kind is not \
-            _VELOCITY else rows  # fmt: skip
+        # Velocity setpoints need no position reference (nor the positions as lists for it).
+        position_ref = None if kind is _VELOCITY else \
+            self._position_ref(slot, velocities, x.tolist(), dt)  # fmt: skip
         accel = self._feedforward(slot, velocities, dt) if self.acceleration_feedforward \
             else None  # fmt: skip
+        # The rows go into the setpoints as they are (the slot keeps them for the next tick's
+        # feed-forward and x_d, and a setpoint is only read); a rover's are copied to zero z.
         for i, vehicle in enumerate(slot.vehicles):
-            vel = list(velocities[i])
+            vel = velocities[i]
             ground = slot.ground[i]
             if ground:
-                vel[2] = 0.0
+                vel = [vel[0], vel[1], 0.0]
             # Rovers ignore an acceleration feed-forward: send them none.
-            acc = None if accel is None or ground else list(accel[i])
+            acc = None if accel is None or ground else accel[i]
             if kind is _VELOCITY or (kind is _MANUAL and ground):
                 vehicle.send(VelocitySetpoint(vel, acc))
             elif kind is _POSITION_VELOCITY:
-                p = list(position_ref[i])
+                assert position_ref is not None
+                p = position_ref[i]
                 if ground:
-                    p[2] = 0.0
+                    p = [p[0], p[1], 0.0]
                 vehicle.send(PositionSetpoint(p, vel, acc))
             else:
+                assert position_ref is not None
                 self._send_manual(vehicle, x[i], np.array(position_ref[i]), np.asarray(vel),
                                   dt)  # fmt: skip
 
