@@ -37,6 +37,7 @@ __all__ = ["LOOP_COLUMNS", "FlightRecorder", "FormationInfo", "percentiles_ms"]
 #: setpoint sent [real ms], age of the newest position used at that moment [real ms], ticks
 #: skipped just before this one, 1 when the controller was in its joint-space fallback.
 LOOP_COLUMNS = ("t_clock", "compute_ms", "position_age_ms", "missed_cycles", "fallback")
+_FORMUP = SlotPhase.FORMUP  # a module constant: an enum member lookup costs more (per sample)
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,10 @@ class FlightRecorder:
         self._last_flush = time.monotonic()
         self._series: dict[str, _Series] = {}
         self.columns = [*timeseries_columns(), *LOOP_COLUMNS]
+        # A row as csv.writer writes it (excel dialect: "," and CRLF; a number never needs
+        # quoting) with every value as f"{v:.9g}", in one format operation: formatting value
+        # by value and the writer's per-field work cost twice as much, per sample.
+        self._row_format = ",".join(["%.9g"] * len(self.columns)) + "\r\n"
         for info in formations:
             name = "timeseries.csv" if len(formations) == 1 else f"timeseries_{info.name}.csv"
             handle = (out_dir / name).open("w", newline="", encoding="utf-8")
@@ -100,7 +105,7 @@ class FlightRecorder:
         series.steps_x.append(sample.x)
         series.steps_airborne.append(sample.airborne)
         series.steps_safety.append(sample.safety)
-        if sample.phase is SlotPhase.FORMUP:
+        if sample.phase is _FORMUP:
             series.formup_samples += 1
             if series.formup_started_clock is None:
                 series.formup_started_clock = sample.t_clock
@@ -114,7 +119,7 @@ class FlightRecorder:
                sample.compute_ms, sample.age_ms, float(sample.missed),
                1.0 if sample.fallback else 0.0]  # fmt: skip
         series.rows.append(row)
-        series.writer.writerow([f"{v:.9g}" for v in row])
+        series.handle.write(self._row_format % tuple(row))
         if time.monotonic() - self._last_flush >= self.flush_interval_s:
             self.flush()
 

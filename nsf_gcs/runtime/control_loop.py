@@ -53,9 +53,9 @@ evaluation, a table lookup nothing), which keeps a tick of 30 formations within 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import enum
 import functools
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -107,16 +107,16 @@ class SlotPhase(enum.Enum):
 # Members as module constants for the per-tick code (an enum member lookup goes through
 # EnumType's attribute hook on Python 3.11).
 _IDLE, _FORMUP, _TRACK = SlotPhase.IDLE, SlotPhase.FORMUP, SlotPhase.TRACK
+_HOLD, _DONE = SlotPhase.HOLD, SlotPhase.DONE
+_flatten = itertools.chain.from_iterable
 _ORIGIN = (0.0, 0.0, 0.0)  # a vehicle's row before its first position (it is not fresh)
-
-
-def _norm3(v: Sequence[float]) -> float:
-    """numpy's norm of a row of a (n, 3) array (axis=1): the squares summed left to right."""
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+_NO_FEEDFORWARD = np.zeros(9)  # form-up's q_ref_dot (read only: shared by every tick)
+_NO_FEEDFORWARD.flags.writeable = False
 
 
 def _distance(p: Sequence[float], q: Sequence[float]) -> float:
-    """`_norm3` of p - q."""
+    """numpy's norm of p - q as a row of a (n, 3) array (axis=1): the squares summed left to
+    right."""
     dx, dy, dz = p[0] - q[0], p[1] - q[1], p[2] - q[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
@@ -125,6 +125,10 @@ class SetpointKind(enum.Enum):
     VELOCITY = "velocity"
     POSITION_VELOCITY = "position_velocity"
     MANUAL = "manual"  # quads: GCS-side compensator -> MANUAL_CONTROL; rovers: velocity
+
+
+_VELOCITY, _POSITION_VELOCITY = SetpointKind.VELOCITY, SetpointKind.POSITION_VELOCITY
+_MANUAL = SetpointKind.MANUAL
 
 
 class TickAlignment(enum.Enum):
@@ -150,6 +154,16 @@ class ReferenceTable:
     dt_s: float
     q_ref: FloatArray
     q_ref_dot: FloatArray
+    # The same rows as lists of floats, for `at`: interpolating two 9-vectors with numpy costs
+    # its per-call overhead six times, ~4x the plain float arithmetic (which does the same
+    # operations, so the values are the same to the bit).
+    _q_ref_rows: list[list[float]] = field(init=False, repr=False, compare=False)
+    _q_ref_dot_rows: list[list[float]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_q_ref_rows", np.asarray(self.q_ref, dtype=float).tolist())
+        object.__setattr__(self, "_q_ref_dot_rows",
+                           np.asarray(self.q_ref_dot, dtype=float).tolist())  # fmt: skip
 
     @classmethod
     def build(cls, reference: FormationReference, duration_s: float,
@@ -171,13 +185,20 @@ class ReferenceTable:
         table's span [0, steps dt]."""
         if not math.isfinite(t_s):
             raise ValueError(f"reference time must be finite, got {t_s}")
-        f = min(max(t_s / self.dt_s, 0.0), float(self.steps))
-        i = min(int(f), self.steps - 1) if self.steps > 0 else 0
+        steps = len(self._q_ref_rows) - 1
+        f = min(max(t_s / self.dt_s, 0.0), float(steps))
+        i = min(int(f), steps - 1) if steps > 0 else 0
         w = f - i
-        if w <= 0.0 or self.steps == 0:
+        if w <= 0.0 or steps == 0:
             return self.q_ref[i], self.q_ref_dot[i]
-        return ((1.0 - w) * self.q_ref[i] + w * self.q_ref[i + 1],
-                (1.0 - w) * self.q_ref_dot[i] + w * self.q_ref_dot[i + 1])  # fmt: skip
+        return (np.array(_lerp(self._q_ref_rows[i], self._q_ref_rows[i + 1], w)),
+                np.array(_lerp(self._q_ref_dot_rows[i], self._q_ref_dot_rows[i + 1], w)))
+
+
+def _lerp(a: list[float], b: list[float], w: float) -> list[float]:
+    """(1 - w) a + w b element by element, as numpy evaluates it on arrays."""
+    v = 1.0 - w
+    return [v * p + w * q for p, q in zip(a, b, strict=True)]
 
 
 class Progress(enum.Enum):
@@ -381,7 +402,7 @@ class ControlLoop:
         self._slot_of_vehicle = [f for f in formations for _ in range(3)]
         # Vehicles the previous tick sent a setpoint to: only their setpoint age is checked (a
         # vehicle deliberately left alone, e.g. while its link was lost, is not a stall).
-        self._driven = np.zeros(len(self._vehicles), dtype=bool)
+        self._driven = [False] * len(self._vehicles)
         self.aborted = False
         # Data alignment: the position_seq each vehicle had at the previous tick, the vehicles
         # the current window still waits for, and the event their last arrival sets.
@@ -496,7 +517,7 @@ class ControlLoop:
         pending: set[int] = set()
         driven = False
         for i, vehicle in enumerate(self._vehicles):
-            if self._slot_of_vehicle[i].phase is SlotPhase.IDLE or vehicle.sysid in lost:
+            if self._slot_of_vehicle[i].phase is _IDLE or vehicle.sysid in lost:
                 continue  # not waited for: it gets no setpoint from this data anyway
             driven = True
             tel = vehicle.telemetry
@@ -516,17 +537,23 @@ class ControlLoop:
 
     async def _wait_fresh(self, close_t: float) -> None:
         """Until every pending vehicle delivered, or clock time `close_t` (the deadline)."""
-        clock = self.clock
+        clock, fresh = self.clock, self._all_fresh
+        loop = asyncio.get_running_loop()
         while self._pending:
             remaining = close_t - clock.now()
             if remaining <= 0.0:
                 self.stats.deadline_ticks += 1
                 break
-            self._all_fresh.clear()
+            fresh.clear()
             # A followed clock may stand still: wake at least every 0.5 ms real to re-check.
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(max(clock.real_duration(remaining), 5e-4)):
-                    await self._all_fresh.wait()
+            # The wake-up is a timer that sets the event (then the loop re-checks), not an
+            # asyncio.timeout: that one is a context manager, a cancellation and a caught
+            # exception per tick, several times the cost for the same wake-up.
+            wake = loop.call_later(max(clock.real_duration(remaining), 5e-4), fresh.set)
+            try:
+                await fresh.wait()
+            finally:
+                wake.cancel()
         self._pending = set()
 
     def tick(self, now: float, missed: int = 0, *, grid_t: float | None = None) -> None:
@@ -576,26 +603,29 @@ class ControlLoop:
             else:
                 sp_age.append(math.nan)
             airborne.append(phase is _FORMUP or phase is _TRACK)
-        x = np.array(positions, dtype=float).reshape(len(positions), 3)
-        v = np.array(velocities, dtype=float).reshape(len(velocities), 3)
+        # np.fromiter over the flattened rows: a third of np.array's cost on a list of tuples
+        # (every row is a 3-tuple: a decoded LocalPosition's or _ORIGIN).
+        n = len(positions)
+        x = np.fromiter(_flatten(positions), dtype=float, count=3 * n).reshape(n, 3)
+        v = np.fromiter(_flatten(velocities), dtype=float, count=3 * n).reshape(n, 3)
         findings, fresh_mask = self.supervisor.check_links(self._sysids, age, sp_age)
         if findings:
             self._react(findings, now)
         lost = self.supervisor.lost_sysids
         before = [vh.last_setpoint_sent_at for vh in self._vehicles]
         lost_balls = self._lost_obstacles(x, newest, now, lost)
-        several = len(self.formations) > 1
+        extents = self._extents(positions) if len(self.formations) > 1 else None
         for index, slot in enumerate(self.formations):
-            if slot.phase is SlotPhase.IDLE:
+            if slot.phase is _IDLE:
                 continue
             rows = slice(3 * index, 3 * index + 3)
             xs = x[rows]
             fresh = [vh.sysid not in lost for vh in slot.vehicles]
-            obstacles = lost_balls if not several else \
-                (*lost_balls, *self._neighbours(index, positions, lost))  # fmt: skip
-            if slot.phase in (SlotPhase.FORMUP, SlotPhase.TRACK) and not all(fresh):
+            obstacles = lost_balls if extents is None else \
+                (*lost_balls, *self._neighbours(index, positions, lost, extents))  # fmt: skip
+            if slot.phase in (_FORMUP, _TRACK) and not all(fresh):
                 self.hold(slot, "link lost")
-            if slot.phase in (SlotPhase.HOLD, SlotPhase.DONE):
+            if slot.phase in (_HOLD, _DONE):
                 for i in range(3):
                     if not fresh[i]:
                         slot.hold_stale[i] = True
@@ -618,13 +648,13 @@ class ControlLoop:
         findings = self.supervisor.check_state(self._sysids, x, v, fresh_mask, self._aerial,
                                                airborne, self._max_speed)  # fmt: skip
         if findings:
-            was_holding = [slot.phase is SlotPhase.HOLD for slot in self.formations]
+            was_holding = [slot.phase is _HOLD for slot in self.formations]
             self._react(findings, now)
             for slot, held in zip(self.formations, was_holding, strict=True):
-                if slot.phase is SlotPhase.HOLD and not held:
+                if slot.phase is _HOLD and not held:
                     self._send_hold(slot, [vh.sysid not in lost for vh in slot.vehicles])
-        for i, vehicle in enumerate(self._vehicles):
-            self._driven[i] = vehicle.last_setpoint_sent_at != before[i]
+        self._driven = [vh.last_setpoint_sent_at != sent for vh, sent in zip(self._vehicles, before,
+                                                                          strict=True)]  # fmt: skip
         elapsed_ms = (clock.now() - t0) / k * 1e3
         self.stats.ticks += 1
         self.stats.compute_ms.append(elapsed_ms)
@@ -648,13 +678,18 @@ class ControlLoop:
               obstacles: Sequence[Obstacle]) -> TickSample | None:  # fmt: skip
         """One FORMUP / TRACK step; dt [s] since the previous tick, offset [s] of this tick
         from its grid time (0 on the grid: the table row itself). Every quad is airborne here
-        (the loop drives formations only after take-off)."""
+        (the loop drives formations only after take-off).
+
+        The controller's `command`, not `step`: `step` also integrates the controller's own
+        position reference x_d, which the loop never reads (it integrates its own, clipped to
+        the positions: `_position_ref`); the commanded velocities are the same. dt > 0 by the
+        tick's construction (`step` would check it)."""
         table = slot.table
         airborne = slot.airborne
-        if slot.phase is SlotPhase.FORMUP:
+        if slot.phase is _FORMUP:
             q_ref = table.q_ref[0]
-            out = slot.controller.step(x, q_ref, np.zeros(9), dt, velocities=velocities,
-                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
+            out = slot.controller.command(x, q_ref, _NO_FEEDFORWARD, velocities=velocities,
+                                          airborne=airborne, obstacles=obstacles)  # fmt: skip
             t_mission = 0.0
             within = bool(np.all(np.abs(out.error) <= slot.tolerance))
             if not within:
@@ -695,8 +730,8 @@ class ControlLoop:
             else:
                 t_mission = max(0.0, kk * table.dt_s + shift)
                 q_ref, q_ref_dot = table.at(t_mission)
-            out = slot.controller.step(x, q_ref, q_ref_dot, dt, velocities=velocities,
-                                       airborne=airborne, obstacles=obstacles)  # fmt: skip
+            out = slot.controller.command(x, q_ref, q_ref_dot, velocities=velocities,
+                                          airborne=airborne, obstacles=obstacles)  # fmt: skip
             slot.k = kk + 1 + missed
         self._send(slot, out.velocity, x, dt)
         slot.controller_steps += 1
@@ -709,7 +744,7 @@ class ControlLoop:
         """Low-passed derivative of the commanded velocities (3 rows) [m/s^2], norm-limited.
 
         Plain floats (the same operations, in the same order, as numpy would do them on the
-        3 x 3 arrays, whose per-call cost was most of this step)."""
+        3 x 3 arrays, whose per-call cost was most of this step), each row written out."""
         prev = slot.prev_velocity
         slot.prev_velocity = velocity
         if prev is None:
@@ -718,14 +753,17 @@ class ControlLoop:
         alpha = dt / (self.accel_filter_s + dt)
         limit = self.max_accel_m_s2
         accel: list[list[float]] = []
-        for v_row, p_row, a_row in zip(velocity, prev, slot.accel, strict=True):
-            row = [a + alpha * ((v - p) / dt - a) for v, p, a in zip(v_row, p_row, a_row,
-                                                                     strict=True)]  # fmt: skip
-            norm = _norm3(row)
+        for (v0, v1, v2), (p0, p1, p2), (a0, a1, a2) in zip(velocity, prev, slot.accel,
+                                                            strict=True):  # fmt: skip
+            c0 = a0 + alpha * ((v0 - p0) / dt - a0)
+            c1 = a1 + alpha * ((v1 - p1) / dt - a1)
+            c2 = a2 + alpha * ((v2 - p2) / dt - a2)
+            norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)  # numpy's row norm, as `_distance`
             if norm > limit:
                 scale = limit / norm
-                row = [c * scale for c in row]
-            accel.append(row)
+                accel.append([c0 * scale, c1 * scale, c2 * scale])
+            else:
+                accel.append([c0, c1, c2])
         slot.accel = accel
         return accel
 
@@ -736,14 +774,15 @@ class ControlLoop:
         base = x if slot.position_ref is None else slot.position_ref
         limit = self.max_position_lead_m
         xd: list[list[float]] = []
-        for b_row, v_row, x_row in zip(base, velocity, x, strict=True):
-            row = [b + v * dt for b, v in zip(b_row, v_row, strict=True)]
-            lead = [r - c for r, c in zip(row, x_row, strict=True)]
-            norm = _norm3(lead)
+        for (b0, b1, b2), (v0, v1, v2), (x0, x1, x2) in zip(base, velocity, x, strict=True):
+            r0, r1, r2 = b0 + v0 * dt, b1 + v1 * dt, b2 + v2 * dt
+            d0, d1, d2 = r0 - x0, r1 - x1, r2 - x2  # the lead over the measured position
+            norm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)  # numpy's row norm, as `_distance`
             if norm > limit:
                 scale = limit / norm
-                row = [c + d * scale for c, d in zip(x_row, lead, strict=True)]
-            xd.append(row)
+                xd.append([x0 + d0 * scale, x1 + d1 * scale, x2 + d2 * scale])
+            else:
+                xd.append([r0, r1, r2])
         slot.position_ref = xd
         return xd
 
@@ -751,26 +790,30 @@ class ControlLoop:
               dt: float) -> None:  # fmt: skip
         kind = self.setpoint
         velocities: list[list[float]] = velocity.tolist()
-        rows: list[list[float]] = x.tolist()
-        position_ref = self._position_ref(slot, velocities, rows, dt) if kind is not \
-            SetpointKind.VELOCITY else rows  # fmt: skip
+        # Velocity setpoints need no position reference (nor the positions as lists for it).
+        position_ref = None if kind is _VELOCITY else \
+            self._position_ref(slot, velocities, x.tolist(), dt)  # fmt: skip
         accel = self._feedforward(slot, velocities, dt) if self.acceleration_feedforward \
             else None  # fmt: skip
+        # The rows go into the setpoints as they are (the slot keeps them for the next tick's
+        # feed-forward and x_d, and a setpoint is only read); a rover's are copied to zero z.
         for i, vehicle in enumerate(slot.vehicles):
-            vel = list(velocities[i])
+            vel = velocities[i]
             ground = slot.ground[i]
             if ground:
-                vel[2] = 0.0
+                vel = [vel[0], vel[1], 0.0]
             # Rovers ignore an acceleration feed-forward: send them none.
-            acc = None if accel is None or ground else list(accel[i])
-            if kind is SetpointKind.VELOCITY or (kind is SetpointKind.MANUAL and ground):
+            acc = None if accel is None or ground else accel[i]
+            if kind is _VELOCITY or (kind is _MANUAL and ground):
                 vehicle.send(VelocitySetpoint(vel, acc))
-            elif kind is SetpointKind.POSITION_VELOCITY:
-                p = list(position_ref[i])
+            elif kind is _POSITION_VELOCITY:
+                assert position_ref is not None
+                p = position_ref[i]
                 if ground:
-                    p[2] = 0.0
+                    p = [p[0], p[1], 0.0]
                 vehicle.send(PositionSetpoint(p, vel, acc))
             else:
+                assert position_ref is not None
                 self._send_manual(vehicle, x[i], np.array(position_ref[i]), np.asarray(vel),
                                   dt)  # fmt: skip
 
@@ -795,20 +838,45 @@ class ControlLoop:
             for i, sysid in enumerate(self._sysids)
             if sysid in lost and math.isfinite(newest[i]))  # fmt: skip
 
-    def _neighbours(self, index: int, rows: Sequence[Sequence[float]],
-                    lost: frozenset[int]) -> tuple[Obstacle, ...]:  # fmt: skip
+    @staticmethod
+    def _extents(rows: Sequence[Sequence[float]]) -> list[tuple[tuple[float, float, float],
+                                                                float]]:  # fmt: skip
+        """Each formation's centre (its robots' mean) and spread (the largest distance of one
+        of them from it; NaN when a position is NaN), from every vehicle's position `rows`.
+        Once per tick: every formation's `_neighbours` reads all of them."""
+        extents = []
+        for k in range(0, len(rows), 3):
+            a, b, c = rows[k:k + 3]
+            centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3,
+                      (a[2] + b[2] + c[2]) / 3)  # fmt: skip
+            da, db, dc = _distance(a, centre), _distance(b, centre), _distance(c, centre)
+            nan = da != da or db != db or dc != dc
+            extents.append((centre, math.nan if nan else max(da, db, dc)))
+        return extents
+
+    def _neighbours(self, index: int, rows: Sequence[Sequence[float]], lost: frozenset[int],
+                    extents: Sequence[tuple[tuple[float, float, float], float]],
+                    ) -> tuple[Obstacle, ...]:  # fmt: skip
         """The heard robots of the other formations within reach of formation `index` (rows:
-        every vehicle's position; plain floats, the operations numpy's mean and norm do)."""
-        a, b, c = rows[3 * index:3 * index + 3]
-        centre = ((a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3, (a[2] + b[2] + c[2]) / 3)
-        spread = [_distance(r, centre) for r in (a, b, c)]
-        if any(d != d for d in spread):
+        every vehicle's position; extents: `_extents(rows)`; plain floats, the operations
+        numpy's mean and norm do)."""
+        centre, spread = extents[index]
+        if spread != spread:
             return ()  # a NaN position: numpy's max was NaN and nothing compared near
-        reach = max(spread) + self.obstacle_reach_m
+        reach = spread + self.obstacle_reach_m
         sysids, slot_of = self._sysids, self._slot_of_vehicle
-        near = [i for i, r in enumerate(rows)
-                if i // 3 != index and _distance(r, centre) <= reach and sysids[i] not in lost
-                and slot_of[i].phase is not _IDLE]  # fmt: skip
+        near: list[int] = []
+        for other, (other_centre, other_spread) in enumerate(extents):
+            # Every robot of `other` is within other_spread of its centre: with the centres
+            # farther apart than reach + other_spread none is within reach (a micrometre more
+            # covers the distances' rounding), and its three distances need not be computed;
+            # this keeps the work per tick ~ formations^2, not formations x vehicles. A NaN
+            # never prunes: those robots take the exact test below.
+            if other == index or _distance(other_centre, centre) > reach + other_spread + 1e-6:
+                continue
+            near += [i for i in range(3 * other, 3 * other + 3)
+                     if _distance(rows[i], centre) <= reach and sysids[i] not in lost
+                     and slot_of[i].phase is not _IDLE]  # fmt: skip
         if not near:
             return ()
         return robots_as_obstacles([rows[i] for i in near],
@@ -840,7 +908,7 @@ class ControlLoop:
             if not fresh[i] or vehicle.sysid in slot.excluded:
                 continue  # no fresh data (its failsafe holds it), or taken out: send nothing
             p = slot.hold_points[i]
-            if self.setpoint is SetpointKind.MANUAL and not slot.ground[i]:
+            if self.setpoint is _MANUAL and not slot.ground[i]:
                 pos = vehicle.telemetry.position
                 if pos is not None:
                     self._send_manual(vehicle, np.asarray(pos.position_enu), p, np.zeros(3),

@@ -22,6 +22,7 @@ were already reported, so a condition that persists is reported once, not 30 tim
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -177,7 +178,8 @@ class SafetySupervisor:
         timeout, max_sp_age = lim.telemetry_timeout_s, lim.setpoint_max_age_s
         fresh = [age <= timeout for age in ages]
         lost = ep.lost
-        for i, s in enumerate(sysids):
+        # (every vehicle fresh and none lost, the usual tick, has no episode to open or close)
+        for i, s in enumerate(sysids) if lost or not all(fresh) else ():
             if not fresh[i] and s not in lost:
                 lost.add(s)
                 age = ages[i]
@@ -190,8 +192,9 @@ class SafetySupervisor:
                                         f"vehicle {s}: link regained"))
         # NaN (a vehicle not driven) compares False.
         stale_sp = [i for i, a in enumerate(sp_ages) if fresh[i] and a > max_sp_age]
-        self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
-                          lambda i: f"last setpoint {sp_ages[i]:.2f} s old (loop stall)")
+        if stale_sp or ep.stale:
+            self._per_vehicle(findings, sysids, stale_sp, ep.stale, FindingKind.SETPOINT_STALE,
+                              functools.partial(_stale_text, sp_ages))
         return findings, fresh
 
     def check_state(
@@ -220,29 +223,46 @@ class SafetySupervisor:
         lim, ep = self.limits, self._episodes
         findings: list[Finding] = []
         (x_lo, y_lo, z_lo), (x_hi, y_hi, z_hi) = lim.geofence_min_m, lim.geofence_max_m
-        fresh_rows = [i for i in range(n) if ok[i]]
-        outside = [i for i in fresh_rows
-                   if (p[i][0] < x_lo or p[i][0] > x_hi or p[i][1] < y_lo or p[i][1] > y_hi
-                       or p[i][2] < z_lo or p[i][2] > z_hi)]  # fmt: skip
-        self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
-                          lambda i: f"outside the geofence at {_fmt(p[i])}")
-        guarded = [i for i in fresh_rows if is_airborne[i] and is_aerial[i]]
+        min_alt, abort_alt, margin = lim.min_altitude_m, lim.abort_altitude_m, lim.speed_margin
+        # One pass over the fresh rows for the per-vehicle checks (each list in row order, as
+        # a pass per check made them); a message's function is made only when it may be
+        # needed, and takes its values as arguments (closures over p and v would turn every
+        # use of them here into a cell lookup).
+        fresh_rows: list[int] = []
+        outside: list[int] = []
+        low_warn: list[int] = []
+        low: list[int] = []
+        fast: list[int] = []
+        for i in range(n):
+            if not ok[i]:
+                continue
+            fresh_rows.append(i)
+            x, y, z = p[i]
+            if x < x_lo or x > x_hi or y < y_lo or y > y_hi or z < z_lo or z > z_hi:
+                outside.append(i)
+            if is_airborne[i] and is_aerial[i]:
+                if z < min_alt:
+                    low_warn.append(i)
+                if z < abort_alt:
+                    low.append(i)
+            vx, vy, _ = v[i]
+            if _faster(vx, vy, margin * limits[i]):
+                fast.append(i)
+        if outside or ep.fence:
+            self._per_vehicle(findings, sysids, outside, ep.fence, FindingKind.GEOFENCE,
+                              functools.partial(_outside_text, p))
         # One warning episode for the whole time below the minimum (the abort included), so
         # a vehicle coming back up through the band is not warned again.
-        self._per_vehicle(findings, sysids, [i for i in guarded if p[i][2] < lim.min_altitude_m],
-                          ep.low_warn, FindingKind.ALTITUDE_WARNING,
-                          lambda i: f"altitude {p[i][2]:.2f} m below the minimum "
-                                    f"{lim.min_altitude_m:g} m")  # fmt: skip
-        self._per_vehicle(findings, sysids,
-                          [i for i in guarded if p[i][2] < lim.abort_altitude_m], ep.low,
-                          FindingKind.MIN_ALTITUDE,
-                          lambda i: f"altitude {p[i][2]:.2f} m below the abort altitude "
-                                    f"{lim.abort_altitude_m:g} m")  # fmt: skip
-        margin = lim.speed_margin
-        fast = [i for i in fresh_rows if _faster(v[i][0], v[i][1], margin * limits[i])]
-        self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
-                          lambda i: f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s "
-                                    f"above {margin:g} x its limit {limits[i]:g} m/s")  # fmt: skip
+        if low_warn or ep.low_warn:
+            self._per_vehicle(findings, sysids, low_warn, ep.low_warn,
+                              FindingKind.ALTITUDE_WARNING,
+                              functools.partial(_low_text, p, "the minimum", min_alt))
+        if low or ep.low:
+            self._per_vehicle(findings, sysids, low, ep.low, FindingKind.MIN_ALTITUDE,
+                              functools.partial(_low_text, p, "the abort altitude", abort_alt))
+        if fast or ep.fast:
+            self._per_vehicle(findings, sysids, fast, ep.fast, FindingKind.OVERSPEED,
+                              functools.partial(_fast_text, v, limits, margin))
         self._separation(findings, sysids, p, fresh_rows)
         return findings
 
@@ -294,6 +314,23 @@ class SafetySupervisor:
         ep.close_abort = abort_now
 
 
+def _stale_text(setpoint_ages: list[float], i: int) -> str:
+    return f"last setpoint {setpoint_ages[i]:.2f} s old (loop stall)"
+
+
+def _outside_text(p: list[list[float]], i: int) -> str:
+    return f"outside the geofence at {_fmt(p[i])}"
+
+
+def _low_text(p: list[list[float]], floor_name: str, floor_m: float, i: int) -> str:
+    return f"altitude {p[i][2]:.2f} m below {floor_name} {floor_m:g} m"
+
+
+def _fast_text(v: list[list[float]], limits: list[float], margin: float, i: int) -> str:
+    return (f"speed {_horizontal_speed(v[i][0], v[i][1]):.2f} m/s above {margin:g} x its "
+            f"limit {limits[i]:g} m/s")
+
+
 def _fmt(v: list[float]) -> str:
     return "(" + ", ".join(f"{c:.2f}" for c in v) + ") m"
 
@@ -333,7 +370,11 @@ def _closest_pairs(p: list[list[float]], rows: list[int], limit: float
 
     The sum of squares is (dx^2 + dz^2) + dy^2: the order numpy's einsum summed the three terms
     in on this code's reference machine (its SIMD lanes), written out so that it is the same
-    on every machine."""
+    on every machine. Many vehicles go through `_closest_pairs_swept` (the same result)."""
+    if len(rows) >= _SWEEP_FROM:
+        points = [p[a] for a in rows]
+        if math.isfinite(sum([x + y + z for x, y, z in points])):
+            return _closest_pairs_swept(points, rows, limit)
     sqrt = math.sqrt
     closest = math.inf
     has_nan = False
@@ -351,3 +392,37 @@ def _closest_pairs(p: list[list[float]], rows: list[int], limit: float
             if d < limit:
                 close.append((a, b, d))
     return (math.nan if has_nan else closest), close
+
+
+#: From this many vehicles on, the pairs are swept along x (the work of every pair grows with
+#: the square of the vehicles: 66 pairs for 12, 435 for 30); below it the sort costs more.
+_SWEEP_FROM = 8
+#: A pair farther apart in x than (1 + this) x the bound is skipped: its computed distance is
+#: at least its |dx| less a few ulp, so it exceeds the bound (rounding covered many times).
+_SWEEP_SLACK = 1e-9
+
+
+def _closest_pairs_swept(points: list[list[float]], rows: list[int], limit: float
+                         ) -> tuple[float, list[tuple[int, int, float]]]:  # fmt: skip
+    """`_closest_pairs` of finite `points` (the rows' positions): the same distances, each
+    computed as there, of the pairs whose x are within the larger of the closest distance so
+    far and `limit`. The pairs skipped are farther than both, so neither the minimum nor the
+    close pairs (sorted back into the loop's order) can change."""
+    sqrt = math.sqrt
+    order = sorted(range(len(points)), key=lambda k: points[k][0])
+    closest = math.inf
+    found: list[tuple[int, int, float]] = []  # (index in rows, index in rows, distance)
+    for i, ka in enumerate(order):
+        ax, ay, az = points[ka]
+        for kb in order[i + 1:]:
+            bx, by, bz = points[kb]
+            if bx - ax > (closest if closest > limit else limit) * (1.0 + _SWEEP_SLACK):
+                break  # this b and every later one (larger x, the bound only shrinks)
+            dx, dy, dz = ax - bx, ay - by, az - bz
+            d = sqrt((dx * dx + dz * dz) + dy * dy)
+            if d < closest:
+                closest = d
+            if d < limit:
+                found.append((ka, kb, d) if ka < kb else (kb, ka, d))
+    found.sort()
+    return closest, [(rows[ka], rows[kb], d) for ka, kb, d in found]
