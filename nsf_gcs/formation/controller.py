@@ -68,6 +68,10 @@ Mode = Literal["nullspace", "joint_fallback"]
 #: Contribution components below this are rounding noise (the J^-1 path leaves ~1e-17 m/s where
 #: the long path has exact zeros); at a saturated limit they must not block a whole task.
 _NOISE_M_S: Final = 1e-12
+#: A robot whose horizontal speed is within this fraction of its limit's square is at the limit:
+#: the scale that keeps it inside grows with the square root of the slack (sqrt(1e-16) = 1e-8
+#: for rounding alone), so two exact paths to the same v would otherwise disagree by ~1e-7.
+_AT_LIMIT_FRACTION: Final = 1e-12
 _ZEROS9: Final = (0.0,) * 9
 _W0, _W1, _W2 = WRAPPED_ROWS
 
@@ -566,8 +570,8 @@ class FormationController:
                     # |v_h + s c_h|^2 <= vmax^2: the largest root of a s^2 + 2 b s + c0 = 0
                     b = vx * cx + vy * cy
                     c0 = vx * vx + vy * vy - vmax * vmax
-                    if c0 > 0.0:  # already at the limit (rounding): allow no growth
-                        c0 = 0.0
+                    if c0 > -_AT_LIMIT_FRACTION * vmax * vmax:  # at the limit (or past
+                        c0 = 0.0  # it by rounding): allow no growth, only a turn inwards
                     s_r = (-b + math.sqrt(b * b - a * c0)) / a
                     if s_r < scale:
                         scale = s_r

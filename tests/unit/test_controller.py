@@ -304,6 +304,11 @@ def test_bad_configuration_and_inputs_are_refused() -> None:
     offset=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0],
     centroid_first=False,
 )
+@example(  # the primary task ends on a horizontal limit: the second's scale from a rounding slack
+    x=np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0]).reshape(3, 3),
+    offset=[0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    centroid_first=True,
+)
 def test_decoupled_fast_path_equals_the_general_law(
     x: np.ndarray, offset: list[float], centroid_first: bool
 ) -> None:
