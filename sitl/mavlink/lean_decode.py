@@ -136,21 +136,27 @@ class LeanCodec(common.MAVLink):
         if crc16(layout.crc_extra, crc16(data[1:crc_end], _CRC_INIT)) != (
                 data[crc_end] | (data[crc_end + 1] << 8)):
             return None  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
-        mlen, size = data[1], layout.size
-        payload = data[_HEADER_LEN:crc_end]
-        if mlen < size:
-            payload += bytes(size - mlen)
-        elif mlen > size:
-            payload = payload[:size]
-        values: Sequence[Any] = layout.unpack(payload)
-        if layout.to_constructor_order is not None:
-            values = layout.to_constructor_order(values)
+        values = _field_values(layout, data[_HEADER_LEN:crc_end], data[1])
         # As parse_buffer leaves the codec after one plain frame (see there).
         self.total_bytes_received += n
         self.total_packets_received += 1
         self.expected_length = _MIN_FRAME
         self.have_prefix_error = False
         return data[5], values
+
+
+def _field_values(layout: _FlatLayout, payload: bytes | bytearray, mlen: int) -> Sequence[Any]:
+    """A frame's payload of `mlen` bytes read as pymavlink reads it, in its constructor's
+    order: a zero-truncated payload padded back, bytes beyond the message's size ignored."""
+    size = layout.size
+    if mlen < size:
+        payload += bytes(size - mlen)
+    elif mlen > size:
+        payload = payload[:size]
+    values: Sequence[Any] = layout.unpack(payload)
+    if layout.to_constructor_order is not None:
+        values = layout.to_constructor_order(values)
+    return values
 
 
 def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
@@ -172,16 +178,7 @@ def _decode_plain_frames(buf: bytearray, out: list[Any]) -> int:
         crc = crc16(layout.crc_extra, crc16(frame[1:crc_end], _CRC_INIT))
         if crc != _unpack_crc(frame, crc_end)[0]:
             break  # pymavlink reports it (or accepts it, under MAV_IGNORE_CRC)
-        size = layout.size
-        # pymavlink pads a zero-truncated payload back and ignores bytes beyond its size.
-        payload = frame[_HEADER_LEN:crc_end]
-        if mlen < size:
-            payload += bytes(size - mlen)
-        elif mlen > size:
-            payload = payload[:size]
-        values: Sequence[Any] = layout.unpack(payload)
-        if layout.to_constructor_order is not None:
-            values = layout.to_constructor_order(values)
+        values = _field_values(layout, frame[_HEADER_LEN:crc_end], mlen)
         try:
             msg = layout.cls(*values)
         except Exception:  # noqa: BLE001 - pymavlink's decode decides what this frame is
