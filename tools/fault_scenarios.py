@@ -326,6 +326,18 @@ async def _realtime(settings: Settings, name: str, label: str, speedup: float,
                      attacks=attacks, timeout_s=_timeout_s(speedup), **options)  # fmt: skip
 
 
+def _judged(row: FaultRow, problems: list[str], result: RealtimeFlight, record: FlightRecord,
+            report: dict[str, Any]) -> FaultRow:  # fmt: skip
+    """`row` with its verdict: a pass only if there are no `problems`, the flight exited 0 and
+    the attack reported no error of its own."""
+    if result.exit_code != 0:
+        problems.append(f"exit {result.exit_code}: {record.exit_reason}")
+    if report.get("error"):
+        problems.append(str(report["error"]))
+    row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
+    return row
+
+
 def _crash_free(result: RealtimeFlight, record: FlightRecord) -> list[str]:
     """What looks like a crash: tracebacks, a dead emulator, a ground station that did not
     exit on its own or was killed by a signal."""
@@ -521,12 +533,7 @@ async def _forged_positions_row(settings: Settings, name: str, target: str,
                    f"sysid 1 over the tracking at {settings.forge_speedup:g}x; GCS sysid 1: "
                    f"{_sysid1_counters(record)}; {_true_rms_text(record)}")
     problems = _crash_free(result, record) + _true_rms_problems(record)
-    if result.exit_code != 0:
-        problems.append(f"exit {result.exit_code}: {record.exit_reason}")
-    if report.get("error"):
-        problems.append(str(report["error"]))
-    row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
-    return row
+    return _judged(row, problems, result, record, report)
 
 
 async def forged_position(settings: Settings) -> FaultRow:
@@ -604,12 +611,7 @@ async def forged_landed(settings: Settings) -> FaultRow:
         problems.append(f"claimed landed with sysid {', '.join(early)} still flying or armed")
     if not truth_at_claim:
         problems.append("the GCS never said 'landed and disarmed'")
-    if result.exit_code != 0:
-        problems.append(f"exit {result.exit_code}: {record.exit_reason}")
-    if report.get("error"):
-        problems.append(str(report["error"]))
-    row.verdict, row.why = (FAIL if problems else PASS), "; ".join(problems)
-    return row
+    return _judged(row, problems, result, record, report)
 
 
 def _route_hijack(count: int) -> Callable[[Settings], Awaitable[FaultRow]]:
