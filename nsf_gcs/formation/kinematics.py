@@ -24,8 +24,8 @@ The hot path (the controller, 30 Hz per formation, many formations per process) 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import Final
+from collections.abc import Callable, Sequence
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -277,7 +277,7 @@ class FrameGeometry:
     def _inverse_basis(self) -> _InverseBasis:
         """Robot offsets from the centroid (world), and the in-plane rates per unit shape rate.
 
-        Built like ``triangle_in_frame``: R1 at the origin, R2 at (p, 0), R3 at
+        Built like ``inverse``: R1 at the origin, R2 at (p, 0), R3 at
         q (cos beta, sin beta), then shifted to the centroid c and turned so that e_x points at
         R1. With the centroid and the world axes held, a shape rate moves the points by dP, c by
         dc and turns e_x by w = (dc . e_y) / |c - R1| in that plane, so a robot's position l in
@@ -369,42 +369,59 @@ def analyse(
     )
 
 
-def rotation_zyx(phi: float, theta: float, psi: float) -> NDArray[np.float64]:
-    """R = Rz(psi) Ry(theta) Rx(phi) (3, 3): columns are the formation axes in the world frame."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-        [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-        [-st, ct * sf, ct * cf],
-    ])
+Elementwise = Callable[..., Any]
 
 
-def triangle_in_frame(p_f: float, q_f: float, beta_f: float) -> NDArray[np.float64]:
-    """Robot positions (3, 3) in the formation frame F (centroid at the origin, z_F = 0).
+def _per_element(f: Callable[..., float]) -> Elementwise:
+    """``f`` (a ``math`` function) applied to each element of 1-D arrays: the very bits it gives
+    on floats, which numpy's own ufuncs need not (they may use other implementations)."""
 
-    Built from the geometry, not from the paper's misprinted eq. (14): R1 lies on +e_x at 2/3 of
-    the median from the centroid, R2 on the +e_y side and R3 on the -e_y side (so that
-    (R1 - R2) x (R1 - R3) points along +e_z).
+    def apply(*arrays: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.fromiter(map(f, *(a.tolist() for a in arrays)), dtype=np.float64,
+                           count=arrays[0].size)  # fmt: skip
+
+    return apply
+
+
+_ARRAY_COS, _ARRAY_SIN, _ARRAY_HYPOT = (_per_element(f) for f in (math.cos, math.sin, math.hypot))
+
+
+def _robot_coordinates(q: Sequence[Any], cos: Elementwise, sin: Elementwise,
+                       hypot: Elementwise) -> list[Any]:  # fmt: skip
+    """x1, y1, z1, x2, ..., z3 from the nine formation variables, each a float or an array of
+    them (one expression for both, so that a batch gives the bits of one-by-one calls).
+
+    The triangle in its own plane: R1 at the origin, R2 at (p, 0), R3 at q (cos beta, sin beta)
+    (built from the geometry, not from the paper's misprinted eq. (14)); shifted to the centroid
+    c and turned so that e_x points from c to R1 and e_y is e_x turned +90 deg about e_z (so R2
+    lies on the +e_y side and (R1 - R2) x (R1 - R3) along +e_z); then R = Rz(psi) Ry(theta)
+    Rx(phi) and the centroid. Sums are written out, not a matrix product: BLAS kernels differ
+    between CPUs in how they round.
     """
-    if not (p_f > 0.0 and q_f > 0.0 and 0.0 < beta_f < math.pi):
-        raise ValueError(
-            f"shape outside the valid domain: p_F={p_f} and q_F={q_f} must be > 0 and "
-            f"beta_F={beta_f} in (0, pi)"
-        )
-    # A triangle with the right side lengths in a local plane: R1 at the origin, R2 on +x.
-    local = ((0.0, 0.0), (p_f, 0.0), (q_f * math.cos(beta_f), q_f * math.sin(beta_f)))
-    cx = (local[1][0] + local[2][0]) / 3.0
-    cy = (local[1][1] + local[2][1]) / 3.0
-    # e_x points from the centroid to R1; e_y is e_x turned +90 deg about e_z = +z.
-    n = math.hypot(cx, cy)
+    x_f, y_f, z_f, p_f, q_f, beta_f, phi_f, theta_f, psi_f = q
+    r3x, r3y = q_f * cos(beta_f), q_f * sin(beta_f)
+    cx, cy = (p_f + r3x) / 3.0, r3y / 3.0
+    n = hypot(cx, cy)
     exx, exy = -cx / n, -cy / n
-    eyx, eyy = -exy, exx
-    return np.array([
-        [(px - cx) * exx + (py - cy) * exy, (px - cx) * eyx + (py - cy) * eyy, 0.0]
-        for px, py in local
-    ])
+    cf, sf = cos(phi_f), sin(phi_f)
+    ct, st = cos(theta_f), sin(theta_f)
+    cp, sp = cos(psi_f), sin(psi_f)
+    r00, r01 = cp * ct, cp * st * sf - sp * cf
+    r10, r11 = sp * ct, sp * st * sf + cp * cf
+    r20, r21 = -st, ct * sf
+    out = []
+    for dx, dy in ((-cx, -cy), (p_f - cx, -cy), (r3x - cx, r3y - cy)):
+        lx = dx * exx + dy * exy  # the robot in the formation frame (its z there is 0)
+        ly = dy * exx - dx * exy
+        out += [lx * r00 + ly * r01 + x_f, lx * r10 + ly * r11 + y_f, lx * r20 + ly * r21 + z_f]
+    return out
+
+
+def _outside_shape_domain(p_f: float, q_f: float, beta_f: float) -> ValueError:
+    return ValueError(
+        f"shape outside the valid domain: p_F={p_f} and q_F={q_f} must be > 0 and "
+        f"beta_F={beta_f} in (0, pi)"
+    )
 
 
 def inverse(q: ArrayLike) -> NDArray[np.float64]:
@@ -412,12 +429,32 @@ def inverse(q: ArrayLike) -> NDArray[np.float64]:
     qa = np.asarray(q, dtype=float)
     if qa.shape != (9,):
         raise ValueError(f"formation variables must have shape (9,), got {qa.shape}")
-    if not np.all(np.isfinite(qa)):
-        raise ValueError(f"formation variables must be finite, got {qa.tolist()}")
-    x_f, y_f, z_f, p_f, q_f, beta_f, phi_f, theta_f, psi_f = qa.tolist()
-    local = triangle_in_frame(p_f, q_f, beta_f)
-    rot = rotation_zyx(phi_f, theta_f, psi_f)
-    return np.asarray(local @ rot.T + np.array([x_f, y_f, z_f]))
+    values: list[float] = qa.tolist()
+    if not math.isfinite(sum(values)):
+        raise ValueError(f"formation variables must be finite, got {values}")
+    p_f, q_f, beta_f = values[3], values[4], values[5]
+    if not (p_f > 0.0 and q_f > 0.0 and 0.0 < beta_f < math.pi):
+        raise _outside_shape_domain(p_f, q_f, beta_f)
+    return np.array(_robot_coordinates(values, math.cos, math.sin, math.hypot)).reshape(3, 3)
+
+
+def inverse_many(q: ArrayLike) -> NDArray[np.float64]:
+    """``inverse`` of each row of q (N, 9): positions (N, 3, 3), the same bits as row by row,
+    at a fraction of the cost (a reference is checked at thousands of instants)."""
+    qa = np.asarray(q, dtype=float)
+    if qa.ndim != 2 or qa.shape[1] != 9:
+        raise ValueError(f"formation variables must have shape (N, 9), got {qa.shape}")
+    if not np.isfinite(qa).all():
+        k = int(np.argmax(~np.isfinite(qa).all(axis=1)))
+        raise ValueError(f"formation variables must be finite, got {qa[k].tolist()} (row {k})")
+    p_f, q_f, beta_f = qa[:, 3], qa[:, 4], qa[:, 5]
+    bad = ~((p_f > 0.0) & (q_f > 0.0) & (beta_f > 0.0) & (beta_f < math.pi))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise _outside_shape_domain(float(p_f[k]), float(q_f[k]), float(beta_f[k]))
+    columns = list(qa.T)
+    coordinates = _robot_coordinates(columns, _ARRAY_COS, _ARRAY_SIN, _ARRAY_HYPOT)
+    return np.stack(coordinates, axis=1).reshape(-1, 3, 3)
 
 
 def triangle_quality(x: ArrayLike) -> tuple[float, float]:

@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nsf_gcs.formation.errors import FormationError
 from nsf_gcs.formation.expressions import Expression, ExpressionError, parse_expression
-from nsf_gcs.formation.kinematics import Q_NAMES, inverse
+from nsf_gcs.formation.kinematics import Q_NAMES, inverse_many
 
 __all__ = [
     "PRESETS",
@@ -47,6 +47,14 @@ _ZF: Final = Q_NAMES.index("zF")
 # Step of the directional central difference, as a length in q-space (m / rad). The truncation
 # error ~ step^2 and the rounding error ~ 1e-16 / step both stay below 1e-9.
 _DIRECTION_STEP: Final = 1e-5
+
+
+def _moving_rows(qd: FloatArray) -> tuple[NDArray[np.bool_], FloatArray]:
+    """The rows of q_dot (N, 9) that are not all zero, and for each of them the step (M, 1)
+    along q_dot of a central difference: `_DIRECTION_STEP` in its largest component."""
+    norm = np.max(np.abs(qd), axis=1)
+    moving = norm != 0.0
+    return moving, (_DIRECTION_STEP / norm[moving])[:, None]
 
 
 class ReferenceDefinitionError(FormationError):
@@ -234,8 +242,7 @@ class FormationReference:
                     )
         self._check_shape(times, q)
         if self.zf_from_constraint:
-            for k in range(times.size):
-                q[k, _ZF], qd[k, _ZF] = self._zf_from_ground(q[k], qd[k] if rates else None)
+            q[:, _ZF], qd[:, _ZF] = self._zf_from_ground(q, qd if rates else None)
         if t_arr.ndim == 0:
             return q[0], qd[0]
         return q, qd
@@ -256,29 +263,32 @@ class FormationReference:
                 )
 
     def _ground_offsets(self, q: FloatArray) -> FloatArray:
-        """Heights (3,) of the robots relative to the centroid for formation variables q."""
-        return np.asarray(inverse(q)[:, 2] - q[_ZF])
-
-    def _zf_from_ground(self, q: FloatArray, qd: FloatArray | None) -> tuple[float, float]:
+        """Heights (N, ground robots) of the ground robots relative to the centroid for the
+        formation variables q (N, 9)."""
         idx = [i for i, g in enumerate(self.ground) if g]
-        offsets = self._ground_offsets(q)[idx]
-        norm = 0.0 if qd is None else float(np.max(np.abs(qd)))
-        if qd is None or norm == 0.0:
-            rate = 0.0
-        else:
-            s = _DIRECTION_STEP / norm
-            ahead = self._ground_offsets(q + s * qd)[idx]
-            behind = self._ground_offsets(q - s * qd)[idx]
-            rate = -float(np.mean(ahead - behind)) / (2.0 * s)
-        return -float(np.mean(offsets)), rate
+        return np.asarray(inverse_many(q)[:, idx, 2] - q[:, _ZF, None])
+
+    def _zf_from_ground(self, q: FloatArray, qd: FloatArray | None
+                        ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """z_F (N,) that puts the ground robots on the ground on average, and its rate (N,)
+        (a central difference along q_dot; 0 without rates or where q stands still)."""
+        zf = -np.mean(self._ground_offsets(q), axis=1)
+        rate = np.zeros(q.shape[0])
+        if qd is None:
+            return zf, rate
+        moving, step = _moving_rows(qd)
+        if moving.any():
+            ahead = self._ground_offsets(q[moving] + step * qd[moving])
+            behind = self._ground_offsets(q[moving] - step * qd[moving])
+            rate[moving] = -np.mean(ahead - behind, axis=1) / (2.0 * step[:, 0])
+        return zf, rate
 
     # ------------------------------------------------------------------ robots
 
     def positions(self, t: ArrayLike) -> FloatArray:
         """Reference robot positions [m, ENU]: (3, 3) for a scalar t, (N, 3, 3) for N times."""
         t_arr = np.asarray(t, dtype=np.float64)
-        q = self.evaluate(np.atleast_1d(t_arr), rates=False)[0]
-        x = np.stack([inverse(row) for row in q])
+        x = inverse_many(self.evaluate(np.atleast_1d(t_arr), rates=False)[0])
         return x[0] if t_arr.ndim == 0 else x
 
     def positions_and_velocities(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -288,16 +298,13 @@ class FormationReference:
         """
         t_arr = np.asarray(t, dtype=np.float64)
         q, qd = self.evaluate(np.atleast_1d(t_arr))
-        x = np.empty((q.shape[0], 3, 3))
-        v = np.empty((q.shape[0], 3, 3))
-        for k in range(q.shape[0]):
-            x[k] = inverse(q[k])
-            norm = float(np.max(np.abs(qd[k])))
-            if norm == 0.0:
-                v[k] = 0.0
-                continue
-            s = _DIRECTION_STEP / norm
-            v[k] = (inverse(q[k] + s * qd[k]) - inverse(q[k] - s * qd[k])) / (2.0 * s)
+        x = inverse_many(q)
+        v = np.zeros_like(x)
+        moving, step = _moving_rows(qd)
+        if moving.any():
+            ahead = inverse_many(q[moving] + step * qd[moving])
+            behind = inverse_many(q[moving] - step * qd[moving])
+            v[moving] = (ahead - behind) / (2.0 * step[:, :, None])
         if t_arr.ndim == 0:
             return x[0], v[0]
         return x, v

@@ -37,7 +37,7 @@ from nsf_gcs.formation.controller import FormationController, TaskActivity
 from nsf_gcs.formation.kinematics import (
     WRAPPED_ROWS,
     forward,
-    inverse,
+    inverse_many,
     triangle_quality,
     wrap_angle,
 )
@@ -436,4 +436,4 @@ def _takeoff(runs: Sequence[FormationRun], controllers: Sequence[FormationContro
 
 def reference_positions(reference: FormationReference, t: FloatArray) -> FloatArray:
     """Reference robot positions (N, 3, 3) at times ``t`` (for plots)."""
-    return np.stack([inverse(q) for q in reference.q_ref(t)])
+    return inverse_many(reference.q_ref(t))

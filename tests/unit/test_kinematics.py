@@ -19,6 +19,7 @@ from nsf_gcs.formation.kinematics import (
     forward_and_jacobian,
     inverse,
     inverse_jacobian,
+    inverse_many,
     jacobian,
     measure,
     triangle_quality,
@@ -49,6 +50,30 @@ def angle_aware_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 @given(formation)
 def test_forward_inverts_inverse(q: np.ndarray) -> None:
     assert np.max(np.abs(angle_aware_diff(forward(inverse(q)), q))) <= 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(formation, min_size=1, max_size=12))
+def test_inverse_of_many_rows_is_inverse_of_each_bit_for_bit(rows: list[np.ndarray]) -> None:
+    q = np.array(rows)
+    many = inverse_many(q)
+    assert many.shape == (len(rows), 3, 3)
+    assert np.array_equal(many, np.stack([inverse(r) for r in rows]))  # not close: equal
+
+
+def test_inverse_of_many_rows_names_the_first_bad_one() -> None:
+    good = np.array([0, 0, 0, 1, 1, 1, 0, 0, 0], dtype=float)
+    with pytest.raises(ValueError, match=r"shape \(N, 9\)"):
+        inverse_many(good)
+    infinite = good.copy()
+    infinite[2] = math.inf
+    with pytest.raises(ValueError, match=r"finite.*\(row 1\)"):
+        inverse_many([good, infinite, good])
+    bad_beta = good.copy()
+    bad_beta[5] = math.pi
+    with pytest.raises(ValueError, match=r"beta_F=3.14"):
+        inverse_many([good, bad_beta])
+    assert inverse_many(np.empty((0, 9))).shape == (0, 3, 3)
 
 
 @st.composite
