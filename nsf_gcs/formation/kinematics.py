@@ -384,6 +384,9 @@ def _per_element(f: Callable[..., float]) -> Elementwise:
 
 
 _ARRAY_COS, _ARRAY_SIN, _ARRAY_HYPOT = (_per_element(f) for f in (math.cos, math.sin, math.hypot))
+#: From this many rows on, ``inverse_many`` computes on columns (arrays) rather than row by row
+#: in floats: the arrays' fixed cost (~80 us here) is then the smaller one.
+_ROWS_FOR_ARRAYS: Final = 48
 
 
 def _robot_coordinates(q: Sequence[Any], cos: Elementwise, sin: Elementwise,
@@ -452,6 +455,9 @@ def inverse_many(q: ArrayLike) -> NDArray[np.float64]:
     if bad.any():
         k = int(np.argmax(bad))
         raise _outside_shape_domain(float(p_f[k]), float(q_f[k]), float(beta_f[k]))
+    if qa.shape[0] < _ROWS_FOR_ARRAYS:
+        rows = [_robot_coordinates(row, math.cos, math.sin, math.hypot) for row in qa.tolist()]
+        return np.array(rows, dtype=np.float64).reshape(-1, 3, 3)
     columns = list(qa.T)
     coordinates = _robot_coordinates(columns, _ARRAY_COS, _ARRAY_SIN, _ARRAY_HYPOT)
     return np.stack(coordinates, axis=1).reshape(-1, 3, 3)

@@ -80,15 +80,16 @@ def simulate(
     makes the discrete loop track a moving reference to O(dt^2) instead of O(dt).
     """
     x = x0.copy()
-    times, errors, velocities = [], [], []
-    for k in range(round(duration_s / dt)):
-        t = k * dt
-        out = controller.step(x, reference.q_ref(t), reference.q_ref_dot(t + dt / 2), dt)
+    times = np.arange(round(duration_s / dt)) * dt
+    q_ref = reference.q_ref(times)  # the whole reference at once: the loop is the controller's
+    q_ref_dot = reference.q_ref_dot(times + dt / 2)
+    errors, velocities = [], []
+    for k in range(times.size):
+        out = controller.step(x, q_ref[k], q_ref_dot[k], dt)
         x = x + out.velocity * dt
-        times.append(t)
         errors.append(float(np.max(np.abs(out.error))))
         velocities.append(out.velocity)
-    return np.array(times), np.array(errors), velocities
+    return times, np.array(errors), velocities
 
 
 def limits_for(ground: tuple[bool, bool, bool]) -> dict[str, list[float]]:

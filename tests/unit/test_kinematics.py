@@ -53,8 +53,10 @@ def test_forward_inverts_inverse(q: np.ndarray) -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(formation, min_size=1, max_size=12))
-def test_inverse_of_many_rows_is_inverse_of_each_bit_for_bit(rows: list[np.ndarray]) -> None:
+@given(st.lists(formation, min_size=1, max_size=12), st.integers(1, 8))
+def test_inverse_of_many_rows_is_inverse_of_each_bit_for_bit(rows: list[np.ndarray],
+                                                            copies: int) -> None:  # fmt: skip
+    rows = rows * copies  # up to 96 rows: both ways of computing them (by rows, by columns)
     q = np.array(rows)
     many = inverse_many(q)
     assert many.shape == (len(rows), 3, 3)
