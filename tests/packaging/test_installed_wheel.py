@@ -42,13 +42,14 @@ def test_the_installed_wheel_flies_the_demo_outside_the_checkout(tmp_path: Path)
           "--wheel-dir", str(tmp_path / "dist"), str(ROOT)], cwd=tmp_path)
     (wheel,) = (tmp_path / "dist").glob("nsf_gcs-*.whl")
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", str(venv)], cwd=tmp_path)
+    # Without pip of its own (ensurepip costs seconds): this environment's pip installs into it.
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)
     python = venv / "bin" / "python"
     site = Path(_run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()"
                       "['purelib'])"], cwd=tmp_path).stdout.strip())  # fmt: skip
     (site / "borrowed_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    _run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
-          str(wheel)], cwd=tmp_path)
+    _run([sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet",
+          "--no-deps", "--no-index", str(wheel)], cwd=tmp_path)  # fmt: skip
     where = _run([str(python), "-c", "import nsf_gcs, sitl, lockstep; "
                   "print(nsf_gcs.__file__, sitl.__file__, lockstep.__file__)"], cwd=tmp_path)
     assert all(path.startswith(str(site)) for path in where.stdout.split()), where.stdout
