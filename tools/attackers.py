@@ -278,35 +278,51 @@ class _Packer:
         return data
 
 
-class PositionForger(UdpAttacker):
-    """LOCAL_POSITION_NED for each of `sysids` (compid 1, as the autopilot) at `rate_hz`:
-    `transform` of the true position (the vehicle's own time stamp kept). Nothing is sent for
-    a vehicle whose truth is not known yet."""
+class _Impersonator(UdpAttacker):
+    """Frames in the name of each of `sysids` (compid 1, as the autopilot), made from what
+    `truth` knows of the vehicle, `rate_hz` times a second: `emit_for` sends them for one
+    vehicle."""
 
     def __init__(self, target: Address, *, sysids: Iterable[int], truth: TruthSource,
-                 transform: PositionTransform, rate_hz: float = 50.0,
-                 **kw: Any) -> None:  # fmt: skip
+                 rate_hz: float, **kw: Any) -> None:  # fmt: skip
         super().__init__(target, **kw)
         self.sysids = tuple(sysids)
         self.truth = truth
-        self.transform = transform
         self.rate = rate_hz
         self._packer = _Packer()
+
+    def emit_for(self, sysid: int) -> None:
+        raise NotImplementedError
 
     async def run(self, stop: asyncio.Event | None = None,
                   duration_s: float | None = None) -> AttackStats:  # fmt: skip
         def emit() -> bool:
             for sysid in self.sysids:
-                fix = self.truth.position(sysid)
-                if fix is None:
-                    continue
-                f = self.transform(fix)
-                msg = common.MAVLink_local_position_ned_message(
-                    f.time_boot_ms, f.x, f.y, f.z, f.vx, f.vy, f.vz)
-                self.send(self._packer.pack(msg, sysid), "local_position_ned")
+                self.emit_for(sysid)
             return True
 
         return await self._paced(self.rate, emit, stop, duration_s)
+
+
+class PositionForger(_Impersonator):
+    """LOCAL_POSITION_NED for each of `sysids` at `rate_hz`: `transform` of the true position
+    (the vehicle's own time stamp kept). Nothing is sent for a vehicle whose truth is not known
+    yet."""
+
+    def __init__(self, target: Address, *, sysids: Iterable[int], truth: TruthSource,
+                 transform: PositionTransform, rate_hz: float = 50.0,
+                 **kw: Any) -> None:  # fmt: skip
+        super().__init__(target, sysids=sysids, truth=truth, rate_hz=rate_hz, **kw)
+        self.transform = transform
+
+    def emit_for(self, sysid: int) -> None:
+        fix = self.truth.position(sysid)
+        if fix is None:
+            return
+        f = self.transform(fix)
+        msg = common.MAVLink_local_position_ned_message(
+            f.time_boot_ms, f.x, f.y, f.z, f.vx, f.vy, f.vz)
+        self.send(self._packer.pack(msg, sysid), "local_position_ned")
 
 
 MAV_STATE_STANDBY = 3
@@ -314,34 +330,24 @@ MAV_LANDED_STATE_ON_GROUND = 1
 _ARMED = 0x80
 
 
-class LandedForger(UdpAttacker):
+class LandedForger(_Impersonator):
     """For each of `sysids` at `rate_hz`: a HEARTBEAT like the vehicle's last true one with the
     armed flag cleared and system status standby, and EXTENDED_SYS_STATE "on ground"."""
 
     def __init__(self, target: Address, *, sysids: Iterable[int], truth: TruthSource,
                  rate_hz: float = 10.0, **kw: Any) -> None:  # fmt: skip
-        super().__init__(target, **kw)
-        self.sysids = tuple(sysids)
-        self.truth = truth
-        self.rate = rate_hz
-        self._packer = _Packer()
+        super().__init__(target, sysids=sysids, truth=truth, rate_hz=rate_hz, **kw)
 
-    async def run(self, stop: asyncio.Event | None = None,
-                  duration_s: float | None = None) -> AttackStats:  # fmt: skip
-        def emit() -> bool:
-            for sysid in self.sysids:
-                hb = self.truth.heartbeat(sysid)
-                if hb is None:
-                    continue
-                beat = common.MAVLink_heartbeat_message(
-                    hb.type, hb.autopilot, hb.base_mode & ~_ARMED, hb.custom_mode,
-                    MAV_STATE_STANDBY, 3)
-                self.send(self._packer.pack(beat, sysid), "heartbeat_disarmed")
-                state = common.MAVLink_extended_sys_state_message(0, MAV_LANDED_STATE_ON_GROUND)
-                self.send(self._packer.pack(state, sysid), "extended_sys_state_on_ground")
-            return True
-
-        return await self._paced(self.rate, emit, stop, duration_s)
+    def emit_for(self, sysid: int) -> None:
+        hb = self.truth.heartbeat(sysid)
+        if hb is None:
+            return
+        beat = common.MAVLink_heartbeat_message(
+            hb.type, hb.autopilot, hb.base_mode & ~_ARMED, hb.custom_mode,
+            MAV_STATE_STANDBY, 3)
+        self.send(self._packer.pack(beat, sysid), "heartbeat_disarmed")
+        state = common.MAVLink_extended_sys_state_message(0, MAV_LANDED_STATE_ON_GROUND)
+        self.send(self._packer.pack(state, sysid), "extended_sys_state_on_ground")
 
 
 MAV_TYPE_QUADROTOR = 2
