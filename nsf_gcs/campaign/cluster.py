@@ -91,7 +91,10 @@ def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
 
     # The first attempts in one graph: the scheduler sees them as one large group from the
     # start and queues them, handing each worker one case at a time (submitted one by one,
-    # the first few would be assigned two per worker before it notices).
+    # the first few would be assigned two per worker before it notices). Dask queues a group
+    # only when it has more than twice as many tasks as the cluster has threads: a smaller
+    # campaign starts with two cases on a worker, and a worker that dies then takes both
+    # (each is retried, as any lost case).
     first = client.map(fly_case, list(specs), key=[_key(s, 1) for s in specs], pure=False)
     pending.update({f.key: (spec, 1) for f, spec in zip(first, specs, strict=True)})
     finished = as_completed(first)

@@ -37,7 +37,7 @@ transient_s = 4.0
 [factors]
 start_layout = ["configured", "random"]
 loss_rate = [0.0, 0.1]
-latency_s = [0.05]
+latency_s = [0.0, 0.05]
 """
 
 
@@ -64,7 +64,7 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
     path.write_text(CAMPAIGN, encoding="utf-8")
     campaign = load_campaign(path)
     specs = build_cases(campaign)
-    assert len(specs) == 4  # two workers, each with a case at a time: enough to kill one mid-flight
+    assert len(specs) == 8  # > twice the threads: dask queues them, one a worker (cluster.py)
     out = tmp_path / "out"
     store = ResultStore(out)
     finished_before_kill: dict[str, str] = {}
@@ -83,9 +83,9 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
                            scheduler=cluster.scheduler_address, observer=observer)  # fmt: skip
 
     assert len(killed) == 1  # a worker holds one case at a time: it takes only that one
-    assert run.failed == 0 and run.flown == 4 and run.exit_code == 0
+    assert run.failed == 0 and run.flown == 8 and run.exit_code == 0
     rows = {r["case_id"]: r for r in store.rows(specs)}
-    assert len(rows) == 4 and all(r["status"] == "done" for r in rows.values())
+    assert len(rows) == 8 and all(r["status"] == "done" for r in rows.values())
     retried = [r for r in rows.values() if r["attempts"] == 2]
     assert [f"case-{r['case_id']}-1" for r in retried] == killed
     for case_id, text in finished_before_kill.items():  # kept, and not flown again
@@ -108,10 +108,10 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
     assert (out / "report" / "box_loss_rate.png").stat().st_size > 1000
 
     again = run_campaign(campaign, out, campaign_arg=str(path), workers=2)
-    assert (again.skipped, again.flown) == (4, 0)  # nothing left: no cluster started
+    assert (again.skipped, again.flown) == (8, 0)  # nothing left: no cluster started
 
     lost = specs[3].case_id
     (store.cases_dir / f"{lost}.json").unlink()
     resumed = run_campaign(campaign, out, campaign_arg=str(path), workers=1)  # one case left
-    assert (resumed.skipped, resumed.flown, resumed.failed) == (3, 1, 0)
+    assert (resumed.skipped, resumed.flown, resumed.failed) == (7, 1, 0)
     assert _deterministic(store.rows([specs[3]])[0]) == _deterministic(rows[lost])
