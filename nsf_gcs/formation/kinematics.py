@@ -369,10 +369,10 @@ def analyse(
     )
 
 
-Elementwise = Callable[..., Any]
+_Elementwise = Callable[..., Any]
 
 
-def _per_element(f: Callable[..., float]) -> Elementwise:
+def _per_element(f: Callable[..., float]) -> _Elementwise:
     """``f`` (a ``math`` function) applied to each element of 1-D arrays: the very bits it gives
     on floats, which numpy's own ufuncs need not (they may use other implementations)."""
 
@@ -389,8 +389,8 @@ _ARRAY_COS, _ARRAY_SIN, _ARRAY_HYPOT = (_per_element(f) for f in (math.cos, math
 _ROWS_FOR_ARRAYS: Final = 48
 
 
-def _robot_coordinates(q: Sequence[Any], cos: Elementwise, sin: Elementwise,
-                       hypot: Elementwise) -> list[Any]:  # fmt: skip
+def _robot_coordinates(q: Sequence[Any], cos: _Elementwise, sin: _Elementwise,
+                       hypot: _Elementwise) -> list[Any]:  # fmt: skip
     """x1, y1, z1, x2, ..., z3 from the nine formation variables, each a float or an array of
     them (one expression for both, so that a batch gives the bits of one-by-one calls).
 
@@ -433,7 +433,7 @@ def inverse(q: ArrayLike) -> NDArray[np.float64]:
     if qa.shape != (9,):
         raise ValueError(f"formation variables must have shape (9,), got {qa.shape}")
     values: list[float] = qa.tolist()
-    if not math.isfinite(sum(values)):
+    if not math.isfinite(sum(values)):  # finite unless one is not (or they overflow 1e308)
         raise ValueError(f"formation variables must be finite, got {values}")
     p_f, q_f, beta_f = values[3], values[4], values[5]
     if not (p_f > 0.0 and q_f > 0.0 and 0.0 < beta_f < math.pi):
