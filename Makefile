@@ -7,11 +7,21 @@ STAMP   = $(VENV)/.installed
 
 .PHONY: demo test test-stress lint bench clean
 
+# Some environments set PYTHONDONTWRITEBYTECODE (this machine's does): then none of the ~100
+# Python processes of the suite would keep the bytecode it compiled from our sources, and each
+# compiled them anew (~30 s of CPU in all). Python's default is to cache it; let it.
+unexport PYTHONDONTWRITEBYTECODE
+
+# pip byte-compiles what it installs on one core (~30 s here); compileall does it on every
+# core, without the pymavlink dialects no code of ours imports (40 MB of generated Python).
+UNUSED_DIALECTS = 'pymavlink/dialects/v10/|pymavlink/dialects/v20/(?!(common|development|ardupilotmega)\.py)'
+
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python 3.11+ is needed (set PYTHON=...)")'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
+	$(BIN)/python -m compileall -q -j 0 -x $(UNUSED_DIALECTS) $(VENV)/lib
 	@touch $(STAMP)
 
 demo: $(STAMP)
