@@ -5,9 +5,10 @@ Each case is one task (`worker.fly_case`). A case whose task fails (its worker p
 or it raised) is submitted once more; a second failure records it as failed. The retry is ours,
 not the scheduler's, so it is the same rule on every cluster; our local cluster tells its
 scheduler to give up on a task at the first lost worker (``allowed-failures = 0``) and to
-give each single-threaded worker one task at a time (``worker-saturation = 1.0``), so a worker
-that dies takes exactly its own case with it. For a remote scheduler, start it with the same two
-settings (``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` and
+give each single-threaded worker one task at a time (``worker-saturation = 1.0``), and cases
+are handed out as workers free up (`run_cases`), so a worker that dies takes exactly its own
+case with it. For a remote scheduler, start it with the same two settings
+(``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` and
 ``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``): otherwise it retries a lost case up to
 its own limit (3) first.
 """
@@ -17,11 +18,12 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import dask
-from distributed import Client, Future, LocalCluster, as_completed
+from distributed import Client, LocalCluster, as_completed
 
 from nsf_gcs.campaign.cases import CaseSpec
 from nsf_gcs.campaign.worker import CaseResult, fly_case
@@ -77,30 +79,41 @@ def _key(spec: CaseSpec, attempt: int) -> str:
     return f"case-{spec.case_id}-{attempt}"
 
 
+def _threads(client: Client) -> int:
+    """How many cases the cluster can fly at once now (at least one, so that a scheduler
+    still waiting for its workers holds a case for the first that joins)."""
+    return max(1, sum(client.nthreads().values()))
+
+
 def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
               on_failed: OnFailed) -> None:  # fmt: skip
     """Fly `specs` on `client`'s workers; `on_done(spec, result, attempts)` as each finishes
     and `on_failed(spec, error, attempts)` for one that failed `MAX_ATTEMPTS` times, in the
-    order they end."""
-    pending: dict[Any, tuple[CaseSpec, int]] = {}  # by task key
+    order they end.
 
-    def submit(spec: CaseSpec, attempt: int) -> Future:
-        future = client.submit(fly_case, spec, key=_key(spec, attempt), pure=False)
-        pending[future.key] = (spec, attempt)
-        return future
+    Cases are handed out as workers free up: no more in the scheduler's hands than the
+    cluster has threads (counted again after each case, so workers that join or leave
+    count). Given them all at once, the scheduler queues a group only when it holds more
+    than twice as many tasks as there are threads, and otherwise assigns two to a worker,
+    which a worker that dies takes with it; handed out, a worker holds one case at any
+    campaign size."""
+    waiting: deque[tuple[CaseSpec, int]] = deque((spec, 1) for spec in specs)
+    in_flight: dict[Any, tuple[CaseSpec, int]] = {}  # by task key
+    finished = as_completed()
 
-    # The first attempts in one graph: the scheduler sees them as one large group from the
-    # start and queues them, handing each worker one case at a time (submitted one by one,
-    # the first few would be assigned two per worker before it notices). Dask queues a group
-    # only when it has more than twice as many tasks as the cluster has threads: a smaller
-    # campaign starts with two cases on a worker, and a worker that dies then takes both
-    # (each is retried, as any lost case).
-    first = client.map(fly_case, list(specs), key=[_key(s, 1) for s in specs], pure=False)
-    pending.update({f.key: (spec, 1) for f, spec in zip(first, specs, strict=True)})
-    finished = as_completed(first)
+    def hand_out() -> None:
+        free = _threads(client) - len(in_flight)
+        while free > 0 and waiting:
+            spec, attempt = waiting.popleft()
+            future = client.submit(fly_case, spec, key=_key(spec, attempt), pure=False)
+            in_flight[future.key] = (spec, attempt)
+            finished.add(future)
+            free -= 1
+
+    hand_out()
     try:
         for future in finished:
-            spec, attempt = pending.pop(future.key)
+            spec, attempt = in_flight.pop(future.key)
             try:
                 result = future.result()
             except Exception as exc:  # the worker died, or the case raised: the case's failure
@@ -108,12 +121,15 @@ def run_cases(client: Client, specs: Sequence[CaseSpec], *, on_done: OnDone,
                 if attempt < MAX_ATTEMPTS:
                     log.warning("case %s failed (attempt %d: %s); retrying", spec.case_id,
                                 attempt, error, exc_info=True)  # fmt: skip
-                    finished.add(submit(spec, attempt + 1))
+                    waiting.appendleft((spec, attempt + 1))  # the next to go
+                    hand_out()
                 else:
                     log.error("case %s failed %d times, recorded as failed: %s", spec.case_id,
                               attempt, error, exc_info=True)  # fmt: skip
+                    hand_out()
                     on_failed(spec, error, attempt)
             else:
+                hand_out()  # first: the freed worker need not wait for our bookkeeping
                 on_done(spec, result, attempt)
             finally:
                 future.release()

@@ -37,7 +37,7 @@ transient_s = 4.0
 [factors]
 start_layout = ["configured", "random"]
 loss_rate = [0.0, 0.1]
-latency_s = [0.0, 0.05]
+latency_s = [0.05]
 """
 
 
@@ -45,10 +45,22 @@ def _deterministic(row: dict[str, object]) -> dict[str, object]:
     return {c: row.get(c) for c in DETERMINISTIC_COLUMNS}
 
 
+def _busy_worker(client: Client, timeout_s: float = 30.0) -> str:
+    """The address of a worker flying a case (the next case is handed out as a case ends:
+    the scheduler may take a moment to assign it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        busy = [a for a, keys in client.processing().items() if keys]
+        if busy:
+            return busy[0]
+        time.sleep(0.01)
+    raise AssertionError(f"no worker was flying a case within {timeout_s} s")
+
+
 def _kill_a_busy_worker(client: Client) -> list[str]:
     """SIGKILL the process of a worker that is flying a case; the keys it held."""
     pids = client.run(os.getpid)
-    address = next(a for a, keys in client.processing().items() if keys)
+    address = _busy_worker(client)
     # Frozen first: a case it holds now cannot finish before the kill, and the scheduler has
     # time to hear of one that finished just before (so the keys below are exactly those the
     # kill takes away).
@@ -64,7 +76,9 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
     path.write_text(CAMPAIGN, encoding="utf-8")
     campaign = load_campaign(path)
     specs = build_cases(campaign)
-    assert len(specs) == 8  # > twice the threads: dask queues them, one a worker (cluster.py)
+    # Twice the threads: given all at once, dask would put two on a worker; handed out as
+    # workers free up (cluster.run_cases), each holds one.
+    assert len(specs) == 4
     out = tmp_path / "out"
     store = ResultStore(out)
     finished_before_kill: dict[str, str] = {}
@@ -83,9 +97,9 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
                            scheduler=cluster.scheduler_address, observer=observer)  # fmt: skip
 
     assert len(killed) == 1  # a worker holds one case at a time: it takes only that one
-    assert run.failed == 0 and run.flown == 8 and run.exit_code == 0
+    assert run.failed == 0 and run.flown == 4 and run.exit_code == 0
     rows = {r["case_id"]: r for r in store.rows(specs)}
-    assert len(rows) == 8 and all(r["status"] == "done" for r in rows.values())
+    assert len(rows) == 4 and all(r["status"] == "done" for r in rows.values())
     retried = [r for r in rows.values() if r["attempts"] == 2]
     assert [f"case-{r['case_id']}-1" for r in retried] == killed
     for case_id, text in finished_before_kill.items():  # kept, and not flown again
@@ -108,10 +122,10 @@ def test_campaign_on_two_workers_survives_a_killed_worker(tmp_path: Path) -> Non
     assert (out / "report" / "box_loss_rate.png").stat().st_size > 1000
 
     again = run_campaign(campaign, out, campaign_arg=str(path), workers=2)
-    assert (again.skipped, again.flown) == (8, 0)  # nothing left: no cluster started
+    assert (again.skipped, again.flown) == (4, 0)  # nothing left: no cluster started
 
     lost = specs[3].case_id
     (store.cases_dir / f"{lost}.json").unlink()
     resumed = run_campaign(campaign, out, campaign_arg=str(path), workers=1)  # one case left
-    assert (resumed.skipped, resumed.flown, resumed.failed) == (7, 1, 0)
+    assert (resumed.skipped, resumed.flown, resumed.failed) == (3, 1, 0)
     assert _deterministic(store.rows([specs[3]])[0]) == _deterministic(rows[lost])
