@@ -114,6 +114,9 @@ class SpeedLimiter:
                 self._within_limits = (sp, xy_max, up_max, down_max)
                 return sp
             return trusted_setpoint(sp.position, velocity, sp.acceleration, sp.yaw, sp.yaw_rate)
+        vx: float | None  # declared: mypyc, unlike mypy, infers None from the unpacking
+        vy: float | None
+        vz: float | None
         (vx, vy, vz), clipped = clip_velocity(sp.velocity, xy_max, up_max, down_max)
         out_x, out_y, out_z = px, py, pz
         acx, acy, acz = sp.acceleration

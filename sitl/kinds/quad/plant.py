@@ -35,6 +35,8 @@ MAX_STEP_S = 0.1  # larger steps would make the explicit position update too coa
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _isfinite = math.isfinite
+# The arguments of an all-zero QuadEstimate (at rest, in the air), for a record to fill in.
+_ZERO_STATE = (0.0,) * 15 + (False, 0.0, 0.0)
 
 
 def _check_finite(pitch: float, roll: float, climb: float, yaw_rate: float) -> None:
@@ -193,7 +195,10 @@ class QuadrotorPlant(MeasuredPlant[QuadEstimate]):
         # which then costs nothing per step (see live_estimate).
         self._truth = QuadEstimate(x, y, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                                    wrap_pi(float(yaw)), 0.0, 0.0, 0.0, z <= 0.0, 0.0, 0.0)
-        self._noisy_estimate = QuadEstimate.__new__(QuadEstimate)
+        # Filled by each measurement before it is read. Built, not __new__'d: once per plant
+        # either way, and mypyc's native classes (benchmarks/bench_compiled.py) allow no bare
+        # __new__.
+        self._noisy_estimate = QuadEstimate(*_ZERO_STATE)
         self._inv_drag = 1.0 / self._drag
         self._dt = math.nan  # no step yet (NaN equals no dt, so the first one is checked)
         self._k_tilt = self._k_climb = self._k_yaw = self._e_drag = 0.0
