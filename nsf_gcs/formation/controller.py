@@ -72,7 +72,9 @@ _NOISE_M_S: Final = 1e-12
 #: the scale that keeps it inside grows with the square root of the slack (sqrt(1e-16) = 1e-8
 #: for rounding alone), so two exact paths to the same v would otherwise disagree by ~1e-7.
 _AT_LIMIT_FRACTION: Final = 1e-12
-_ZEROS9: Final = (0.0,) * 9
+# Not Final: the compiled build (mypyc) loses a Final tuple computed at import ("value for final
+# name was not set").
+_ZEROS9: tuple[float, ...] = (0.0,) * 9
 _W0, _W1, _W2 = WRAPPED_ROWS
 
 

@@ -49,7 +49,8 @@ def lean_packing(cls: type[M]) -> type[M]:
     if any(n != 0 for n in cls.array_lengths) or "char" in cls.fieldtypes:  # type: ignore[attr-defined]
         raise ValueError(f"{cls.__name__} has array or string fields: pack it with pymavlink")
     names: list[str] = list(cls.ordered_fieldnames)  # type: ignore[attr-defined]
-    getter = attrgetter(*names)
+    # Typed Any: typeshed says a tuple, and the compiled build checks it (one name: a value).
+    getter: Callable[[Any], Any] = attrgetter(*names)
     # attrgetter of one name gives the value, not a tuple of it.
     wire_values: Callable[[Any], tuple[Any, ...]] = (
         getter if len(names) > 1 else (lambda msg: (getter(msg),)))

@@ -12,18 +12,17 @@ E = TypeVar("E")
 
 
 class MeasuredPlant(Generic[E]):
-    """Base of a plant whose true state is the record ``_truth`` of type ``_estimate_type``;
-    the subclass draws its noise into a record in ``_measure_into``."""
+    """Base of a plant whose true state is the record ``_truth``; the subclass makes a record
+    of its type in ``_new_estimate`` and draws its noise into one in ``_measure_into``."""
 
     noise: MeasurementNoise
     _truth: E
     _noisy_estimate: E
-    _estimate_type: type[E]
 
     def estimate(self) -> E:
         """The measured state in plain floats, a new record (the same noise draws, in the same
         order, as ``live_estimate``)."""
-        est = self._estimate_type.__new__(self._estimate_type)
+        est = self._new_estimate()
         self._measure_into(est)
         return est
 
@@ -36,6 +35,11 @@ class MeasuredPlant(Generic[E]):
             self._measure_into(self._noisy_estimate)
             return self._noisy_estimate
         return self._truth
+
+    def _new_estimate(self) -> E:
+        """A record to measure into (any values: ``_measure_into`` sets every field). Built by
+        its constructor: a compiled record class has no ``__new__`` without arguments."""
+        raise NotImplementedError
 
     def _measure_into(self, est: E) -> None:
         """The true state with the measurement noise, into every field of ``est``."""

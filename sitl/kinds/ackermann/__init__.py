@@ -11,7 +11,7 @@ from sitl.kinds.ackermann.pilot import AckermannPilot
 from sitl.kinds.ackermann.profile import PROFILES, AckermannParams
 from sitl.kinds.plugin import KindPlugin
 
-PLUGIN = KindPlugin(
+PLUGIN: KindPlugin = KindPlugin(
     name="ackermann",
     vehicle_class="rover",
     mav_type=10,  # MAV_TYPE_GROUND_ROVER

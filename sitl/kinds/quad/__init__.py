@@ -8,7 +8,7 @@ from sitl.kinds.quad.params import quad_param_specs
 from sitl.kinds.quad.pilot import QuadPilot
 from sitl.kinds.quad.profile import PROFILES, QuadParams
 
-PLUGIN = KindPlugin(
+PLUGIN: KindPlugin = KindPlugin(
     name="quad",
     vehicle_class="quad",
     mav_type=2,  # MAV_TYPE_QUADROTOR

@@ -155,7 +155,6 @@ class QuadEstimate:
 class QuadrotorPlant(MeasuredPlant[QuadEstimate]):
     """The true dynamics of one AR.Drone-like quadrotor (see module docstring)."""
 
-    _estimate_type = QuadEstimate
 
     def __init__(
         self,
@@ -340,6 +339,9 @@ class QuadrotorPlant(MeasuredPlant[QuadEstimate]):
         """The state as the vehicle's estimator would report it: position and velocity with the
         configured white noise (seeded). Attitude and flags are reported exact."""
         return self.estimate().to_state()
+
+    def _new_estimate(self) -> QuadEstimate:
+        return QuadEstimate(*_ZERO_STATE)
 
     def _measure_into(self, est: QuadEstimate) -> None:
         """The true state with the measurement noise, into every field of ``est``."""

@@ -9,7 +9,7 @@ from sitl.kinds.rover.params import rover_param_specs
 from sitl.kinds.rover.pilot import RoverPilot
 from sitl.kinds.rover.profile import PROFILES, RoverParams
 
-PLUGIN = KindPlugin(
+PLUGIN: KindPlugin = KindPlugin(
     name="rover",
     vehicle_class="rover",
     mav_type=10,  # MAV_TYPE_GROUND_ROVER

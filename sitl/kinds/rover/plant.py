@@ -104,7 +104,6 @@ class RoverEstimate:
 class RoverPlant(MeasuredPlant[RoverEstimate]):
     """The true dynamics of one Pioneer-like rover (see module docstring)."""
 
-    _estimate_type = RoverEstimate
 
     def __init__(
         self,
@@ -215,6 +214,9 @@ class RoverPlant(MeasuredPlant[RoverEstimate]):
     def measured(self) -> RoverState:
         """The state with the configured white position/velocity noise on x and y (seeded)."""
         return self.estimate().to_state()
+
+    def _new_estimate(self) -> RoverEstimate:
+        return RoverEstimate(*(0.0,) * 10)
 
     def _measure_into(self, est: RoverEstimate) -> None:
         """The true state with the measurement noise, into every field of ``est``."""
