@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 
-.PHONY: demo test test-stress lint bench clean
+.PHONY: demo test test-stress lint bench compiled test-compiled clean
 
 # Some environments set PYTHONDONTWRITEBYTECODE (this machine's does): then none of the ~100
 # Python processes of the suite would keep the bytecode it compiled from our sources, and each
@@ -43,8 +43,26 @@ test-stress: lint
 	@$(PYTHON) -c 'while True: pass' & h1=$$!; $(PYTHON) -c 'while True: pass' & h2=$$!; \
 	trap 'kill $$h1 $$h2 2>/dev/null' EXIT; $(PYTEST)
 
+# The optional compiled build (docs/compiled.md): the hot modules compiled with mypyc, installed
+# in a venv of its own that borrows .venv's dependencies. A snapshot, like any install: rebuilt
+# when a source file is newer than it. Needs a C compiler; ~1 min here.
+CVENV   ?= .venv-compiled
+CSTAMP   = $(CVENV)/.installed
+SOURCES := $(shell find lockstep nsf_gcs sitl configs -name '*.py' -o -name '*.toml') setup.py
+
+$(CSTAMP): $(STAMP) pyproject.toml $(SOURCES)
+	$(BIN)/python tools/build_compiled.py $(CVENV)
+	@touch $(CSTAMP)
+
+compiled: $(CSTAMP)
+
+# The suite against the compiled build. PYTHONSAFEPATH: no process of it (xdist workers, the
+# flights it starts) may import the checkout's plain packages from the working directory.
+test-compiled: lint $(CSTAMP)
+	PYTHONSAFEPATH=1 $(CVENV)/bin/python -m pytest -n 3 --dist loadgroup
+
 bench: $(STAMP)
 	@for f in benchmarks/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
 
 clean:
-	rm -rf $(VENV) runs .mypy_cache .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(CVENV) runs .mypy_cache .pytest_cache .ruff_cache

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import sysconfig
 import tomllib
 from pathlib import Path
 
@@ -41,15 +40,20 @@ def test_the_installed_wheel_flies_the_demo_outside_the_checkout(tmp_path: Path)
     _run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
           "--wheel-dir", str(tmp_path / "dist"), str(ROOT)], cwd=tmp_path)
     (wheel,) = (tmp_path / "dist").glob("nsf_gcs-*.whl")
+    assert wheel.name.endswith("-py3-none-any.whl")  # plain Python: nothing compiled in it
     venv = tmp_path / "venv"
     # Without pip of its own (ensurepip costs seconds): this environment's pip installs into it.
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)
     python = venv / "bin" / "python"
     site = Path(_run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()"
                       "['purelib'])"], cwd=tmp_path).stdout.strip())  # fmt: skip
-    (site / "borrowed_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    # Every site directory of this interpreter: the compiled build's venv (make test-compiled)
+    # borrows .venv's in turn, and a borrowed directory's own .pth files are not read.
+    borrowed = [p for p in sys.path if Path(p).name == "site-packages"]
+    (site / "borrowed_dependencies.pth").write_text("".join(f"{p}\n" for p in borrowed))
+    # --ignore-installed: the borrowed directories may hold an nsf_gcs of the same version.
     _run([sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet",
-          "--no-deps", "--no-index", str(wheel)], cwd=tmp_path)  # fmt: skip
+          "--no-deps", "--no-index", "--ignore-installed", str(wheel)], cwd=tmp_path)  # fmt: skip
     where = _run([str(python), "-c", "import nsf_gcs, sitl, lockstep; "
                   "print(nsf_gcs.__file__, sitl.__file__, lockstep.__file__)"], cwd=tmp_path)
     assert all(path.startswith(str(site)) for path in where.stdout.split()), where.stdout

@@ -7,6 +7,7 @@ import math
 import random
 from typing import Any
 
+from build_under_test import needs_plain
 from pymavlink.dialects.v20 import common
 
 QUAD = [{"kind": "quad"}]
@@ -84,6 +85,7 @@ async def test_frames_split_across_datagrams_and_batched_in_one(sitl: Any) -> No
         assert {m.seq for m in client.messages if m.get_type() == "PING"} >= {101, 102, 103}
 
 
+@needs_plain("sitl.autopilot.vehicle")
 async def test_a_failing_handler_is_caught_and_counted(sitl: Any) -> None:
     """A handler that raises (here: an autopilot method replaced by one that fails, a fault a
     real peer cannot provoke) must not kill the endpoint."""

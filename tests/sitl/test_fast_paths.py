@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from build_under_test import needs_plain
 from pymavlink.dialects.v20 import common
 
 from sitl.autopilot import Autopilot
@@ -318,6 +319,7 @@ def _endpoint_and_sent(lean: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[Any
     return _recording_endpoint(sent), sent
 
 
+@needs_plain("sitl.autopilot.vehicle")
 def test_lone_setpoints_are_handled_as_the_general_path_handles_them(
         monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
     gcs = ("127.0.0.1", 14601)

@@ -38,10 +38,13 @@ async def test_a_failing_physics_step_is_raised_on_exit(sitl: Any) -> None:
         async with run_vehicles(config, speedup=5.0) as sim:
             await asyncio.sleep(0.05)
 
-            def boom(now_s: float, dt: float) -> None:  # a fault no real peer can cause
-                raise RuntimeError("plant exploded")
+            class Exploding:  # a fault no real peer can cause
+                def step(self, now_s: float, dt: float) -> None:
+                    raise RuntimeError("plant exploded")
 
-            sim.autopilots[0].step = boom  # type: ignore[method-assign]
+            # In the simulation's list rather than a method replaced: the compiled build's
+            # Autopilot has fixed methods.
+            sim.autopilots[0] = Exploding()  # type: ignore[call-overload]
             await asyncio.sleep(0.2)
             steps = sim.stats.steps
             await asyncio.sleep(0.1)

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from build_under_test import needs_plain
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -77,6 +78,7 @@ def test_far_from_every_limit_the_command_is_the_papers_exactly(
     assert paper.safety == ()
 
 
+@needs_plain("nsf_gcs.formation.controller")
 def test_the_fast_path_is_still_used_when_every_safety_task_is_idle(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

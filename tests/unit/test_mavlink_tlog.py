@@ -43,9 +43,10 @@ def test_mavlogdump_reads_it(tmp_path: Path) -> None:
     with TlogWriter(path) as tlog:
         for f in frames(3):
             tlog.write(f)
-    script = Path(sys.executable).parent / "mavlogdump.py"
-    out = subprocess.run([sys.executable, str(script), "--types", "LOCAL_POSITION_NED", str(path)],
-                         capture_output=True, text=True, timeout=60, check=True).stdout
+    # The tool as a module of pymavlink: its script lies in the venv that installed pymavlink.
+    out = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                          "LOCAL_POSITION_NED", str(path)],
+                         capture_output=True, text=True, timeout=60, check=True).stdout  # fmt: skip
     assert out.count("LOCAL_POSITION_NED") == 3
 
 
