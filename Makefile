@@ -33,7 +33,8 @@ lint: $(STAMP)
 
 # Three xdist workers: the MAVSDK interop tests one after the other on one of them, the rest
 # shared by the other two (tests/conftest.py).
-PYTEST = $(BIN)/pytest -n 3 --dist loadgroup
+PYTEST_ARGS = -n 3 --dist loadgroup
+PYTEST = $(BIN)/pytest $(PYTEST_ARGS)
 
 test: lint
 	$(PYTEST)
@@ -48,7 +49,8 @@ test-stress: lint
 # when a source file is newer than it. Needs a C compiler; ~1 min here.
 CVENV   ?= .venv-compiled
 CSTAMP   = $(CVENV)/.installed
-SOURCES := $(shell find lockstep nsf_gcs sitl configs -name '*.py' -o -name '*.toml') setup.py
+SOURCES := $(shell find lockstep nsf_gcs sitl configs -name '*.py' -o -name '*.toml') setup.py \
+           tools/build_compiled.py
 
 $(CSTAMP): $(STAMP) pyproject.toml $(SOURCES)
 	$(BIN)/python tools/build_compiled.py $(CVENV)
@@ -59,7 +61,7 @@ compiled: $(CSTAMP)
 # The suite against the compiled build. PYTHONSAFEPATH: no process of it (xdist workers, the
 # flights it starts) may import the checkout's plain packages from the working directory.
 test-compiled: lint $(CSTAMP)
-	PYTHONSAFEPATH=1 $(CVENV)/bin/python -m pytest -n 3 --dist loadgroup
+	PYTHONSAFEPATH=1 $(CVENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	@for f in benchmarks/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

@@ -41,9 +41,9 @@ class BuildError(RuntimeError):
     """A step of the build failed; the message names it."""
 
 
-def compiled_modules() -> list[str]:
-    """The module names (dotted) that the compiled build compiles."""
-    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+def compiled_modules(root: Path = ROOT) -> list[str]:
+    """The module names (dotted) that the compiled build of the tree at `root` compiles."""
+    config = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
     paths = config["tool"]["nsf-gcs"]["compiled"]["modules"]
     return [p.removesuffix(".py").replace("/", ".") for p in paths]
 
@@ -100,12 +100,11 @@ def build(venv: Path) -> None:
         _step("installing the wheel",
               [sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet",
                "--no-deps", "--no-index", str(wheels[0])])  # fmt: skip
-    check(python)
+        check(python, compiled_modules(source))  # the list the build had, edits since aside
 
 
-def check(python: Path) -> None:
-    """Every module of the list imports from `python`'s venv as compiled code."""
-    modules = compiled_modules()
+def check(python: Path, modules: list[str]) -> None:
+    """Every module of `modules` imports from `python`'s venv as compiled code."""
     code = ("import importlib, sys\n"
             "for name in sys.argv[1:]:\n"
             "    print(name, importlib.import_module(name).__file__)\n")  # fmt: skip

@@ -170,8 +170,13 @@ _new_tuple = tuple.__new__
 _NONE_DROPPED: Final[frozenset[int]] = frozenset()
 
 
+_SAFETY_TASK_MEMBERS = ("name", "limit_m", "limits")
+
+
 def _is_safety_task(task: object) -> bool:
-    return isinstance(task, SafetyTask)
+    # What isinstance(task, SafetyTask) asks of a task, spelled out: compiled (the compiled
+    # build), isinstance looks for the protocol among the task's bases, where no task has it.
+    return all(hasattr(task, member) for member in _SAFETY_TASK_MEMBERS)
 
 
 class FormationController:

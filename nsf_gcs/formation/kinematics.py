@@ -67,7 +67,8 @@ def _positions(x: ArrayLike) -> list[list[float]]:
         raise ValueError(f"robot positions must have shape (3, 3) or (9,), got {arr.shape}")
     rows: list[list[float]] = arr.tolist()
     # A sum of finite values is finite (short of 1e308 overflow); much cheaper than np.isfinite.
-    if not math.isfinite(sum(rows[0]) + sum(rows[1]) + sum(rows[2])):
+    # Started at 0.0: typed float, where the compiled build takes a sum started at 0 for an int.
+    if not math.isfinite(sum(rows[0], 0.0) + sum(rows[1], 0.0) + sum(rows[2], 0.0)):
         raise ValueError(f"robot positions must be finite, got {rows}")
     return rows
 
@@ -433,7 +434,7 @@ def inverse(q: ArrayLike) -> NDArray[np.float64]:
     if qa.shape != (9,):
         raise ValueError(f"formation variables must have shape (9,), got {qa.shape}")
     values: list[float] = qa.tolist()
-    if not math.isfinite(sum(values)):  # finite unless one is not (or they overflow 1e308)
+    if not math.isfinite(sum(values, 0.0)):  # finite unless one is not (or overflow 1e308)
         raise ValueError(f"formation variables must be finite, got {values}")
     p_f, q_f, beta_f = values[3], values[4], values[5]
     if not (p_f > 0.0 and q_f > 0.0 and 0.0 < beta_f < math.pi):
