@@ -46,7 +46,7 @@ test-stress: lint
 
 # The optional compiled build (docs/compiled.md): the hot modules compiled with mypyc, installed
 # in a venv of its own that borrows .venv's dependencies. A snapshot, like any install: rebuilt
-# when a source file is newer than it. Needs a C compiler; ~1 min here.
+# when a source file is newer than it. Needs a C compiler; 1.5-3 min here.
 CVENV   ?= .venv-compiled
 CSTAMP   = $(CVENV)/.installed
 SOURCES := $(shell find lockstep nsf_gcs sitl configs -name '*.py' -o -name '*.toml') setup.py \

@@ -12,7 +12,7 @@ checkout's plain code and with the compiled build:
   median ratio.
 
 One line says why instead when mypyc or a C compiler is missing or the build fails. The build
-takes about a minute here.
+takes 1.5-3 minutes here.
 
     .venv/bin/python benchmarks/bench_compiled.py [--rounds 2]
 """

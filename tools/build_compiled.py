@@ -10,7 +10,7 @@ imports as compiled code. The venv is a snapshot, like any installed package: ru
 again after changing the code (`make compiled` does when a source file is newer).
 
 Exit codes: 0 built; 2 no C compiler or no mypyc here; 3 the build or its check failed (the
-message says which step and why). Needs a C compiler and Python's headers; ~1.5 min here.
+message says which step and why). Needs a C compiler and Python's headers; 1.5-3 min here.
 """
 
 from __future__ import annotations
