@@ -5,9 +5,7 @@ time."""
 from __future__ import annotations
 
 import asyncio
-import os
 import signal
-import threading
 import time
 
 import pytest
@@ -192,9 +190,16 @@ def test_a_signal_is_handled_while_the_clock_races() -> None:
         got = asyncio.Event()
         loop.add_signal_handler(signal.SIGUSR1, got.set)
         try:
-            threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGUSR1)).start()
+            raised = False
 
             def physics_tick() -> None:  # a timer every virtual millisecond, as physics has
+                nonlocal raised
+                if loop.time() >= 1.0 and not raised:
+                    # Raised once the clock races (a signal from a thread's timer could arrive,
+                    # on a busy machine, before the clock first moved): the process's handler
+                    # only writes to the loop's self-pipe, which the racing loop must still read.
+                    raised = True
+                    signal.raise_signal(signal.SIGUSR1)
                 if not got.is_set():
                     loop.call_later(0.001, physics_tick)
 
@@ -205,7 +210,7 @@ def test_a_signal_is_handled_while_the_clock_races() -> None:
         finally:
             loop.remove_signal_handler(signal.SIGUSR1)
 
-    assert lockstep.run(main()) > 0.0
+    assert lockstep.run(main()) > 1.0
 
 
 def test_pacing_keeps_virtual_time_behind_the_limit_in_wall_time() -> None:
